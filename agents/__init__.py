@@ -1,0 +1,1 @@
+"""Aiming the catapults: classical inverse solvers and reinforcement-learning agents."""

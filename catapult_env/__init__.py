@@ -1,0 +1,1 @@
+"""Gymnasium environments for the elastic catapults (registered by importing this package)."""
