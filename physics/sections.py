@@ -84,9 +84,7 @@ class HollowCircle(Section):
         r_out = check_positive("r_out", self.r_out)
         r_in = check_nonnegative("r_in", self.r_in)
         if not r_in < r_out:
-            raise ValueError(
-                f"r_in must be smaller than r_out, got r_in={r_in!r}, r_out={r_out!r}"
-            )
+            raise ValueError(f"r_in must be smaller than r_out, got r_in={r_in!r}, r_out={r_out!r}")
         object.__setattr__(self, "r_out", r_out)
         object.__setattr__(self, "r_in", r_in)
 

@@ -1,0 +1,613 @@
+"""The discrete model of a rod network: degrees of freedom, springs, masses and constraints.
+
+:class:`Model` turns a :class:`~physics.network.RodNetwork` into
+
+* degrees of freedom: the coordinates of every node (2 in a planar network, 3 otherwise) and, in
+  3-D, one twist angle per edge; numbered by reverse Cuthill-McKee so the Jacobian is banded;
+* springs: a stretching spring per edge, a bend(-twist) spring at every interior node of a rod,
+  one at a joint for every pair of edges that meet there (rest curvature and twist from the
+  initial geometry, so a joint keeps its angles), and one at each clamp;
+* lumped masses (half of each adjacent edge, plus point masses) and edge rotational inertias;
+* fixed degrees of freedom: clamps, pinned nodes and nodes whose position is prescribed.
+
+A clamp is modelled by a fixed *ghost* node one edge length behind the clamped end, joined to it by
+a fixed ghost edge: the bend-twist spring between the ghost edge and the rod's end edge holds the
+end's orientation. Only the half of that spring's Voronoi cell that lies inside the rod is counted,
+which keeps the clamp second-order accurate.
+
+:meth:`Model.evaluate` computes, for the Newton solvers, the residual and Jacobian of
+
+    c M (y - y_tilde) + grad E(y) - f_dead - f_moment(y) = 0,
+
+the form shared by statics (``c = 0``) and every implicit time stepper.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+from physics import bending, frames, stretching
+from physics.banded import BandMatrix, add_diagonal, add_local_blocks, impose_fixed, scatter_add
+from physics.network import RodNetwork
+from physics.state import Loads, RodState
+from physics.validation import check_finite_array, check_nonnegative
+
+STANDARD_GRAVITY = 9.80665  # m/s^2
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Residual (N, N m), merit (J), Jacobian and the frames at the evaluated configuration.
+
+    ``potential`` is the incremental potential whose gradient the residual is (elastic energy,
+    minus the work of the dead loads, plus the inertial term ``c/2 (y - y_tilde)^T M (y - y_tilde)``).
+    """
+
+    residual: np.ndarray
+    potential: float
+    jacobian: BandMatrix | None
+    tangents: np.ndarray
+    directors: np.ndarray
+    ref_twist: np.ndarray
+    edge_angles: np.ndarray
+
+
+def _series_stiffness(k_a: np.ndarray, l_a: float, k_b: np.ndarray, l_b: float) -> np.ndarray:
+    """Stiffness of a spring made of two half-edges in series (each k over half its length)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        compliance = 0.5 * l_a / k_a + 0.5 * l_b / k_b
+        out = 0.5 * (l_a + l_b) / compliance
+    return np.where((k_a > 0) & (k_b > 0), out, 0.0)
+
+
+class Model:
+    """Degrees of freedom, springs and masses of a rod network.
+
+    Args:
+        network: the geometry; its initial shape is the stress-free rest shape.
+        gravity: gravitational acceleration (m/s^2), acting along -z.
+        damping: mass-proportional viscous damping rate (1/s): force ``-damping * M v``.
+    """
+
+    def __init__(
+        self, network: RodNetwork, *, gravity: float = STANDARD_GRAVITY, damping: float = 0.0
+    ) -> None:
+        self.gravity = check_nonnegative("gravity", gravity)
+        self.damping = check_nonnegative("damping", damping)
+        self.planar = network.planar
+        self.dim = network.dim
+        self.network = network
+        self._check_joints(network)
+        self.x0 = np.array(network.positions, dtype=float)
+        self._build_edges(network)
+        self._add_clamps(network)
+        self._build_frames(network)
+        self._build_stencils(network)
+        self._build_dofs()
+        self._build_masses(network)
+        self._build_fixed(network)
+        self._rest_state = self._make_rest_state()
+
+    # ------------------------------------------------------------------ construction
+    @staticmethod
+    def _check_joints(network: RodNetwork) -> None:
+        uses = np.zeros(network.n_nodes, dtype=int)
+        for rod in network.rods:
+            uses[list(rod.nodes)] += 1
+        for j in network.joints:
+            if uses[j] < 2:
+                raise ValueError(
+                    f"joint at node {j} joins {uses[j]} rod(s); a joint must join at least 2 rods"
+                )
+        if not network.rods:
+            raise ValueError("the network has no rods")
+
+    def _build_edges(self, network: RodNetwork) -> None:
+        nodes, rod_of, l0, ea, tension = [], [], [], [], []
+        self.rod_edges: list[np.ndarray] = []
+        for rod in network.rods:
+            first = len(nodes)
+            for a, b in zip(rod.nodes[:-1], rod.nodes[1:], strict=True):
+                nodes.append((a, b))
+                rod_of.append(rod.index)
+                l0.append(np.linalg.norm(self.x0[b] - self.x0[a]))
+                ea.append(rod.material.youngs_modulus * rod.section.area)
+                tension.append(rod.tension_only)
+            self.rod_edges.append(np.arange(first, len(nodes)))
+        self.n_real_edges = len(nodes)
+        self.edge_nodes = np.array(nodes, dtype=np.int64)
+        self.edge_rod = np.array(rod_of, dtype=np.int64)
+        self.rest_length = np.array(l0)
+        self.axial_stiffness = np.array(ea)
+        self.tension_only = np.array(tension, dtype=np.bool_)
+
+    def _add_clamps(self, network: RodNetwork) -> None:
+        """Append a fixed ghost node and ghost edge behind every clamped end."""
+        x = list(self.x0)
+        extra_edges, extra_rod = [], []
+        self.ghost_nodes: list[int] = []
+        self.clamp_stencils: list[tuple[int, int, int, int, int]] = []
+        for clamp in network.clamps:
+            rod = network.rods[clamp.rod]
+            edges = self.rod_edges[rod.index]
+            ghost = len(x)
+            ghost_edge = self.n_real_edges + len(extra_edges)
+            if clamp.end == "start":
+                n0, n1 = rod.nodes[0], rod.nodes[1]
+                x.append(2 * self.x0[n0] - self.x0[n1])
+                extra_edges.append((ghost, n0))
+                self.clamp_stencils.append((ghost, n0, n1, ghost_edge, edges[0]))
+            else:
+                n0, n1 = rod.nodes[-1], rod.nodes[-2]
+                x.append(2 * self.x0[n0] - self.x0[n1])
+                extra_edges.append((n0, ghost))
+                self.clamp_stencils.append((n1, n0, ghost, edges[-1], ghost_edge))
+            extra_rod.append(rod.index)
+            self.ghost_nodes.append(ghost)
+        self.x0 = np.array(x)
+        self.n_nodes = len(x)
+        if extra_edges:
+            self.edge_nodes = np.vstack([self.edge_nodes, np.array(extra_edges, dtype=np.int64)])
+            self.edge_rod = np.concatenate([self.edge_rod, extra_rod])
+        self.n_edges = len(self.edge_nodes)
+        self.ghost_edges = np.arange(self.n_real_edges, self.n_edges)
+
+    def _build_frames(self, network: RodNetwork) -> None:
+        """Rest tangents and twist-free reference directors of every edge."""
+        e = self.x0[self.edge_nodes[:, 1]] - self.x0[self.edge_nodes[:, 0]]
+        self.rest_edge_length = np.linalg.norm(e, axis=1)
+        self.t0 = e / self.rest_edge_length[:, None]
+        self.u0 = np.zeros((self.n_edges, 3))
+        if self.planar:
+            return
+        for rod in network.rods:
+            edges = self.rod_edges[rod.index]
+            hint = None if rod.m1_hint is None else np.array(rod.m1_hint)
+            start = frames.initial_director(self.t0[edges[0]], hint)
+            self.u0[edges] = frames.space_parallel_directors(self.t0[edges], start)
+        for ghost_edge, (_, _, _, ea, eb) in zip(
+            self.ghost_edges, self.clamp_stencils, strict=True
+        ):
+            real = eb if ea == ghost_edge else ea
+            self.u0[ghost_edge] = self.u0[real]
+
+    def _build_stencils(self, network: RodNetwork) -> None:
+        st = []  # (n0, n1, n2, e_a, e_b, s_a, s_b, voronoi, k1, k2, kt)
+
+        def stiff(rod_index: int) -> np.ndarray:
+            rod = network.rods[rod_index]
+            if not rod.bending:
+                return np.zeros(3)
+            e_mod, g_mod = rod.material.youngs_modulus, rod.material.shear_modulus
+            sec = rod.section
+            return np.array([e_mod * sec.I1, e_mod * sec.I2, g_mod * sec.J])
+
+        for rod in network.rods:
+            edges = self.rod_edges[rod.index]
+            k = stiff(rod.index)
+            if not k.any():
+                continue
+            for j in range(1, len(edges)):
+                ea, eb = edges[j - 1], edges[j]
+                vor = 0.5 * (self.rest_length[ea] + self.rest_length[eb])
+                st.append((*rod.nodes[j - 1 : j + 2], ea, eb, 1.0, 1.0, vor, *k))
+        for n0, n1, n2, ea, eb in self.clamp_stencils:
+            real = eb if ea in self.ghost_edges else ea
+            k = stiff(int(self.edge_rod[real]))
+            if k.any():
+                st.append((n0, n1, n2, ea, eb, 1.0, 1.0, 0.5 * self.rest_length[real], *k))
+        st.extend(self._joint_stencils(network, stiff))
+        arr = np.array(st, dtype=float).reshape(-1, 11)
+        self.st_nodes = arr[:, 0:3].astype(np.int64)
+        self.st_edges = arr[:, 3:5].astype(np.int64)
+        self.st_signs = np.ascontiguousarray(arr[:, 5:7])
+        self.voronoi = arr[:, 7].copy()
+        self.n_stencils = len(arr)
+        if self.planar:
+            self.bend_stiffness = arr[:, 8].copy()
+            self.kappa_bar = np.zeros(self.n_stencils)
+            bending.planar_curvature(self.x0, self.st_nodes, self.kappa_bar)
+        else:
+            self.bend_stiffness = np.ascontiguousarray(arr[:, 8:10])
+            self.twist_stiffness = arr[:, 10].copy()
+            m1, m2 = self.u0.copy(), np.cross(self.t0, self.u0)
+            self.kappa_bar = np.zeros((self.n_stencils, 2))
+            bending.material_curvatures(
+                self.x0, self.st_nodes, self.st_edges, self.st_signs, m1, m2, self.kappa_bar
+            )
+            self.twist_bar = np.zeros(self.n_stencils)
+            frames.reference_twist(
+                self.t0, self.u0, self.st_edges, self.st_signs, np.zeros(self.n_stencils),
+                self.twist_bar,
+            )
+
+    def _joint_stencils(self, network: RodNetwork, stiff) -> list[tuple]:
+        """A bend-twist spring for every pair of edges of different rods meeting at a node."""
+        ends: dict[int, list[tuple[int, int, bool]]] = {}  # node -> (rod, edge, edge points in)
+        for rod in network.rods:
+            edges = self.rod_edges[rod.index]
+            ends.setdefault(rod.nodes[0], []).append((rod.index, edges[0], False))
+            ends.setdefault(rod.nodes[-1], []).append((rod.index, edges[-1], True))
+        out = []
+        for node, incident in ends.items():
+            for i in range(len(incident)):
+                for j in range(i + 1, len(incident)):
+                    (ra, ea, a_in), (rb, eb, b_in) = incident[i], incident[j]
+                    if ra == rb:
+                        continue
+                    la, lb = self.rest_length[ea], self.rest_length[eb]
+                    k = _series_stiffness(stiff(ra), la, stiff(rb), lb)
+                    if not k.any():
+                        continue
+                    far_a = self.edge_nodes[ea, 0] if a_in else self.edge_nodes[ea, 1]
+                    far_b = self.edge_nodes[eb, 1] if not b_in else self.edge_nodes[eb, 0]
+                    sa = 1.0 if a_in else -1.0  # stencil edge a runs far_a -> node
+                    sb = 1.0 if not b_in else -1.0  # stencil edge b runs node -> far_b
+                    out.append((far_a, node, far_b, ea, eb, sa, sb, 0.5 * (la + lb), *k))
+        return out
+
+    def _build_dofs(self) -> None:
+        d = self.dim
+        natural_node = np.arange(self.n_nodes * d).reshape(self.n_nodes, d)
+        n_dofs = self.n_nodes * d + (0 if self.planar else self.n_edges)
+        natural_edge = self.n_nodes * d + np.arange(self.n_edges)
+        stretch = natural_node[self.edge_nodes[: self.n_real_edges]].reshape(-1, 2 * d)
+        bend = natural_node[self.st_nodes].reshape(-1, 3 * d)
+        if not self.planar:
+            bend = np.hstack([bend, natural_edge[self.st_edges]])
+        rows, cols = [], []
+        for dofs in (stretch, bend):
+            if len(dofs):
+                m = dofs.shape[1]
+                rows.append(np.repeat(dofs, m, axis=1).ravel())
+                cols.append(np.tile(dofs, (1, m)).ravel())
+        rows.append(np.arange(n_dofs))
+        cols.append(np.arange(n_dofs))
+        r, c = np.concatenate(rows), np.concatenate(cols)
+        graph = coo_matrix((np.ones(len(r)), (r, c)), shape=(n_dofs, n_dofs)).tocsr()
+        order = reverse_cuthill_mckee(graph, symmetric_mode=True)
+        new_index = np.empty(n_dofs, dtype=np.int64)
+        new_index[order] = np.arange(n_dofs)
+        self.n_dofs = n_dofs
+        self.node_dofs = new_index[natural_node]
+        self.edge_dofs = new_index[natural_edge] if not self.planar else np.zeros(0, np.int64)
+        self.stretch_dofs = new_index[stretch].astype(np.int64)
+        self.bend_dofs = new_index[bend].astype(np.int64)
+        self.half_width = int(np.max(np.abs(new_index[r] - new_index[c])))
+
+    def _build_masses(self, network: RodNetwork) -> None:
+        node_mass = np.zeros(self.n_nodes)
+        edge_inertia = np.zeros(self.n_edges)
+        for j in range(self.n_real_edges):
+            rod = network.rods[self.edge_rod[j]]
+            rho = rod.material.density
+            m = rho * rod.section.area * self.rest_length[j]
+            node_mass[self.edge_nodes[j]] += 0.5 * m
+            edge_inertia[j] = rho * rod.section.polar * self.rest_length[j]
+        self.bird_masses = dict(network.point_masses)
+        for node, m in network.point_masses.items():
+            node_mass[node] += m
+        self.node_mass = node_mass
+        self.mass = np.zeros(self.n_dofs)
+        self.mass[self.node_dofs] = node_mass[:, None]
+        if not self.planar:
+            self.mass[self.edge_dofs] = edge_inertia
+        self.gravity_vector = np.zeros(self.n_dofs)
+        self.gravity_vector[self.node_dofs[:, -1]] = -self.gravity * node_mass
+
+    def _build_fixed(self, network: RodNetwork) -> None:
+        self.fixed = np.zeros(self.n_dofs, dtype=np.bool_)
+        self._permanent = np.zeros(self.n_dofs, dtype=np.bool_)
+        for ghost in self.ghost_nodes:
+            self._permanent[self.node_dofs[ghost]] = True
+        for clamp in network.clamps:
+            rod = network.rods[clamp.rod]
+            self._permanent[self.node_dofs[rod.nodes[0 if clamp.end == "start" else -1]]] = True
+        if not self.planar:
+            self._permanent[self.edge_dofs[self.ghost_edges]] = True
+        for node in network.fixed_nodes:
+            self._permanent[self.node_dofs[node]] = True
+        self.fixed[:] = self._permanent
+        self._prescribed: dict[int, np.ndarray] = {}
+        free_mass = self.mass[~self.fixed]
+        if np.any(free_mass <= 0.0):
+            raise ValueError("every free degree of freedom needs a positive mass or inertia")
+
+    def _make_rest_state(self) -> RodState:
+        q = np.zeros(self.n_dofs)
+        q[self.node_dofs] = self.x0
+        angles = np.arctan2(self.t0[:, 1], self.t0[:, 0]) if self.planar else np.zeros(0)
+        return RodState(
+            time=0.0,
+            q=q,
+            v=np.zeros(self.n_dofs),
+            tangents=self.t0[:, : self.dim].copy(),
+            directors=self.u0.copy() if not self.planar else np.zeros((0, 3)),
+            ref_twist=self.twist_bar.copy() if not self.planar else np.zeros(0),
+            edge_angles=angles,
+        )
+
+    # ------------------------------------------------------------------ constraints
+    def rest_state(self) -> RodState:
+        """The stress-free initial configuration at rest."""
+        return self._rest_state.copy()
+
+    def prescribe(self, state: RodState, node: int, position) -> None:
+        """Hold ``node`` at ``position`` (m) from now on (sets it in ``state``)."""
+        p = check_finite_array("position", position, (self.dim,))
+        dofs = self.node_dofs[self._node(node)]
+        state.q[dofs] = p
+        state.v[dofs] = 0.0
+        self.fixed[dofs] = True
+        self._prescribed[int(node)] = p
+
+    def release(self, node: int) -> None:
+        """Let a prescribed node move again (the pull is let go)."""
+        dofs = self.node_dofs[self._node(node)]
+        self.fixed[dofs] = self._permanent[dofs]
+        self._prescribed.pop(int(node), None)
+
+    @property
+    def prescribed_nodes(self) -> dict[int, np.ndarray]:
+        return dict(self._prescribed)
+
+    def _node(self, node: int) -> int:
+        if not 0 <= int(node) < self.n_nodes:
+            raise ValueError(f"node must be a node id in [0, {self.n_nodes - 1}], got {node}")
+        return int(node)
+
+    # ------------------------------------------------------------------ loads
+    def dead_load_vector(self, loads: Loads | None) -> np.ndarray:
+        """Gravity plus the dead forces and torques of ``loads`` as a DOF vector (N, N m)."""
+        f = self.gravity_vector.copy()
+        if loads is None:
+            return f
+        for node, force in loads.forces.items():
+            f[self.node_dofs[self._node(node)]] += check_finite_array("force", force, (self.dim,))
+        if loads.torques and self.planar:
+            raise ValueError("torques act on twist angles, which a planar model does not have")
+        for edge, torque in loads.torques.items():
+            f[self.edge_dofs[self._edge(edge)]] += float(torque)
+        if loads.end_moments and not self.planar:
+            raise ValueError("end_moments are in-plane moments: planar models only")
+        return f
+
+    def _edge(self, edge: int) -> int:
+        if not 0 <= int(edge) < self.n_edges:
+            raise ValueError(f"edge must be an edge id in [0, {self.n_edges - 1}], got {edge}")
+        return int(edge)
+
+    # ------------------------------------------------------------------ evaluation
+    def new_jacobian(self) -> BandMatrix:
+        return BandMatrix(self.n_dofs, self.half_width)
+
+    def evaluate(
+        self,
+        y: np.ndarray,
+        source: RodState,
+        *,
+        mass_coefficient: float = 0.0,
+        y_tilde: np.ndarray | None = None,
+        dead_load: np.ndarray | None = None,
+        end_moments: dict[int, float] | None = None,
+        jacobian: BandMatrix | None = None,
+        constrain: bool = True,
+    ) -> Evaluation:
+        """Residual and (optionally) Jacobian at coordinates ``y``.
+
+        Frames are parallel transported from ``source``. ``mass_coefficient`` is ``c`` in
+        ``c M (y - y_tilde)`` (1/s^2); ``dead_load`` defaults to gravity alone. With
+        ``constrain=False`` the residual keeps its entries at fixed DOFs (minus the reactions).
+        """
+        x = y[self.node_dofs]
+        r = np.zeros(self.n_dofs)
+        if jacobian is not None:
+            jacobian.clear()
+        ab, off = (jacobian.ab, jacobian.offset) if jacobian is not None else (None, 0)
+        self._stretch(x, r, ab, off)
+        if self.planar:
+            tangents, directors, twist = self._planar_tangents(x), np.zeros((0, 3)), np.zeros(0)
+            angles = self._unwrap_angles(tangents, source)
+            self._planar_bend(x, r, ab, off)
+            if end_moments:
+                self._end_moments(x, angles, end_moments, r, ab, off)
+        else:
+            tangents, directors, twist = self._bend_twist_3d(x, y, source, r, ab, off)
+            angles = np.zeros(0)
+        dead = self.gravity_vector if dead_load is None else dead_load
+        r -= dead
+        potential = self._elastic_sum() - float(dead @ y)
+        if end_moments:
+            potential -= sum(m * angles[e] for e, m in end_moments.items())
+        if mass_coefficient:
+            dy = y - y_tilde
+            r += mass_coefficient * self.mass * dy
+            potential += 0.5 * mass_coefficient * float(self.mass @ (dy * dy))
+            if ab is not None:
+                add_diagonal(ab, off, mass_coefficient * self.mass)
+        fixed = np.flatnonzero(self.fixed)
+        if ab is not None:
+            impose_fixed(ab, off, self.half_width, fixed, r)
+        elif constrain:
+            r[fixed] = 0.0
+        return Evaluation(r, potential, jacobian, tangents, directors, twist, angles)
+
+    def _elastic_sum(self) -> float:
+        return float(
+            self._last_stretch_energy.sum()
+            + self._last_bend_energy.sum()
+            + self._last_twist_energy.sum()
+        )
+
+    def _stretch(self, x, r, ab, off) -> None:
+        n = self.n_real_edges
+        en = np.zeros(n)
+        g = np.zeros((n, 2 * self.dim))
+        h = np.zeros((n, 2 * self.dim, 2 * self.dim))
+        stretching.stretch_terms(
+            x, self.edge_nodes[:n], self.rest_length, self.axial_stiffness, self.tension_only,
+            en, g, h,
+        )
+        scatter_add(r, self.stretch_dofs, g)
+        if ab is not None:
+            add_local_blocks(ab, off, self.stretch_dofs, h)
+        self._last_stretch_energy = en
+
+    def _planar_bend(self, x, r, ab, off) -> None:
+        n = self.n_stencils
+        en = np.zeros(n)
+        g = np.zeros((n, 6))
+        h = np.zeros((n, 6, 6))
+        bending.planar_bend_terms(
+            x, self.st_nodes, self.bend_stiffness, self.voronoi, self.kappa_bar, en, g, h
+        )
+        scatter_add(r, self.bend_dofs, g)
+        if ab is not None:
+            add_local_blocks(ab, off, self.bend_dofs, h)
+        self._last_bend_energy = en
+        self._last_twist_energy = np.zeros(0)
+
+    def _bend_twist_3d(self, x, y, source, r, ab, off):
+        t = np.empty((self.n_edges, 3))
+        u = np.empty((self.n_edges, 3))
+        frames.transport_frames(x, self.edge_nodes, source.tangents, source.directors, t, u)
+        theta = y[self.edge_dofs]
+        m1 = np.empty_like(t)
+        m2 = np.empty_like(t)
+        frames.material_frames(t, u, theta, m1, m2)
+        twist = np.empty(self.n_stencils)
+        frames.reference_twist(t, u, self.st_edges, self.st_signs, source.ref_twist, twist)
+        n = self.n_stencils
+        eb = np.zeros(n)
+        et = np.zeros(n)
+        g = np.zeros((n, 11))
+        h = np.zeros((n, 11, 11))
+        bending.bend_twist_terms(
+            x, self.st_nodes, self.st_edges, self.st_signs, t, m1, m2, theta, twist,
+            self.bend_stiffness, self.twist_stiffness, self.voronoi, self.kappa_bar,
+            self.twist_bar, eb, et, g, h,
+        )
+        scatter_add(r, self.bend_dofs, g)
+        if ab is not None:
+            add_local_blocks(ab, off, self.bend_dofs, h)
+        self._last_bend_energy = eb
+        self._last_twist_energy = et
+        return t, u, twist
+
+    def _planar_tangents(self, x: np.ndarray) -> np.ndarray:
+        e = x[self.edge_nodes[:, 1]] - x[self.edge_nodes[:, 0]]
+        return e / np.linalg.norm(e, axis=1)[:, None]
+
+    @staticmethod
+    def _unwrap_angles(tangents: np.ndarray, source: RodState) -> np.ndarray:
+        ts = source.tangents
+        turn = np.arctan2(
+            ts[:, 0] * tangents[:, 1] - ts[:, 1] * tangents[:, 0],
+            np.sum(ts * tangents, axis=1),
+        )
+        return source.edge_angles + turn
+
+    def _end_moments(self, x, angles, end_moments, r, ab, off) -> None:
+        """Dead in-plane moments: potential ``-M phi`` of the edge angle ``phi``."""
+        for edge, moment in end_moments.items():
+            j = self._edge(edge)
+            a, b = self.edge_nodes[j]
+            e = x[b] - x[a]
+            r2 = e @ e
+            dphi = np.array([-e[1], e[0]]) / r2
+            h = np.array(
+                [[2 * e[0] * e[1], e[1] ** 2 - e[0] ** 2], [e[1] ** 2 - e[0] ** 2, -2 * e[0] * e[1]]]
+            ) / (r2 * r2)
+            dofs = np.concatenate([self.node_dofs[a], self.node_dofs[b]])
+            g_local = -moment * np.concatenate([-dphi, dphi])
+            h_local = -moment * np.block([[h, -h], [-h, h]])
+            r[dofs] += g_local
+            if ab is not None:
+                add_local_blocks(ab, off, dofs[None, :], h_local[None])
+
+    # ------------------------------------------------------------------ read-out
+    def positions(self, state: RodState, include_ghosts: bool = False) -> np.ndarray:
+        """Node positions (n_nodes, 3) in metres; planar models give y = 0."""
+        x = state.q[self.node_dofs]
+        if self.planar:
+            x = np.column_stack([x[:, 0], np.zeros(len(x)), x[:, 1]])
+        return x if include_ghosts else x[: self.network.n_nodes]
+
+    def velocities(self, state: RodState) -> np.ndarray:
+        """Node velocities (n_nodes, 3) in m/s."""
+        v = state.v[self.node_dofs]
+        if self.planar:
+            v = np.column_stack([v[:, 0], np.zeros(len(v)), v[:, 1]])
+        return v[: self.network.n_nodes]
+
+    def twist_angles(self, state: RodState) -> np.ndarray:
+        """Edge twist angles theta (rad) of the real edges; empty for planar models."""
+        if self.planar:
+            return np.zeros(0)
+        return state.q[self.edge_dofs[: self.n_real_edges]]
+
+    def material_frames(self, state: RodState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Tangent, m1 and m2 of every real edge (n_edges, 3 each) at ``state``."""
+        if self.planar:
+            t = np.column_stack([state.tangents[:, 0], np.zeros(self.n_edges), state.tangents[:, 1]])
+            m1 = np.column_stack([-t[:, 2], np.zeros(self.n_edges), t[:, 0]])
+            m2 = np.tile([0.0, -1.0, 0.0], (self.n_edges, 1))
+        else:
+            t = state.tangents
+            m1 = np.empty_like(t)
+            m2 = np.empty_like(t)
+            frames.material_frames(t, state.directors, state.q[self.edge_dofs], m1, m2)
+        n = self.n_real_edges
+        return t[:n], m1[:n], m2[:n]
+
+    def energies(self, state: RodState, loads: Loads | None = None) -> dict[str, float]:
+        """Energies by kind (J): stretch, bend, twist, gravity, kinetic and external (-f.x)."""
+        self.evaluate(state.q, state, end_moments=None)
+        x = state.q[self.node_dofs]
+        external = 0.0
+        if loads is not None:
+            f = self.dead_load_vector(loads) - self.gravity_vector
+            external = -float(f @ state.q)
+            for edge, moment in loads.end_moments.items():
+                external -= moment * (state.edge_angles[edge] - self._rest_state.edge_angles[edge])
+        return {
+            "stretch": float(self._last_stretch_energy.sum()),
+            "bend": float(self._last_bend_energy.sum()),
+            "twist": float(self._last_twist_energy.sum()),
+            "gravity": float(self.gravity * self.node_mass @ x[:, -1]),
+            "kinetic": float(0.5 * self.mass @ (state.v * state.v)),
+            "external": external,
+        }
+
+    def frames_at(self, q: np.ndarray, source: RodState) -> Evaluation:
+        """Tangents, directors, reference twists and edge angles at ``q`` (no forces)."""
+        x = q[self.node_dofs]
+        if self.planar:
+            t = self._planar_tangents(x)
+            return Evaluation(np.zeros(0), 0.0, None, t, np.zeros((0, 3)), np.zeros(0),
+                              self._unwrap_angles(t, source))
+        t = np.empty((self.n_edges, 3))
+        u = np.empty((self.n_edges, 3))
+        frames.transport_frames(x, self.edge_nodes, source.tangents, source.directors, t, u)
+        twist = np.empty(self.n_stencils)
+        frames.reference_twist(t, u, self.st_edges, self.st_signs, source.ref_twist, twist)
+        return Evaluation(np.zeros(0), 0.0, None, t, u, twist, np.zeros(0))
+
+    @property
+    def force_floor(self) -> float:
+        """Round-off level of the residual (N): stiff axial springs cannot be balanced better."""
+        eps = np.finfo(float).eps
+        return float(100.0 * eps * self.axial_stiffness.max() * np.sqrt(self.n_real_edges))
+
+    @property
+    def length_scale(self) -> float:
+        """Size of the structure (m): the diagonal of its rest bounding box."""
+        return float(np.linalg.norm(np.ptp(self.x0, axis=0)))
+
+    def elastic_energy(self, state: RodState) -> float:
+        e = self.energies(state)
+        return e["stretch"] + e["bend"] + e["twist"]

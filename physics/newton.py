@@ -1,0 +1,90 @@
+"""Newton-Raphson with a backtracking line search, for statics and implicit time steps."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from physics.banded import BandMatrix, SingularMatrixError
+from physics.model import Evaluation
+
+
+@dataclass(frozen=True)
+class NewtonOptions:
+    """Tolerances of the Newton solver.
+
+    Attributes:
+        rtol: converged when the residual norm is below ``rtol`` times the reference force...
+        xtol: ...and the last correction is below ``xtol`` times the reference length.
+        max_iter: iterations before giving up.
+        max_backtracks: step halvings of the line search.
+    """
+
+    rtol: float = 1e-9
+    xtol: float = 1e-8
+    max_iter: int = 30
+    max_backtracks: int = 8
+
+
+@dataclass(frozen=True)
+class NewtonResult:
+    """Outcome of one Newton solve (residuals in N)."""
+
+    y: np.ndarray
+    evaluation: Evaluation
+    iterations: int
+    residual_norm: float
+    converged: bool
+    message: str
+
+
+def newton_solve(
+    evaluate: Callable[[np.ndarray, BandMatrix | None], Evaluation],
+    y0: np.ndarray,
+    jacobian: BandMatrix,
+    *,
+    force_scale: float,
+    length_scale: float,
+    force_floor: float = 0.0,
+    options: NewtonOptions = NewtonOptions(),
+) -> NewtonResult:
+    """Solve ``residual(y) = 0`` from ``y0``.
+
+    Converged when the correction is below ``xtol * length_scale`` and the residual norm below
+    ``max(rtol * max(force_scale, |r(y0)|), force_floor)``: the residual of a stiff rod cannot
+    drop below the round-off of its axial forces. The line search backtracks until the
+    incremental potential satisfies Armijo's condition or the residual norm decreases.
+    """
+    y = y0.copy()
+    ev = evaluate(y, jacobian)
+    r_norm = float(np.linalg.norm(ev.residual))
+    if not np.isfinite(r_norm):
+        return NewtonResult(y, ev, 0, r_norm, False, "non-finite residual at the initial guess")
+    r_tol = max(options.rtol * max(force_scale, r_norm), force_floor)
+    for it in range(1, options.max_iter + 1):
+        try:
+            dy = jacobian.solve(-ev.residual)
+        except SingularMatrixError as exc:
+            return NewtonResult(y, ev, it, r_norm, False, str(exc))
+        if not np.all(np.isfinite(dy)):
+            return NewtonResult(y, ev, it, r_norm, False, "non-finite Newton correction")
+        slope = float(ev.residual @ dy)
+        alpha = 1.0
+        for _ in range(options.max_backtracks + 1):
+            trial = y + alpha * dy
+            ev_trial = evaluate(trial, jacobian)
+            n_trial = float(np.linalg.norm(ev_trial.residual))
+            if np.isfinite(n_trial) and np.isfinite(ev_trial.potential):
+                armijo = slope < 0 and ev_trial.potential <= ev.potential + 1e-4 * alpha * slope
+                if armijo or n_trial <= (1.0 - 1e-4 * alpha) * r_norm:
+                    break
+            alpha *= 0.5
+        else:
+            if not np.isfinite(n_trial):
+                return NewtonResult(y, ev, it, r_norm, False, "residual non-finite along the step")
+        y, ev, r_norm = trial, ev_trial, n_trial
+        if alpha * float(np.max(np.abs(dy))) <= options.xtol * length_scale and r_norm <= r_tol:
+            return NewtonResult(y, ev, it, r_norm, True, "converged")
+    return NewtonResult(y, ev, options.max_iter, r_norm, False, "maximum iterations reached")
