@@ -23,7 +23,7 @@ class NewtonOptions:
     """
 
     rtol: float = 1e-9
-    xtol: float = 1e-8
+    xtol: float = 1e-11
     max_iter: int = 30
     max_backtracks: int = 8
 

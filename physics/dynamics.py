@@ -1,0 +1,417 @@
+"""Implicit time stepping of rod networks, with events located inside a step.
+
+One interface, three schemes; each step solves one nonlinear system of the form
+``c M (y - y_tilde) + grad E(y) - f = 0`` by Newton's method (see :class:`physics.model.Model`):
+
+* :class:`ImplicitEuler`: first order, dissipative (the seed paper's scheme). Per step a mode of
+  angular frequency ``omega`` keeps ``1 / (1 + (omega dt)^2)`` of its energy.
+* :class:`ImplicitMidpoint`: second order, symplectic; ``y`` is the midpoint configuration, found
+  by a backward-Euler half step and extrapolated to the end of the step.
+* :class:`Newmark`: the average-acceleration (trapezoidal) rule, second order, conserves the
+  energy of linear systems exactly.
+
+:func:`integrate` marches from a state to a final time, halving the step on a Newton failure (and
+growing it back), and locates events like :func:`scipy.integrate.solve_ivp` does: an event is a
+function of the state whose sign change inside a step is found by Brent's method on the cubic
+Hermite interpolant of the step.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+
+from physics.errors import ConvergenceError
+from physics.model import Evaluation, Model
+from physics.newton import NewtonOptions, NewtonResult, newton_solve
+from physics.state import Loads, RodState
+from physics.validation import check_int_at_least, check_positive
+
+
+class StepFailure(Exception):
+    """One time step did not converge (handled by :func:`integrate`, which cuts the step)."""
+
+    def __init__(self, result: NewtonResult):
+        super().__init__(result.message)
+        self.result = result
+
+
+class TimeStepper(ABC):
+    """Base class of the implicit schemes.
+
+    Args:
+        model: the rod network.
+        options: Newton tolerances.
+    """
+
+    name: str = ""
+    order: int = 0
+
+    def __init__(self, model: Model, options: NewtonOptions = NewtonOptions()) -> None:
+        self.model = model
+        self.options = options
+        self._jacobian = model.new_jacobian()
+
+    def step(
+        self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
+    ) -> tuple[RodState, NewtonResult]:
+        """Advance ``state`` by ``dt`` seconds; raises :class:`StepFailure` if Newton fails."""
+        c, y_tilde, y0 = self._system(state, dt)
+        model = self.model
+
+        def evaluate(y: np.ndarray, jacobian) -> Evaluation:
+            return model.evaluate(
+                y, state, mass_coefficient=c, y_tilde=y_tilde, dead_load=dead_load,
+                end_moments=end_moments, jacobian=jacobian,
+            )
+
+        inertia = float(np.linalg.norm(c * model.mass * (y0 - y_tilde)))
+        result = newton_solve(
+            evaluate, y0, self._jacobian, force_scale=max(float(np.linalg.norm(dead_load)), inertia),
+            length_scale=model.length_scale, force_floor=model.force_floor, options=self.options,
+        )
+        if not result.converged:
+            raise StepFailure(result)
+        return self._finish(state, result, dt, dead_load, end_moments), result
+
+    @property
+    def last_jacobian(self):
+        """The Jacobian of the last converged step, factorised (for sensitivities)."""
+        return self._jacobian
+
+    @abstractmethod
+    def _system(self, state: RodState, dt: float) -> tuple[float, np.ndarray, np.ndarray]:
+        """Mass coefficient ``c`` (1/s^2), target ``y_tilde`` and initial guess of the step."""
+
+    @abstractmethod
+    def _finish(self, state, result, dt, dead_load, end_moments) -> RodState:
+        """The state at the end of the step from the Newton solution ``y``."""
+
+    def _damped_target(self, q, v, h: float, c_inertia: float) -> tuple[float, np.ndarray]:
+        """Fold mass-proportional damping ``gamma M (y - q) / h`` into ``c`` and ``y_tilde``."""
+        gamma = self.model.damping
+        c = c_inertia + gamma / h
+        y_tilde = (c_inertia * (q + h * v) + gamma / h * q) / c
+        return c, y_tilde
+
+    def _new_state(self, old: RodState, q, v, a, ev: Evaluation, dt: float) -> RodState:
+        return RodState(
+            time=old.time + dt, q=q, v=v, a=a, tangents=ev.tangents.copy(),
+            directors=ev.directors.copy(), ref_twist=ev.ref_twist.copy(),
+            edge_angles=ev.edge_angles.copy(),
+        )
+
+
+class ImplicitEuler(TimeStepper):
+    """Backward Euler: ``M (q1 - q0 - dt v0) / dt^2 = f(q1)``, ``v1 = (q1 - q0) / dt``."""
+
+    name = "implicit_euler"
+    order = 1
+
+    def _system(self, state, dt):
+        c, y_tilde = self._damped_target(state.q, state.v, dt, 1.0 / dt**2)
+        return c, y_tilde, self._guess(state, dt)
+
+    def _guess(self, state, dt):
+        y0 = state.q + dt * state.v
+        y0[self.model.fixed] = state.q[self.model.fixed]
+        return y0
+
+    def _finish(self, state, result, dt, dead_load, end_moments):
+        q = result.y.copy()
+        v = (q - state.q) / dt
+        v[self.model.fixed] = 0.0
+        return self._new_state(state, q, v, (v - state.v) / dt, result.evaluation, dt)
+
+
+class ImplicitMidpoint(ImplicitEuler):
+    """Implicit midpoint: ``M (v1 - v0) / dt = f((q0 + q1) / 2)``, ``q1 - q0 = dt (v0 + v1) / 2``.
+
+    The midpoint ``y`` solves a backward-Euler half step; then ``q1 = 2 y - q0``.
+    """
+
+    name = "implicit_midpoint"
+    order = 2
+
+    def _system(self, state, dt):
+        h = 0.5 * dt
+        c, y_tilde = self._damped_target(state.q, state.v, h, 1.0 / h**2)
+        return c, y_tilde, self._guess(state, h)
+
+    def _finish(self, state, result, dt, dead_load, end_moments):
+        y = result.y
+        q = 2.0 * y - state.q
+        v = 2.0 * (y - state.q) / (0.5 * dt) - state.v
+        v[self.model.fixed] = 0.0
+        q[self.model.fixed] = state.q[self.model.fixed]
+        ev = self.model.frames_at(q, state)
+        return self._new_state(state, q, v, (v - state.v) / dt, ev, dt)
+
+
+class Newmark(TimeStepper):
+    """Newmark average acceleration (beta = 1/4, gamma = 1/2), the trapezoidal rule.
+
+    ``q1 = q0 + dt v0 + dt^2 (a0 + a1) / 4``, ``v1 = v0 + dt (a0 + a1) / 2``, ``M a1 = f(q1)``.
+    """
+
+    name = "newmark"
+    order = 2
+
+    def _system(self, state, dt):
+        a0 = self._acceleration(state)
+        gamma = self.model.damping
+        c_in = 4.0 / dt**2
+        c = c_in + 2.0 * gamma / dt
+        target = c_in * (state.q + dt * state.v) + a0 + gamma * (2.0 * state.q / dt + state.v)
+        # The constant-velocity guess: a0 carries the ringing of stiff axial modes.
+        return c, target / c, self._guess(state, dt)
+
+    def _guess(self, state, dt):
+        y0 = state.q + dt * state.v
+        y0[self.model.fixed] = state.q[self.model.fixed]
+        return y0
+
+    def _acceleration(self, state: RodState) -> np.ndarray:
+        if state.a is not None:
+            return state.a
+        raise ValueError("the Newmark scheme needs state.a; integrate() computes it at the start")
+
+    def _finish(self, state, result, dt, dead_load, end_moments):
+        q = result.y.copy()
+        a0 = state.a
+        a1 = 4.0 * (q - state.q - dt * state.v) / dt**2 - a0
+        v = state.v + 0.5 * dt * (a0 + a1)
+        v[self.model.fixed] = 0.0
+        a1[self.model.fixed] = 0.0
+        return self._new_state(state, q, v, a1, result.evaluation, dt)
+
+
+STEPPERS: dict[str, type[TimeStepper]] = {
+    cls.name: cls for cls in (ImplicitEuler, ImplicitMidpoint, Newmark)
+}
+
+
+def make_stepper(model: Model, scheme: str | TimeStepper, options: NewtonOptions) -> TimeStepper:
+    """A stepper from its name (``implicit_euler``, ``implicit_midpoint``, ``newmark``)."""
+    if isinstance(scheme, TimeStepper):
+        return scheme
+    if scheme not in STEPPERS:
+        raise ValueError(f"scheme must be one of {sorted(STEPPERS)}, got {scheme!r}")
+    return STEPPERS[scheme](model, options)
+
+
+def accelerations(model: Model, state: RodState, dead_load: np.ndarray, end_moments) -> np.ndarray:
+    """``M^-1 (f - grad E - damping M v)`` at ``state`` (zero on fixed DOFs)."""
+    ev = model.evaluate(state.q, state, dead_load=dead_load, end_moments=end_moments)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(model.fixed, 0.0, -ev.residual / model.mass - model.damping * state.v)
+    return a
+
+
+@dataclass
+class Event:
+    """A scalar function of the state whose zero crossing is located in time.
+
+    Attributes:
+        function: ``g(state) -> float``.
+        terminal: stop the integration at the first crossing.
+        direction: +1 counts only rising crossings, -1 only falling ones, 0 both.
+        name: label used in results.
+    """
+
+    function: Callable[[RodState], float]
+    terminal: bool = False
+    direction: float = 0.0
+    name: str = ""
+
+
+@dataclass
+class DynamicsResult:
+    """The outcome of :func:`integrate`, in the spirit of ``scipy.integrate.solve_ivp``.
+
+    Attributes:
+        t: stored times (s).
+        states: stored states.
+        energies: energy kind -> array over the stored states (J).
+        status: 0 reached ``t_end``; 1 a terminal event occurred.
+        message: what happened.
+        t_events: per event, the times of its crossings (s).
+        state_events: per event, the interpolated states at its crossings.
+        n_steps, n_rejected, n_newton: accepted steps, cut steps and Newton iterations.
+        wall_time: s.
+    """
+
+    t: np.ndarray
+    states: list[RodState]
+    energies: dict[str, np.ndarray]
+    status: int
+    message: str
+    t_events: list[np.ndarray]
+    state_events: list[list[RodState]]
+    n_steps: int
+    n_rejected: int
+    n_newton: int
+    wall_time: float = 0.0
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def final(self) -> RodState:
+        return self.states[-1]
+
+
+def hermite_state(model: Model, s0: RodState, s1: RodState, t: float) -> RodState:
+    """The state at ``t`` in [s0.time, s1.time] from cubic Hermite interpolation of q and v."""
+    h = s1.time - s0.time
+    tau = (t - s0.time) / h
+    h00 = 2 * tau**3 - 3 * tau**2 + 1
+    h10 = tau**3 - 2 * tau**2 + tau
+    h01 = -2 * tau**3 + 3 * tau**2
+    h11 = tau**3 - tau**2
+    q = h00 * s0.q + h10 * h * s0.v + h01 * s1.q + h11 * h * s1.v
+    d00 = (6 * tau**2 - 6 * tau) / h
+    d10 = 3 * tau**2 - 4 * tau + 1
+    d01 = (-6 * tau**2 + 6 * tau) / h
+    d11 = 3 * tau**2 - 2 * tau
+    v = d00 * s0.q + d10 * s0.v + d01 * s1.q + d11 * s1.v
+    e00 = (12 * tau - 6) / h**2
+    e10 = (6 * tau - 4) / h
+    e01 = (-12 * tau + 6) / h**2
+    e11 = (6 * tau - 2) / h
+    a = e00 * s0.q + e10 * s0.v + e01 * s1.q + e11 * s1.v
+    ev = model.frames_at(q, s0)
+    return RodState(t, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a)
+
+
+def integrate(
+    model: Model,
+    state: RodState,
+    t_end: float,
+    dt: float,
+    *,
+    scheme: str | TimeStepper = "implicit_euler",
+    loads: Loads | None = None,
+    events: Sequence[Event] = (),
+    store_every: int = 1,
+    record_energies: bool = True,
+    max_halvings: int = 6,
+    options: NewtonOptions = NewtonOptions(),
+) -> DynamicsResult:
+    """March ``state`` to ``t_end`` (s) with time step ``dt`` (s).
+
+    A step whose Newton solve fails is retried with half the step, down to ``dt / 2**max_halvings``;
+    after two good steps the step grows back. If it still fails, raises
+    :class:`~physics.errors.ConvergenceError` whose ``partial`` is the result so far.
+    """
+    check_positive("dt", dt)
+    check_int_at_least("store_every", store_every, 1)
+    if not t_end > state.time:
+        raise ValueError(f"t_end must be after the start time {state.time}, got {t_end}")
+    started = _time.perf_counter()
+    stepper = make_stepper(model, scheme, options)
+    dead = model.dead_load_vector(loads)
+    moments = loads.end_moments if loads is not None else {}
+    current = state.copy()
+    current.a = accelerations(model, current, dead, moments)
+    out = _Recorder(model, loads, record_energies, len(events))
+    out.store(current)
+    g_prev = [float(e.function(current)) for e in events]
+    h, good, k, status, message = dt, 0, 0, 0, "reached t_end"
+    while current.time < t_end - 1e-9 * dt:
+        step = min(h, t_end - current.time)
+        try:
+            new, res = stepper.step(current, step, dead, moments)
+        except StepFailure as failure:
+            out.n_rejected += 1
+            h, good = 0.5 * step, 0
+            if h < dt / 2**max_halvings:
+                out.finish(1, "failed", started)
+                raise ConvergenceError(
+                    f"time step failed after {max_halvings} halvings: {failure}", step=k,
+                    time=current.time, residual=failure.result.residual_norm, partial=out.result,
+                ) from None
+            continue
+        out.n_newton += res.iterations
+        out.n_steps += 1
+        k += 1
+        good += 1
+        if h < dt and good >= 2:
+            h, good = min(2 * h, dt), 0
+        hit = _locate_events(model, events, current, new, g_prev, out)
+        if hit is not None:
+            index, current = hit
+            out.store(current)
+            status, message = 1, f"terminal event {events[index].name or index} occurred"
+            break
+        current = new
+        if k % store_every == 0 or current.time >= t_end - 1e-9 * dt:
+            out.store(current)
+    out.finish(status, message, started)
+    return out.result
+
+
+def _locate_events(model, events, s0, s1, g_prev, out) -> tuple[int, RodState] | None:
+    """Record the crossings of every event in the step s0 -> s1; the first terminal one."""
+    first_terminal: tuple[float, int, RodState] | None = None
+    for i, event in enumerate(events):
+        g1 = float(event.function(s1))
+        g0 = g_prev[i]
+        g_prev[i] = g1
+        rising, falling = g0 < 0 <= g1, g0 > 0 >= g1
+        if not ((rising and event.direction >= 0) or (falling and event.direction <= 0)):
+            continue
+
+        def g(t, fn=event.function):
+            return float(fn(hermite_state(model, s0, s1, t)))
+
+        if g0 == 0.0:
+            continue
+        t_root = s1.time if g1 == 0.0 else brentq(g, s0.time, s1.time, xtol=1e-14 * s1.time)
+        st = hermite_state(model, s0, s1, t_root) if t_root < s1.time else s1.copy()
+        out.t_events[i].append(t_root)
+        out.state_events[i].append(st)
+        if event.terminal and (first_terminal is None or t_root < first_terminal[0]):
+            first_terminal = (t_root, i, st)
+    return None if first_terminal is None else first_terminal[1:]
+
+
+class _Recorder:
+    """Collects stored states, energies and event hits during :func:`integrate`."""
+
+    def __init__(self, model: Model, loads: Loads | None, energies: bool, n_events: int):
+        self.model, self.loads, self.energies = model, loads, energies
+        self.t: list[float] = []
+        self.states: list[RodState] = []
+        self.energy: dict[str, list[float]] = {}
+        self.t_events: list[list[float]] = [[] for _ in range(n_events)]
+        self.state_events: list[list[RodState]] = [[] for _ in range(n_events)]
+        self.n_steps = 0
+        self.n_rejected = 0
+        self.n_newton = 0
+        self.result: DynamicsResult | None = None
+
+    def store(self, state: RodState) -> None:
+        self.t.append(state.time)
+        self.states.append(state.copy())
+        if self.energies:
+            for kind, value in self.model.energies(state, self.loads).items():
+                self.energy.setdefault(kind, []).append(value)
+
+    def finish(self, status: int, message: str, started: float) -> None:
+        self.result = DynamicsResult(
+            t=np.array(self.t),
+            states=self.states,
+            energies={k: np.array(v) for k, v in self.energy.items()},
+            status=status,
+            message=message,
+            t_events=[np.array(t) for t in self.t_events],
+            state_events=self.state_events,
+            n_steps=self.n_steps,
+            n_rejected=self.n_rejected,
+            n_newton=self.n_newton,
+            wall_time=_time.perf_counter() - started,
+        )
