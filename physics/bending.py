@@ -24,81 +24,84 @@ from numba import njit
 
 from physics.frames import cross3, dot3
 
-# Coefficients of the edges (rows: e, f) on the three nodes (columns): e = x1 - x0, f = x2 - x1.
-_EDGE_ON_NODE = np.array([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0]])
-
-
 @njit(cache=True)
-def _edges_to_nodes(g_e, h_e, d, grad, hess):
-    """Chain rule from edge vectors (e, f) to the three nodes, in ``d`` dimensions."""
-    c = _EDGE_ON_NODE
-    for na in range(3):
-        for p in range(d):
-            grad[na * d + p] = c[0, na] * g_e[p] + c[1, na] * g_e[d + p]
-    for na in range(3):
-        for nb in range(3):
-            for ea in range(2):
-                ca = c[ea, na]
-                if ca == 0.0:
-                    continue
-                for eb in range(2):
-                    cb = c[eb, nb]
-                    if cb == 0.0:
-                        continue
-                    for p in range(d):
-                        for r in range(d):
-                            hess[na * d + p, nb * d + r] += ca * cb * h_e[ea * d + p, eb * d + r]
+def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
+    """Planar bending of one stencil: energy (J); fills gradient (6) and Hessian (6 x 6).
+
+    ``k`` is EI / l (N m). With ``c = e x f`` and ``d = |e||f| + e.f``, ``kappa = 2 c / d``.
+    ``work`` (8, 4) is scratch space.
+    """
+    e0, e1 = xb[0] - xa[0], xb[1] - xa[1]
+    f0, f1 = xc[0] - xb[0], xc[1] - xb[1]
+    ne = np.sqrt(e0 * e0 + e1 * e1)
+    nf = np.sqrt(f0 * f0 + f1 * f1)
+    cr = e0 * f1 - e1 * f0
+    dd = ne * nf + e0 * f0 + e1 * f1
+    kappa = 2.0 * cr / dd
+    gc, gd, gk, g_e = work[0], work[1], work[2], work[3]
+    h_e = work[4:8]
+    gc[0], gc[1], gc[2], gc[3] = f1, -f0, -e1, e0
+    gd[0], gd[1] = nf / ne * e0 + f0, nf / ne * e1 + f1
+    gd[2], gd[3] = ne / nf * f0 + e0, ne / nf * f1 + e1
+    te = (e0 / ne, e1 / ne)
+    tf = (f0 / nf, f1 / nf)
+    for p in range(4):
+        gk[p] = 2.0 * (gc[p] / dd - cr * gd[p] / (dd * dd))
+    dk = kappa - kappa_bar
+    inv_d2 = 1.0 / (dd * dd)
+    for p in range(4):
+        for r in range(4):
+            # second derivatives of c (constant) and d with respect to (e, f)
+            hc = 0.0
+            if (p, r) == (0, 3) or (p, r) == (3, 0):
+                hc = 1.0
+            elif (p, r) == (1, 2) or (p, r) == (2, 1):
+                hc = -1.0
+            if p < 2 and r < 2:
+                hd = nf / ne * ((1.0 if p == r else 0.0) - te[p] * te[r])
+            elif p >= 2 and r >= 2:
+                hd = ne / nf * ((1.0 if p == r else 0.0) - tf[p - 2] * tf[r - 2])
+            elif p < 2:
+                hd = te[p] * tf[r - 2] + (1.0 if p == r - 2 else 0.0)
+            else:
+                hd = te[r] * tf[p - 2] + (1.0 if r == p - 2 else 0.0)
+            d2k = 2.0 * (
+                hc / dd
+                - (gc[p] * gd[r] + gd[p] * gc[r]) * inv_d2
+                - cr * hd * inv_d2
+                + 2.0 * cr * gd[p] * gd[r] * inv_d2 / dd
+            )
+            h_e[p, r] = k * (gk[p] * gk[r] + dk * d2k)
+    for p in range(4):
+        g_e[p] = k * dk * gk[p]
+    # chain rule to the nodes: e = xb - xa, f = xc - xb
+    for p in range(2):
+        grad[p] = -g_e[p]
+        grad[2 + p] = g_e[p] - g_e[2 + p]
+        grad[4 + p] = g_e[2 + p]
+        for r in range(2):
+            ee, ef, fe, ff = h_e[p, r], h_e[p, 2 + r], h_e[2 + p, r], h_e[2 + p, 2 + r]
+            hess[p, r] = ee
+            hess[p, 2 + r] = -ee + ef
+            hess[p, 4 + r] = -ef
+            hess[2 + p, r] = -ee + fe
+            hess[2 + p, 2 + r] = ee - ef - fe + ff
+            hess[2 + p, 4 + r] = ef - ff
+            hess[4 + p, r] = -fe
+            hess[4 + p, 2 + r] = fe - ff
+            hess[4 + p, 4 + r] = ff
+    return 0.5 * k * dk * dk
 
 
 @njit(cache=True)
 def planar_bend_terms(x, st_nodes, stiffness, voronoi, kappa_bar, energy, grad, hess):
     """Planar bending: energy (J), local gradient (6) and Hessian (6 x 6) of every stencil."""
-    g_e = np.empty(4)
-    h_e = np.empty((4, 4))
+    work = np.empty((8, 4))
     for k in range(st_nodes.shape[0]):
-        e = x[st_nodes[k, 1]] - x[st_nodes[k, 0]]
-        f = x[st_nodes[k, 2]] - x[st_nodes[k, 1]]
-        ne = np.sqrt(e[0] * e[0] + e[1] * e[1])
-        nf = np.sqrt(f[0] * f[0] + f[1] * f[1])
-        te = e / ne
-        tf = f / nf
-        cr = e[0] * f[1] - e[1] * f[0]
-        dd = ne * nf + e[0] * f[0] + e[1] * f[1]
-        kappa = 2.0 * cr / dd
-        # gradients of cr and dd with respect to (e, f)
-        gc = np.array([f[1], -f[0], -e[1], e[0]])
-        gd = np.array([nf * te[0] + f[0], nf * te[1] + f[1], ne * tf[0] + e[0], ne * tf[1] + e[1]])
-        hc = np.zeros((4, 4))
-        hc[0, 3] = 1.0
-        hc[1, 2] = -1.0
-        hc[3, 0] = 1.0
-        hc[2, 1] = -1.0
-        hd = np.zeros((4, 4))
-        for p in range(2):
-            for r in range(2):
-                idt = 1.0 if p == r else 0.0
-                hd[p, r] = nf / ne * (idt - te[p] * te[r])
-                hd[2 + p, 2 + r] = ne / nf * (idt - tf[p] * tf[r])
-                hd[p, 2 + r] = te[p] * tf[r] + idt
-                hd[2 + r, p] = hd[p, 2 + r]
-        gk = 2.0 * (gc / dd - cr * gd / (dd * dd))
-        for p in range(4):
-            for r in range(4):
-                h_e[p, r] = 2.0 * (
-                    hc[p, r] / dd
-                    - (gc[p] * gd[r] + gd[p] * gc[r]) / (dd * dd)
-                    - cr * hd[p, r] / (dd * dd)
-                    + 2.0 * cr * gd[p] * gd[r] / (dd * dd * dd)
-                )
-        kk = stiffness[k] / voronoi[k]
-        dk = kappa - kappa_bar[k]
-        energy[k] = 0.5 * kk * dk * dk
-        for p in range(4):
-            g_e[p] = kk * dk * gk[p]
-            for r in range(4):
-                h_e[p, r] = kk * (gk[p] * gk[r] + dk * h_e[p, r])
-        hess[k, :, :] = 0.0
-        _edges_to_nodes(g_e, h_e, 2, grad[k], hess[k])
+        energy[k] = planar_bend_stencil(
+            x[st_nodes[k, 0]], x[st_nodes[k, 1]], x[st_nodes[k, 2]], stiffness[k] / voronoi[k],
+            kappa_bar[k], grad[k], hess[k], work,
+        )
 
 
 @njit(cache=True)
@@ -113,24 +116,35 @@ def planar_curvature(x, st_nodes, out):
 
 
 @njit(cache=True, inline="always")
-def _outer(a, b):
-    out = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = a[i] * b[j]
-    return out
+def _cross_into(a, b, out):
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
 
 
 @njit(cache=True, inline="always")
-def _crossmat(v):
-    out = np.zeros((3, 3))
-    out[0, 1] = -v[2]
-    out[0, 2] = v[1]
-    out[1, 0] = v[2]
-    out[1, 2] = -v[0]
-    out[2, 0] = -v[1]
-    out[2, 1] = v[0]
-    return out
+def _outer_add(m, c, a, b):
+    """m += c a b^T."""
+    for i in range(3):
+        for j in range(3):
+            m[i, j] += c * a[i] * b[j]
+
+
+@njit(cache=True, inline="always")
+def _crossmat_add(m, c, v):
+    """m += c [v]_x (the matrix of v x .)."""
+    m[0, 1] -= c * v[2]
+    m[0, 2] += c * v[1]
+    m[1, 0] += c * v[2]
+    m[1, 2] -= c * v[0]
+    m[2, 0] -= c * v[1]
+    m[2, 1] += c * v[0]
+
+
+@njit(cache=True, inline="always")
+def _eye_add(m, c):
+    for i in range(3):
+        m[i, i] += c
 
 
 @njit(cache=True)
@@ -162,154 +176,161 @@ def _edge_theta_column(de, df, out, col):
 
 
 @njit(cache=True)
-def _curvature_derivatives(te, tf, ne, nf, m1e, m2e, m1f, m2f, grad1, grad2, hess1, hess2):
-    """Material curvatures (kappa1, kappa2) with their gradients and Hessians (11 local DOFs)."""
-    chi = 1.0 + dot3(te, tf)
-    kb = 2.0 * cross3(te, tf) / chi
-    tt = (te + tf) / chi
-    d1t = (m1e + m1f) / chi
-    d2t = (m2e + m2f) / chi
-    kappa1 = 0.5 * dot3(kb, m2e + m2f)
-    kappa2 = -0.5 * dot3(kb, m1e + m1f)
+def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, stiff, kappa_bar, grad, acc, w):
+    """One material curvature ``kappa = kb . (sde + sdf) / 2``: energy, gradient, Hessian.
 
-    dk1de = (-kappa1 * tt + cross3(tf, d2t)) / ne
-    dk1df = (-kappa1 * tt - cross3(te, d2t)) / nf
-    dk2de = (-kappa2 * tt - cross3(tf, d1t)) / ne
-    dk2df = (-kappa2 * tt + cross3(te, d1t)) / nf
+    ``kappa1``: ``sd = m2``, ``q = m1``;  ``kappa2``: ``sd = -m1``, ``q = m2`` (so that
+    ``d(sd)/dtheta = -q``). On return ``grad`` holds d(kappa)/d(local DOFs) and
+    ``stiff (kappa - kappa_bar)`` times the second derivatives of kappa has been added to the
+    accumulators ``acc`` (7, 3, 3): edge blocks ee, ef, fe, ff; theta-theta diagonal; the
+    (edge, theta_e) and (edge, theta_f) vectors. ``w`` (8, 3) is scratch space.
+    Returns ``kappa - kappa_bar``.
+    """
+    dt_, a, b, de, df = w[0], w[1], w[2], w[3], w[4]
     for i in range(3):
-        grad1[i] = -dk1de[i]
-        grad1[3 + i] = dk1de[i] - dk1df[i]
-        grad1[6 + i] = dk1df[i]
-        grad2[i] = -dk2de[i]
-        grad2[3 + i] = dk2de[i] - dk2df[i]
-        grad2[6 + i] = dk2df[i]
-    grad1[9] = -0.5 * dot3(kb, m1e)
-    grad1[10] = -0.5 * dot3(kb, m1f)
-    grad2[9] = -0.5 * dot3(kb, m2e)
-    grad2[10] = -0.5 * dot3(kb, m2f)
-
-    eye = np.eye(3)
-    ne2 = ne * ne
-    nf2 = nf * nf
-    tt_tt = _outer(tt, tt)
-    te_tf = _outer(te, tf)
-
-    # kappa1
-    a = cross3(tf, d2t)
-    a_tt = _outer(a, tt)
-    b = cross3(te, d2t)
-    b_tt = _outer(b, tt)
-    d2k1dee = (
-        (2.0 * kappa1 * tt_tt - a_tt - a_tt.T) / ne2
-        - kappa1 / (chi * ne2) * (eye - _outer(te, te))
-        + 0.5 / ne2 * _outer(kb, m2e)
-    )
-    d2k1dff = (
-        (2.0 * kappa1 * tt_tt + b_tt + b_tt.T) / nf2
-        - kappa1 / (chi * nf2) * (eye - _outer(tf, tf))
-        + 0.5 / nf2 * _outer(kb, m2f)
-    )
-    d2k1def = -kappa1 / (chi * ne * nf) * (eye + te_tf) + (
-        2.0 * kappa1 * tt_tt - a_tt + b_tt.T - _crossmat(d2t)
-    ) / (ne * nf)
-    _assemble_edge_blocks(d2k1dee, d2k1def, d2k1def.T, d2k1dff, hess1)
-
-    # kappa2
-    a = cross3(tf, d1t)
-    a_tt = _outer(a, tt)
-    b = cross3(te, d1t)
-    b_tt = _outer(b, tt)
-    d2k2dee = (
-        (2.0 * kappa2 * tt_tt + a_tt + a_tt.T) / ne2
-        - kappa2 / (chi * ne2) * (eye - _outer(te, te))
-        - 0.5 / ne2 * _outer(kb, m1e)
-    )
-    d2k2dff = (
-        (2.0 * kappa2 * tt_tt - b_tt - b_tt.T) / nf2
-        - kappa2 / (chi * nf2) * (eye - _outer(tf, tf))
-        - 0.5 / nf2 * _outer(kb, m1f)
-    )
-    d2k2def = -kappa2 / (chi * ne * nf) * (eye + te_tf) + (
-        2.0 * kappa2 * tt_tt + a_tt - b_tt.T + _crossmat(d1t)
-    ) / (ne * nf)
-    _assemble_edge_blocks(d2k2dee, d2k2def, d2k2def.T, d2k2dff, hess2)
-
-    hess1[9, 9] = -0.5 * dot3(kb, m2e)
-    hess1[10, 10] = -0.5 * dot3(kb, m2f)
-    hess2[9, 9] = 0.5 * dot3(kb, m1e)
-    hess2[10, 10] = 0.5 * dot3(kb, m1f)
-    hess1[9, 10] = 0.0
-    hess1[10, 9] = 0.0
-    hess2[9, 10] = 0.0
-    hess2[10, 9] = 0.0
-    _edge_theta_column(
-        (0.5 * dot3(kb, m1e) * tt - cross3(tf, m1e) / chi) / ne,
-        (0.5 * dot3(kb, m1e) * tt + cross3(te, m1e) / chi) / nf,
-        hess1,
-        9,
-    )
-    _edge_theta_column(
-        (0.5 * dot3(kb, m1f) * tt - cross3(tf, m1f) / chi) / ne,
-        (0.5 * dot3(kb, m1f) * tt + cross3(te, m1f) / chi) / nf,
-        hess1,
-        10,
-    )
-    _edge_theta_column(
-        (0.5 * dot3(kb, m2e) * tt - cross3(tf, m2e) / chi) / ne,
-        (0.5 * dot3(kb, m2e) * tt + cross3(te, m2e) / chi) / nf,
-        hess2,
-        9,
-    )
-    _edge_theta_column(
-        (0.5 * dot3(kb, m2f) * tt - cross3(tf, m2f) / chi) / ne,
-        (0.5 * dot3(kb, m2f) * tt + cross3(te, m2f) / chi) / nf,
-        hess2,
-        10,
-    )
-    return kappa1, kappa2
+        dt_[i] = (sde[i] + sdf[i]) / chi
+    kappa = 0.5 * dot3(kb, sde) + 0.5 * dot3(kb, sdf)
+    _cross_into(tf, dt_, a)
+    _cross_into(te, dt_, b)
+    for i in range(3):
+        de[i] = (-kappa * tt[i] + a[i]) / ne
+        df[i] = (-kappa * tt[i] - b[i]) / nf
+        grad[i] = -de[i]
+        grad[3 + i] = de[i] - df[i]
+        grad[6 + i] = df[i]
+    grad[9] = -0.5 * dot3(kb, qe)
+    grad[10] = -0.5 * dot3(kb, qf)
+    dk = kappa - kappa_bar
+    c = stiff * dk
+    dee, def_, dfe, dff = acc[0], acc[1], acc[2], acc[3]
+    ne2, nf2, nef = ne * ne, nf * nf, ne * nf
+    _outer_add(dee, c * 2.0 * kappa / ne2, tt, tt)
+    _outer_add(dee, -c / ne2, a, tt)
+    _outer_add(dee, -c / ne2, tt, a)
+    _eye_add(dee, -c * kappa / (chi * ne2))
+    _outer_add(dee, c * kappa / (chi * ne2), te, te)
+    _outer_add(dee, c * 0.5 / ne2, kb, sde)
+    _outer_add(dff, c * 2.0 * kappa / nf2, tt, tt)
+    _outer_add(dff, c / nf2, b, tt)
+    _outer_add(dff, c / nf2, tt, b)
+    _eye_add(dff, -c * kappa / (chi * nf2))
+    _outer_add(dff, c * kappa / (chi * nf2), tf, tf)
+    _outer_add(dff, c * 0.5 / nf2, kb, sdf)
+    # the cross block and its transpose
+    for blk, tr in ((def_, False), (dfe, True)):
+        cc = c / nef
+        ck = -c * kappa / (chi * nef)
+        for i in range(3):
+            for j in range(3):
+                p, r = (j, i) if tr else (i, j)
+                v = ck * te[p] * tf[r] + cc * (2.0 * kappa * tt[p] * tt[r] - a[p] * tt[r])
+                v += cc * tt[p] * b[r]
+                blk[i, j] += v
+            blk[i, i] += ck
+        sgn = 1.0 if tr else -1.0  # [v]_x^T = -[v]_x
+        _crossmat_add(blk, sgn * cc, dt_)
+    acc[4, 0, 0] += -0.5 * c * dot3(kb, sde)
+    acc[4, 1, 1] += -0.5 * c * dot3(kb, sdf)
+    cross_e, cross_f = w[5], w[6]
+    for col, q in ((0, qe), (1, qf)):
+        kq = 0.5 * dot3(kb, q)
+        _cross_into(tf, q, cross_e)
+        _cross_into(te, q, cross_f)
+        for i in range(3):
+            acc[5 + col, 0, i] += c * (kq * tt[i] - cross_e[i] / chi) / ne
+            acc[5 + col, 1, i] += c * (kq * tt[i] + cross_f[i] / chi) / nf
+    return dk
 
 
 @njit(cache=True)
-def _twist_derivatives(te, tf, ne, nf, grad, hess):
-    """Gradient and Jacobian of the twist with respect to the 11 local DOFs."""
-    chi = 1.0 + dot3(te, tf)
-    kb = 2.0 * cross3(te, tf) / chi
-    tt = (te + tf) / chi
+def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc):
+    """Gradient of the twist; adds ``c`` times its Jacobian to the edge-block accumulators."""
     for i in range(3):
         grad[i] = -0.5 / ne * kb[i]
         grad[6 + i] = 0.5 / nf * kb[i]
         grad[3 + i] = -(grad[i] + grad[6 + i])
     grad[9] = -1.0
     grad[10] = 1.0
-    d2mdee = -0.5 / (ne * ne) * (_outer(kb, te + tt) + 2.0 / chi * _crossmat(tf))
-    d2mdff = 0.5 / (nf * nf) * (2.0 / chi * _crossmat(te) - _outer(kb, tf + tt))
-    d2mdef = 0.5 / (ne * nf) * (2.0 / chi * _crossmat(te) - _outer(kb, tt))
-    d2mdfe = 0.5 / (ne * nf) * (-2.0 / chi * _crossmat(tf) - _outer(kb, tt))
-    hess[:, :] = 0.0
-    _assemble_edge_blocks(d2mdee, d2mdef, d2mdfe, d2mdff, hess)
+    dee, def_, dfe, dff = acc[0], acc[1], acc[2], acc[3]
+    ce, cf, cef = -0.5 * c / (ne * ne), 0.5 * c / (nf * nf), 0.5 * c / (ne * nf)
+    _outer_add(dee, ce, kb, te)
+    _outer_add(dee, ce, kb, tt)
+    _crossmat_add(dee, 2.0 * ce / chi, tf)
+    _crossmat_add(dff, 2.0 * cf / chi, te)
+    _outer_add(dff, -cf, kb, tf)
+    _outer_add(dff, -cf, kb, tt)
+    _crossmat_add(def_, 2.0 * cef / chi, te)
+    _outer_add(def_, -cef, kb, tt)
+    _crossmat_add(dfe, -2.0 * cef / chi, tf)
+    _outer_add(dfe, -cef, kb, tt)
 
 
 @njit(cache=True)
-def bend_twist_terms(
-    x,
-    st_nodes,
-    st_edges,
-    st_signs,
-    t,
-    m1,
-    m2,
-    theta,
-    ref_twist,
-    bend_stiffness,
-    twist_stiffness,
-    voronoi,
-    kappa_bar,
-    twist_bar,
-    energy_bend,
-    energy_twist,
-    grad,
-    hess,
-):
+def bend_twist_stencil(xa, xb, xc, m1e, m2e, m1f, m2f, sa, sb, tau, k1, k2, kt, kbar1, kbar2,
+                       tbar, grad, hess, g1, g2, gt, acc, w):
+    """Energies (bend, twist), gradient (11) and Hessian (11 x 11) of one 3-D stencil.
+
+    ``m1e .. m2f`` are the material directors of the stored edges, ``sa``/``sb`` the signs that
+    orient them along the stencil, ``tau`` the twist; ``k*`` are EI1/l, EI2/l, GJ/l (N m).
+    """
+    te, tf, kb, tt = w[8], w[9], w[10], w[11]
+    sde, sdf, qe, qf = w[12], w[13], w[14], w[15]
+    for i in range(3):
+        te[i] = xb[i] - xa[i]
+        tf[i] = xc[i] - xb[i]
+    ne = np.sqrt(dot3(te, te))
+    nf = np.sqrt(dot3(tf, tf))
+    for i in range(3):
+        te[i] /= ne
+        tf[i] /= nf
+    chi = 1.0 + dot3(te, tf)
+    _cross_into(te, tf, kb)
+    for i in range(3):
+        kb[i] *= 2.0 / chi
+        tt[i] = (te[i] + tf[i]) / chi
+    acc[:, :, :] = 0.0
+    for i in range(3):
+        sde[i] = sa * m2e[i]
+        sdf[i] = sb * m2f[i]
+        qe[i] = m1e[i]
+        qf[i] = m1f[i]
+    d1 = _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, k1, kbar1, g1, acc, w)
+    for i in range(3):
+        sde[i] = -m1e[i]
+        sdf[i] = -m1f[i]
+        qe[i] = sa * m2e[i]
+        qf[i] = sb * m2f[i]
+    d2 = _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, k2, kbar2, g2, acc, w)
+    dtau = tau - tbar
+    _twist_terms(te, tf, ne, nf, chi, kb, tt, kt * dtau, gt, acc)
+    _assemble_edge_blocks(acc[0], acc[1], acc[2], acc[3], hess)
+    for i in range(9, 11):
+        for j in range(11):
+            hess[i, j] = 0.0
+            hess[j, i] = 0.0
+    hess[9, 9] = acc[4, 0, 0]
+    hess[10, 10] = acc[4, 1, 1]
+    _edge_theta_column(acc[5, 0], acc[5, 1], hess, 9)
+    _edge_theta_column(acc[6, 0], acc[6, 1], hess, 10)
+    for p in range(11):
+        grad[p] = k1 * d1 * g1[p] + k2 * d2 * g2[p] + kt * dtau * gt[p]
+        a1, a2, a3 = k1 * g1[p], k2 * g2[p], kt * gt[p]
+        for r in range(11):
+            hess[p, r] += a1 * g1[r] + a2 * g2[r] + a3 * gt[r]
+    # Flipped edges: the local theta is sign * theta, so its row and column change sign.
+    if sa != 1.0 or sb != 1.0:
+        for col, sg in ((9, sa), (10, sb)):
+            grad[col] *= sg
+            for r in range(11):
+                hess[col, r] *= sg
+                hess[r, col] *= sg
+    return 0.5 * (k1 * d1 * d1 + k2 * d2 * d2), 0.5 * kt * dtau * dtau
+
+
+@njit(cache=True)
+def bend_twist_terms(x, st_nodes, st_edges, st_signs, m1, m2, theta, ref_twist, bend_stiffness,
+                     twist_stiffness, voronoi, kappa_bar, twist_bar, energy_bend, energy_twist,
+                     grad, hess):
     """3-D bending and twisting of every stencil: energies (J), local gradient and Hessian.
 
     ``bend_stiffness`` is (n, 2): EI1, EI2 (N m^2); ``twist_stiffness`` GJ (N m^2).
@@ -317,48 +338,19 @@ def bend_twist_terms(
     g1 = np.empty(11)
     g2 = np.empty(11)
     gt = np.empty(11)
-    h1 = np.empty((11, 11))
-    h2 = np.empty((11, 11))
-    ht = np.empty((11, 11))
+    acc = np.empty((7, 3, 3))
+    w = np.empty((16, 3))
     for k in range(st_nodes.shape[0]):
-        ea = st_edges[k, 0]
-        eb = st_edges[k, 1]
-        sa = st_signs[k, 0]
-        sb = st_signs[k, 1]
-        e = x[st_nodes[k, 1]] - x[st_nodes[k, 0]]
-        f = x[st_nodes[k, 2]] - x[st_nodes[k, 1]]
-        ne = np.sqrt(dot3(e, e))
-        nf = np.sqrt(dot3(f, f))
-        te = e / ne
-        tf = f / nf
-        kappa1, kappa2 = _curvature_derivatives(
-            te, tf, ne, nf, m1[ea], sa * m2[ea], m1[eb], sb * m2[eb], g1, g2, h1, h2
-        )
-        _twist_derivatives(te, tf, ne, nf, gt, ht)
+        ea, eb = st_edges[k, 0], st_edges[k, 1]
+        sa, sb = st_signs[k, 0], st_signs[k, 1]
         tau = sb * theta[eb] - sa * theta[ea] + ref_twist[k]
-        k1 = bend_stiffness[k, 0] / voronoi[k]
-        k2 = bend_stiffness[k, 1] / voronoi[k]
-        kt = twist_stiffness[k] / voronoi[k]
-        d1 = kappa1 - kappa_bar[k, 0]
-        d2 = kappa2 - kappa_bar[k, 1]
-        dt = tau - twist_bar[k]
-        energy_bend[k] = 0.5 * (k1 * d1 * d1 + k2 * d2 * d2)
-        energy_twist[k] = 0.5 * kt * dt * dt
-        # Flipped edges: the local theta is sign * theta, so its row and column change sign.
-        for p in range(11):
-            sp = sa if p == 9 else (sb if p == 10 else 1.0)
-            grad[k, p] = sp * (k1 * d1 * g1[p] + k2 * d2 * g2[p] + kt * dt * gt[p])
-            for r in range(11):
-                sr = sa if r == 9 else (sb if r == 10 else 1.0)
-                hess[k, p, r] = (
-                    sp
-                    * sr
-                    * (
-                        k1 * (g1[p] * g1[r] + d1 * h1[p, r])
-                        + k2 * (g2[p] * g2[r] + d2 * h2[p, r])
-                        + kt * (gt[p] * gt[r] + dt * ht[p, r])
-                    )
-                )
+        inv_l = 1.0 / voronoi[k]
+        energy_bend[k], energy_twist[k] = bend_twist_stencil(
+            x[st_nodes[k, 0]], x[st_nodes[k, 1]], x[st_nodes[k, 2]], m1[ea], m2[ea], m1[eb],
+            m2[eb], sa, sb, tau, bend_stiffness[k, 0] * inv_l, bend_stiffness[k, 1] * inv_l,
+            twist_stiffness[k] * inv_l, kappa_bar[k, 0], kappa_bar[k, 1], twist_bar[k],
+            grad[k], hess[k], g1, g2, gt, acc, w,
+        )
 
 
 @njit(cache=True)

@@ -30,8 +30,9 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from physics import bending, frames, stretching
-from physics.banded import BandMatrix, add_diagonal, add_local_blocks, impose_fixed, scatter_add
+from physics import bending, frames
+from physics.assembly import assemble_3d, assemble_planar
+from physics.banded import BandMatrix
 from physics.network import RodNetwork
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_nonnegative
@@ -209,11 +210,14 @@ class Model:
         self.n_stencils = len(arr)
         if self.planar:
             self.bend_stiffness = arr[:, 8].copy()
+            self.bend_k = self.bend_stiffness / self.voronoi
             self.kappa_bar = np.zeros(self.n_stencils)
             bending.planar_curvature(self.x0, self.st_nodes, self.kappa_bar)
         else:
             self.bend_stiffness = np.ascontiguousarray(arr[:, 8:10])
             self.twist_stiffness = arr[:, 10].copy()
+            self.bend_k = self.bend_stiffness / self.voronoi[:, None]
+            self.twist_k = self.twist_stiffness / self.voronoi
             m1, m2 = self.u0.copy(), np.cross(self.t0, self.u0)
             self.kappa_bar = np.zeros((self.n_stencils, 2))
             bending.material_curvatures(
@@ -311,8 +315,16 @@ class Model:
             self._permanent[self.edge_dofs[self.ghost_edges]] = True
         for node in network.fixed_nodes:
             self._permanent[self.node_dofs[node]] = True
+        for rod in network.rods:
+            if not rod.bending and not self.planar:
+                # a string without bending stiffness has no twist stiffness either
+                self._permanent[self.edge_dofs[self.rod_edges[rod.index]]] = True
         self.fixed[:] = self._permanent
+        self._fixed_dofs = np.flatnonzero(self.fixed)
         self._prescribed: dict[int, np.ndarray] = {}
+        self._no_band = np.zeros((2, 2), order="F")
+        self._no_moment_edges = np.zeros(0, dtype=np.int64)
+        self._no_moment_values = np.zeros(0)
         free_mass = self.mass[~self.fixed]
         if np.any(free_mass <= 0.0):
             raise ValueError("every free degree of freedom needs a positive mass or inertia")
@@ -343,12 +355,14 @@ class Model:
         state.q[dofs] = p
         state.v[dofs] = 0.0
         self.fixed[dofs] = True
+        self._fixed_dofs = np.flatnonzero(self.fixed)
         self._prescribed[int(node)] = p
 
     def release(self, node: int) -> None:
         """Let a prescribed node move again (the pull is let go)."""
         dofs = self.node_dofs[self._node(node)]
         self.fixed[dofs] = self._permanent[dofs]
+        self._fixed_dofs = np.flatnonzero(self.fixed)
         self._prescribed.pop(int(node), None)
 
     @property
@@ -397,106 +411,53 @@ class Model:
         jacobian: BandMatrix | None = None,
         constrain: bool = True,
     ) -> Evaluation:
-        """Residual and (optionally) Jacobian at coordinates ``y``.
+        """Residual, potential and (optionally) Jacobian at coordinates ``y``.
 
         Frames are parallel transported from ``source``. ``mass_coefficient`` is ``c`` in
         ``c M (y - y_tilde)`` (1/s^2); ``dead_load`` defaults to gravity alone. With
         ``constrain=False`` the residual keeps its entries at fixed DOFs (minus the reactions).
         """
-        x = y[self.node_dofs]
-        r = np.zeros(self.n_dofs)
-        if jacobian is not None:
-            jacobian.clear()
-        ab, off = (jacobian.ab, jacobian.offset) if jacobian is not None else (None, 0)
-        self._stretch(x, r, ab, off)
-        if self.planar:
-            tangents, directors, twist = self._planar_tangents(x), np.zeros((0, 3)), np.zeros(0)
-            angles = self._unwrap_angles(tangents, source)
-            self._planar_bend(x, r, ab, off)
-            if end_moments:
-                self._end_moments(x, angles, end_moments, r, ab, off)
-        else:
-            tangents, directors, twist = self._bend_twist_3d(x, y, source, r, ab, off)
-            angles = np.zeros(0)
         dead = self.gravity_vector if dead_load is None else dead_load
-        r -= dead
-        potential = self._elastic_sum() - float(dead @ y)
-        if end_moments:
-            potential -= sum(m * angles[e] for e, m in end_moments.items())
-        if mass_coefficient:
-            dy = y - y_tilde
-            r += mass_coefficient * self.mass * dy
-            potential += 0.5 * mass_coefficient * float(self.mass @ (dy * dy))
-            if ab is not None:
-                add_diagonal(ab, off, mass_coefficient * self.mass)
-        fixed = np.flatnonzero(self.fixed)
-        if ab is not None:
-            impose_fixed(ab, off, self.half_width, fixed, r)
-        elif constrain:
-            r[fixed] = 0.0
-        return Evaluation(r, potential, jacobian, tangents, directors, twist, angles)
+        target = y if y_tilde is None else y_tilde
+        want = jacobian is not None
+        ab, off = (jacobian.ab, jacobian.offset) if want else (self._no_band, 0)
+        r = np.empty(self.n_dofs)
+        energy = np.empty(3)
+        common = (self.mass, float(mass_coefficient), target, dead, self._fixed_dofs, constrain,
+                  want, ab, off, self.half_width, r)
+        if self.planar:
+            t = np.empty((self.n_edges, 2))
+            angles = np.empty(self.n_edges)
+            m_edges, m_values = self._moment_arrays(end_moments)
+            potential = assemble_planar(
+                y, self.node_dofs, self.edge_nodes, source.tangents, source.edge_angles,
+                self.rest_length, self.axial_stiffness, self.tension_only, self.stretch_dofs,
+                self.st_nodes, self.bend_k, self.kappa_bar, self.bend_dofs, m_edges, m_values,
+                *common, t, angles, energy,
+            )
+            ev = Evaluation(r, potential, jacobian, t, np.zeros((0, 3)), np.zeros(0), angles)
+        else:
+            if end_moments:
+                raise ValueError("end_moments are in-plane moments: planar models only")
+            t = np.empty((self.n_edges, 3))
+            u = np.empty((self.n_edges, 3))
+            twist = np.empty(self.n_stencils)
+            potential = assemble_3d(
+                y, self.node_dofs, self.edge_dofs, self.edge_nodes, source.tangents,
+                source.directors, source.ref_twist, self.rest_length, self.axial_stiffness,
+                self.tension_only, self.stretch_dofs, self.st_nodes, self.st_edges, self.st_signs,
+                self.bend_k, self.twist_k, self.kappa_bar, self.twist_bar, self.bend_dofs,
+                *common, t, u, twist, energy,
+            )
+            ev = Evaluation(r, potential, jacobian, t, u, twist, np.zeros(0))
+        self._last_energy = energy
+        return ev
 
-    def _elastic_sum(self) -> float:
-        return float(
-            self._last_stretch_energy.sum()
-            + self._last_bend_energy.sum()
-            + self._last_twist_energy.sum()
-        )
-
-    def _stretch(self, x, r, ab, off) -> None:
-        n = self.n_real_edges
-        en = np.zeros(n)
-        g = np.zeros((n, 2 * self.dim))
-        h = np.zeros((n, 2 * self.dim, 2 * self.dim))
-        stretching.stretch_terms(
-            x, self.edge_nodes[:n], self.rest_length, self.axial_stiffness, self.tension_only,
-            en, g, h,
-        )
-        scatter_add(r, self.stretch_dofs, g)
-        if ab is not None:
-            add_local_blocks(ab, off, self.stretch_dofs, h)
-        self._last_stretch_energy = en
-
-    def _planar_bend(self, x, r, ab, off) -> None:
-        n = self.n_stencils
-        en = np.zeros(n)
-        g = np.zeros((n, 6))
-        h = np.zeros((n, 6, 6))
-        bending.planar_bend_terms(
-            x, self.st_nodes, self.bend_stiffness, self.voronoi, self.kappa_bar, en, g, h
-        )
-        scatter_add(r, self.bend_dofs, g)
-        if ab is not None:
-            add_local_blocks(ab, off, self.bend_dofs, h)
-        self._last_bend_energy = en
-        self._last_twist_energy = np.zeros(0)
-
-    def _bend_twist_3d(self, x, y, source, r, ab, off):
-        t = np.empty((self.n_edges, 3))
-        u = np.empty((self.n_edges, 3))
-        frames.transport_frames(x, self.edge_nodes, source.tangents, source.directors, t, u)
-        theta = y[self.edge_dofs]
-        m1 = np.empty_like(t)
-        m2 = np.empty_like(t)
-        frames.material_frames(t, u, theta, m1, m2)
-        twist = np.empty(self.n_stencils)
-        frames.reference_twist(t, u, self.st_edges, self.st_signs, source.ref_twist, twist)
-        n = self.n_stencils
-        eb = np.zeros(n)
-        et = np.zeros(n)
-        g = np.zeros((n, 11))
-        h = np.zeros((n, 11, 11))
-        bending.bend_twist_terms(
-            x, self.st_nodes, self.st_edges, self.st_signs, t, m1, m2, theta, twist,
-            self.bend_stiffness, self.twist_stiffness, self.voronoi, self.kappa_bar,
-            self.twist_bar, eb, et, g, h,
-        )
-        scatter_add(r, self.bend_dofs, g)
-        if ab is not None:
-            add_local_blocks(ab, off, self.bend_dofs, h)
-        self._last_bend_energy = eb
-        self._last_twist_energy = et
-        return t, u, twist
+    def _moment_arrays(self, end_moments: dict[int, float] | None):
+        if not end_moments:
+            return self._no_moment_edges, self._no_moment_values
+        edges = np.array([self._edge(e) for e in end_moments], dtype=np.int64)
+        return edges, np.array([float(m) for m in end_moments.values()])
 
     def _planar_tangents(self, x: np.ndarray) -> np.ndarray:
         e = x[self.edge_nodes[:, 1]] - x[self.edge_nodes[:, 0]]
@@ -510,24 +471,6 @@ class Model:
             np.sum(ts * tangents, axis=1),
         )
         return source.edge_angles + turn
-
-    def _end_moments(self, x, angles, end_moments, r, ab, off) -> None:
-        """Dead in-plane moments: potential ``-M phi`` of the edge angle ``phi``."""
-        for edge, moment in end_moments.items():
-            j = self._edge(edge)
-            a, b = self.edge_nodes[j]
-            e = x[b] - x[a]
-            r2 = e @ e
-            dphi = np.array([-e[1], e[0]]) / r2
-            h = np.array(
-                [[2 * e[0] * e[1], e[1] ** 2 - e[0] ** 2], [e[1] ** 2 - e[0] ** 2, -2 * e[0] * e[1]]]
-            ) / (r2 * r2)
-            dofs = np.concatenate([self.node_dofs[a], self.node_dofs[b]])
-            g_local = -moment * np.concatenate([-dphi, dphi])
-            h_local = -moment * np.block([[h, -h], [-h, h]])
-            r[dofs] += g_local
-            if ab is not None:
-                add_local_blocks(ab, off, dofs[None, :], h_local[None])
 
     # ------------------------------------------------------------------ read-out
     def positions(self, state: RodState, include_ghosts: bool = False) -> np.ndarray:
@@ -575,9 +518,9 @@ class Model:
             for edge, moment in loads.end_moments.items():
                 external -= moment * (state.edge_angles[edge] - self._rest_state.edge_angles[edge])
         return {
-            "stretch": float(self._last_stretch_energy.sum()),
-            "bend": float(self._last_bend_energy.sum()),
-            "twist": float(self._last_twist_energy.sum()),
+            "stretch": float(self._last_energy[0]),
+            "bend": float(self._last_energy[1]),
+            "twist": float(self._last_energy[2]),
             "gravity": float(self.gravity * self.node_mass @ x[:, -1]),
             "kinetic": float(0.5 * self.mass @ (state.v * state.v)),
             "external": external,

@@ -22,8 +22,8 @@ class NewtonOptions:
         max_backtracks: step halvings of the line search.
     """
 
-    rtol: float = 1e-9
-    xtol: float = 1e-11
+    rtol: float = 1e-8
+    xtol: float = 1e-6
     max_iter: int = 30
     max_backtracks: int = 8
 

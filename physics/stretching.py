@@ -16,36 +16,45 @@ from numba import njit
 
 
 @njit(cache=True)
+def stretch_edge(xa, xb, rest_length, axial_stiffness, tension_only, grad, hess):
+    """Energy (J) of one edge; fills its gradient (2d) and Hessian (2d x 2d), order (xa, xb)."""
+    d = xa.shape[0]
+    length = 0.0
+    for p in range(d):
+        length += (xb[p] - xa[p]) ** 2
+    length = np.sqrt(length)
+    k = axial_stiffness / rest_length
+    stretch = length - rest_length
+    if tension_only and stretch <= 0.0:
+        grad[:] = 0.0
+        hess[:, :] = 0.0
+        return 0.0
+    # d2E/de2 = k [t t^T + (1 - l0/|e|)(I - t t^T)]
+    a = k * stretch / length
+    for p in range(d):
+        tp = (xb[p] - xa[p]) / length
+        grad[p] = -k * stretch * tp
+        grad[d + p] = k * stretch * tp
+        for r in range(d):
+            h = (k - a) * tp * (xb[r] - xa[r]) / length
+            if p == r:
+                h += a
+            hess[p, r] = h
+            hess[d + p, d + r] = h
+            hess[p, d + r] = -h
+            hess[d + p, r] = -h
+    return 0.5 * k * stretch * stretch
+
+
+@njit(cache=True)
 def stretch_terms(x, edge_nodes, rest_length, axial_stiffness, tension_only, energy, grad, hess):
     """Energy (J), local gradient (2d) and local Hessian (2d x 2d) of every edge.
 
     ``x`` holds node positions (n_nodes, d); outputs are per edge, in the local order
     ``(x_a, x_b)``.
     """
-    d = x.shape[1]
     for j in range(edge_nodes.shape[0]):
-        e = x[edge_nodes[j, 1]] - x[edge_nodes[j, 0]]
-        length = np.sqrt(np.sum(e * e))
-        l0 = rest_length[j]
-        k = axial_stiffness[j] / l0
-        stretch = length - l0
-        grad[j, :] = 0.0
-        hess[j, :, :] = 0.0
-        if tension_only[j] and stretch <= 0.0:
-            energy[j] = 0.0
-            continue
-        energy[j] = 0.5 * k * stretch * stretch
-        t = e / length
-        # d2E/de2 = k [t t^T + (1 - l0/|e|)(I - t t^T)]
-        a = k * stretch / length
-        for p in range(d):
-            grad[j, p] = -k * stretch * t[p]
-            grad[j, d + p] = k * stretch * t[p]
-            for r in range(d):
-                h = (k - a) * t[p] * t[r]
-                if p == r:
-                    h += a
-                hess[j, p, r] = h
-                hess[j, d + p, d + r] = h
-                hess[j, p, d + r] = -h
-                hess[j, d + p, r] = -h
+        energy[j] = stretch_edge(
+            x[edge_nodes[j, 0]], x[edge_nodes[j, 1]], rest_length[j], axial_stiffness[j],
+            tension_only[j], grad[j], hess[j],
+        )
