@@ -33,15 +33,23 @@ def _scatter(r, ab, offset, want_jac, dofs, g, h):
 
 
 @njit(cache=True)
-def _stretch_all(x, edge_nodes, rest_length, axial, tension_only, stretch_dofs, r, ab, offset,
-                 want_jac, energy):
+def _stretch_all(
+    x, edge_nodes, rest_length, axial, tension_only, stretch_dofs, r, ab, offset, want_jac, energy
+):
     d = x.shape[1]
     g = np.empty(2 * d)
     h = np.empty((2 * d, 2 * d))
     total = 0.0
     for j in range(stretch_dofs.shape[0]):
-        en = stretch_edge(x[edge_nodes[j, 0]], x[edge_nodes[j, 1]], rest_length[j], axial[j],
-                          tension_only[j], g, h)
+        en = stretch_edge(
+            x[edge_nodes[j, 0]],
+            x[edge_nodes[j, 1]],
+            rest_length[j],
+            axial[j],
+            tension_only[j],
+            g,
+            h,
+        )
         total += en
         _scatter(r, ab, offset, want_jac, stretch_dofs[j], g, h)
     energy[0] = total
@@ -70,10 +78,37 @@ def _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain):
 
 
 @njit(cache=True)
-def assemble_planar(y, node_dofs, edge_nodes, src_tangents, src_angles, rest_length, axial,
-                    tension_only, stretch_dofs, st_nodes, bend_k, kappa_bar, bend_dofs,
-                    moment_edges, moment_values, mass, c, y_tilde, dead, fixed_dofs, constrain,
-                    want_jac, ab, offset, half_width, r, tangents, angles, energy):
+def assemble_planar(
+    y,
+    node_dofs,
+    edge_nodes,
+    src_tangents,
+    src_angles,
+    rest_length,
+    axial,
+    tension_only,
+    stretch_dofs,
+    st_nodes,
+    bend_k,
+    kappa_bar,
+    bend_dofs,
+    moment_edges,
+    moment_values,
+    mass,
+    c,
+    y_tilde,
+    dead,
+    fixed_dofs,
+    constrain,
+    want_jac,
+    ab,
+    offset,
+    half_width,
+    r,
+    tangents,
+    angles,
+    energy,
+):
     """Planar model. Fills ``r``, the band ``ab``, tangents, unwrapped edge angles and
     ``energy`` = (stretch, bend, twist = 0); returns the potential (J).
 
@@ -93,29 +128,50 @@ def assemble_planar(y, node_dofs, edge_nodes, src_tangents, src_angles, rest_len
         tangents[j, 0], tangents[j, 1] = e0 / ln, e1 / ln
         ts0, ts1 = src_tangents[j, 0], src_tangents[j, 1]
         angles[j] = src_angles[j] + np.arctan2(ts0 * e1 - ts1 * e0, ts0 * e0 + ts1 * e1)
-    _stretch_all(x, edge_nodes, rest_length, axial, tension_only, stretch_dofs, r, ab, offset,
-                 want_jac, energy)
+    _stretch_all(
+        x,
+        edge_nodes,
+        rest_length,
+        axial,
+        tension_only,
+        stretch_dofs,
+        r,
+        ab,
+        offset,
+        want_jac,
+        energy,
+    )
     g = np.empty(6)
     h = np.empty((6, 6))
     work = np.empty((8, 4))
     e_bend = 0.0
     for k in range(st_nodes.shape[0]):
-        e_bend += planar_bend_stencil(x[st_nodes[k, 0]], x[st_nodes[k, 1]], x[st_nodes[k, 2]],
-                                      bend_k[k], kappa_bar[k], g, h, work)
+        e_bend += planar_bend_stencil(
+            x[st_nodes[k, 0]],
+            x[st_nodes[k, 1]],
+            x[st_nodes[k, 2]],
+            bend_k[k],
+            kappa_bar[k],
+            g,
+            h,
+            work,
+        )
         _scatter(r, ab, offset, want_jac, bend_dofs[k], g, h)
     energy[1] = e_bend
     energy[2] = 0.0
     potential = energy[0] + e_bend
-    potential += _end_moments(x, edge_nodes, node_dofs, angles, moment_edges, moment_values, r,
-                              ab, offset, want_jac)
+    potential += _end_moments(
+        x, edge_nodes, node_dofs, angles, moment_edges, moment_values, r, ab, offset, want_jac
+    )
     potential += _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac)
     _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain)
     return potential
 
 
 @njit(cache=True)
-def _end_moments(x, edge_nodes, node_dofs, angles, moment_edges, moment_values, r, ab, offset,
-                 want_jac):
+def _end_moments(
+    x, edge_nodes, node_dofs, angles, moment_edges, moment_values, r, ab, offset, want_jac
+):
     """Dead in-plane moments: potential ``-M phi`` of the unwrapped edge angle ``phi``."""
     potential = 0.0
     g = np.empty(4)
@@ -146,11 +202,42 @@ def _end_moments(x, edge_nodes, node_dofs, angles, moment_edges, moment_values, 
 
 
 @njit(cache=True)
-def assemble_3d(y, node_dofs, edge_dofs, edge_nodes, src_tangents, src_directors, src_twist,
-                rest_length, axial, tension_only, stretch_dofs, st_nodes, st_edges, st_signs,
-                bend_k, twist_k, kappa_bar, twist_bar, bend_dofs, mass, c, y_tilde, dead,
-                fixed_dofs, constrain, want_jac, ab, offset, half_width, r, tangents, directors,
-                twist, energy):
+def assemble_3d(
+    y,
+    node_dofs,
+    edge_dofs,
+    edge_nodes,
+    src_tangents,
+    src_directors,
+    src_twist,
+    rest_length,
+    axial,
+    tension_only,
+    stretch_dofs,
+    st_nodes,
+    st_edges,
+    st_signs,
+    bend_k,
+    twist_k,
+    kappa_bar,
+    twist_bar,
+    bend_dofs,
+    mass,
+    c,
+    y_tilde,
+    dead,
+    fixed_dofs,
+    constrain,
+    want_jac,
+    ab,
+    offset,
+    half_width,
+    r,
+    tangents,
+    directors,
+    twist,
+    energy,
+):
     """3-D model. Fills ``r``, the band ``ab``, the transported frames, the reference twists and
     ``energy`` = (stretch, bend, twist); returns the potential (J).
 
@@ -172,8 +259,19 @@ def assemble_3d(y, node_dofs, edge_dofs, edge_nodes, src_tangents, src_directors
     r[:] = 0.0
     if want_jac:
         ab[:, :] = 0.0
-    _stretch_all(x, edge_nodes, rest_length, axial, tension_only, stretch_dofs, r, ab, offset,
-                 want_jac, energy)
+    _stretch_all(
+        x,
+        edge_nodes,
+        rest_length,
+        axial,
+        tension_only,
+        stretch_dofs,
+        r,
+        ab,
+        offset,
+        want_jac,
+        energy,
+    )
     g = np.empty(11)
     h = np.empty((11, 11))
     g1 = np.empty(11)
@@ -188,9 +286,29 @@ def assemble_3d(y, node_dofs, edge_dofs, edge_nodes, src_tangents, src_directors
         sa, sb = st_signs[k, 0], st_signs[k, 1]
         tau = sb * theta[eb] - sa * theta[ea] + twist[k]
         eb_k, et_k = bend_twist_stencil(
-            x[st_nodes[k, 0]], x[st_nodes[k, 1]], x[st_nodes[k, 2]], m1[ea], m2[ea], m1[eb],
-            m2[eb], sa, sb, tau, bend_k[k, 0], bend_k[k, 1], twist_k[k], kappa_bar[k, 0],
-            kappa_bar[k, 1], twist_bar[k], g, h, g1, g2, gt, acc, w,
+            x[st_nodes[k, 0]],
+            x[st_nodes[k, 1]],
+            x[st_nodes[k, 2]],
+            m1[ea],
+            m2[ea],
+            m1[eb],
+            m2[eb],
+            sa,
+            sb,
+            tau,
+            bend_k[k, 0],
+            bend_k[k, 1],
+            twist_k[k],
+            kappa_bar[k, 0],
+            kappa_bar[k, 1],
+            twist_bar[k],
+            g,
+            h,
+            g1,
+            g2,
+            gt,
+            acc,
+            w,
         )
         e_bend += eb_k
         e_twist += et_k

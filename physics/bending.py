@@ -24,6 +24,7 @@ from numba import njit
 
 from physics.frames import cross3, dot3
 
+
 @njit(cache=True)
 def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
     """Planar bending of one stencil: energy (J); fills gradient (6) and Hessian (6 x 6).
@@ -99,8 +100,14 @@ def planar_bend_terms(x, st_nodes, stiffness, voronoi, kappa_bar, energy, grad, 
     work = np.empty((8, 4))
     for k in range(st_nodes.shape[0]):
         energy[k] = planar_bend_stencil(
-            x[st_nodes[k, 0]], x[st_nodes[k, 1]], x[st_nodes[k, 2]], stiffness[k] / voronoi[k],
-            kappa_bar[k], grad[k], hess[k], work,
+            x[st_nodes[k, 0]],
+            x[st_nodes[k, 1]],
+            x[st_nodes[k, 2]],
+            stiffness[k] / voronoi[k],
+            kappa_bar[k],
+            grad[k],
+            hess[k],
+            work,
         )
 
 
@@ -266,8 +273,31 @@ def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc):
 
 
 @njit(cache=True)
-def bend_twist_stencil(xa, xb, xc, m1e, m2e, m1f, m2f, sa, sb, tau, k1, k2, kt, kbar1, kbar2,
-                       tbar, grad, hess, g1, g2, gt, acc, w):
+def bend_twist_stencil(
+    xa,
+    xb,
+    xc,
+    m1e,
+    m2e,
+    m1f,
+    m2f,
+    sa,
+    sb,
+    tau,
+    k1,
+    k2,
+    kt,
+    kbar1,
+    kbar2,
+    tbar,
+    grad,
+    hess,
+    g1,
+    g2,
+    gt,
+    acc,
+    w,
+):
     """Energies (bend, twist), gradient (11) and Hessian (11 x 11) of one 3-D stencil.
 
     ``m1e .. m2f`` are the material directors of the stored edges, ``sa``/``sb`` the signs that
@@ -328,9 +358,25 @@ def bend_twist_stencil(xa, xb, xc, m1e, m2e, m1f, m2f, sa, sb, tau, k1, k2, kt, 
 
 
 @njit(cache=True)
-def bend_twist_terms(x, st_nodes, st_edges, st_signs, m1, m2, theta, ref_twist, bend_stiffness,
-                     twist_stiffness, voronoi, kappa_bar, twist_bar, energy_bend, energy_twist,
-                     grad, hess):
+def bend_twist_terms(
+    x,
+    st_nodes,
+    st_edges,
+    st_signs,
+    m1,
+    m2,
+    theta,
+    ref_twist,
+    bend_stiffness,
+    twist_stiffness,
+    voronoi,
+    kappa_bar,
+    twist_bar,
+    energy_bend,
+    energy_twist,
+    grad,
+    hess,
+):
     """3-D bending and twisting of every stencil: energies (J), local gradient and Hessian.
 
     ``bend_stiffness`` is (n, 2): EI1, EI2 (N m^2); ``twist_stiffness`` GJ (N m^2).
@@ -346,10 +392,29 @@ def bend_twist_terms(x, st_nodes, st_edges, st_signs, m1, m2, theta, ref_twist, 
         tau = sb * theta[eb] - sa * theta[ea] + ref_twist[k]
         inv_l = 1.0 / voronoi[k]
         energy_bend[k], energy_twist[k] = bend_twist_stencil(
-            x[st_nodes[k, 0]], x[st_nodes[k, 1]], x[st_nodes[k, 2]], m1[ea], m2[ea], m1[eb],
-            m2[eb], sa, sb, tau, bend_stiffness[k, 0] * inv_l, bend_stiffness[k, 1] * inv_l,
-            twist_stiffness[k] * inv_l, kappa_bar[k, 0], kappa_bar[k, 1], twist_bar[k],
-            grad[k], hess[k], g1, g2, gt, acc, w,
+            x[st_nodes[k, 0]],
+            x[st_nodes[k, 1]],
+            x[st_nodes[k, 2]],
+            m1[ea],
+            m2[ea],
+            m1[eb],
+            m2[eb],
+            sa,
+            sb,
+            tau,
+            bend_stiffness[k, 0] * inv_l,
+            bend_stiffness[k, 1] * inv_l,
+            twist_stiffness[k] * inv_l,
+            kappa_bar[k, 0],
+            kappa_bar[k, 1],
+            twist_bar[k],
+            grad[k],
+            hess[k],
+            g1,
+            g2,
+            gt,
+            acc,
+            w,
         )
 
 

@@ -30,7 +30,7 @@ from physics.errors import ConvergenceError
 from physics.model import Evaluation, Model
 from physics.newton import NewtonOptions, NewtonResult, newton_solve
 from physics.state import Loads, RodState
-from physics.validation import check_int_at_least, check_positive
+from physics.validation import check_finite_array, check_int_at_least, check_positive
 
 
 class StepFailure(Exception):
@@ -66,14 +66,24 @@ class TimeStepper(ABC):
 
         def evaluate(y: np.ndarray, jacobian) -> Evaluation:
             return model.evaluate(
-                y, state, mass_coefficient=c, y_tilde=y_tilde, dead_load=dead_load,
-                end_moments=end_moments, jacobian=jacobian,
+                y,
+                state,
+                mass_coefficient=c,
+                y_tilde=y_tilde,
+                dead_load=dead_load,
+                end_moments=end_moments,
+                jacobian=jacobian,
             )
 
         inertia = float(np.linalg.norm(c * model.mass * (y0 - y_tilde)))
         result = newton_solve(
-            evaluate, y0, self._jacobian, force_scale=max(float(np.linalg.norm(dead_load)), inertia),
-            length_scale=model.length_scale, force_floor=model.force_floor, options=self.options,
+            evaluate,
+            y0,
+            self._jacobian,
+            force_scale=max(float(np.linalg.norm(dead_load)), inertia),
+            length_scale=model.length_scale,
+            force_floor=model.force_floor,
+            options=self.options,
         )
         if not result.converged:
             raise StepFailure(result)
@@ -101,8 +111,13 @@ class TimeStepper(ABC):
 
     def _new_state(self, old: RodState, q, v, a, ev: Evaluation, dt: float) -> RodState:
         return RodState(
-            time=old.time + dt, q=q, v=v, a=a, tangents=ev.tangents.copy(),
-            directors=ev.directors.copy(), ref_twist=ev.ref_twist.copy(),
+            time=old.time + dt,
+            q=q,
+            v=v,
+            a=a,
+            tangents=ev.tangents.copy(),
+            directors=ev.directors.copy(),
+            ref_twist=ev.ref_twist.copy(),
             edge_angles=ev.edge_angles.copy(),
         )
 
@@ -309,6 +324,8 @@ def integrate(
     """
     check_positive("dt", dt)
     check_int_at_least("store_every", store_every, 1)
+    check_finite_array("state.q", state.q, (model.n_dofs,))
+    check_finite_array("state.v", state.v, (model.n_dofs,))
     if not t_end > state.time:
         raise ValueError(f"t_end must be after the start time {state.time}, got {t_end}")
     started = _time.perf_counter()
@@ -331,8 +348,11 @@ def integrate(
             if h < dt / 2**max_halvings:
                 out.finish(1, "failed", started)
                 raise ConvergenceError(
-                    f"time step failed after {max_halvings} halvings: {failure}", step=k,
-                    time=current.time, residual=failure.result.residual_norm, partial=out.result,
+                    f"time step failed after {max_halvings} halvings: {failure}",
+                    step=k,
+                    time=current.time,
+                    residual=failure.result.residual_norm,
+                    partial=out.result,
                 ) from None
             continue
         out.n_newton += res.iterations

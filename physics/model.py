@@ -225,7 +225,11 @@ class Model:
             )
             self.twist_bar = np.zeros(self.n_stencils)
             frames.reference_twist(
-                self.t0, self.u0, self.st_edges, self.st_signs, np.zeros(self.n_stencils),
+                self.t0,
+                self.u0,
+                self.st_edges,
+                self.st_signs,
+                np.zeros(self.n_stencils),
                 self.twist_bar,
             )
 
@@ -423,17 +427,43 @@ class Model:
         ab, off = (jacobian.ab, jacobian.offset) if want else (self._no_band, 0)
         r = np.empty(self.n_dofs)
         energy = np.empty(3)
-        common = (self.mass, float(mass_coefficient), target, dead, self._fixed_dofs, constrain,
-                  want, ab, off, self.half_width, r)
+        common = (
+            self.mass,
+            float(mass_coefficient),
+            target,
+            dead,
+            self._fixed_dofs,
+            constrain,
+            want,
+            ab,
+            off,
+            self.half_width,
+            r,
+        )
         if self.planar:
             t = np.empty((self.n_edges, 2))
             angles = np.empty(self.n_edges)
             m_edges, m_values = self._moment_arrays(end_moments)
             potential = assemble_planar(
-                y, self.node_dofs, self.edge_nodes, source.tangents, source.edge_angles,
-                self.rest_length, self.axial_stiffness, self.tension_only, self.stretch_dofs,
-                self.st_nodes, self.bend_k, self.kappa_bar, self.bend_dofs, m_edges, m_values,
-                *common, t, angles, energy,
+                y,
+                self.node_dofs,
+                self.edge_nodes,
+                source.tangents,
+                source.edge_angles,
+                self.rest_length,
+                self.axial_stiffness,
+                self.tension_only,
+                self.stretch_dofs,
+                self.st_nodes,
+                self.bend_k,
+                self.kappa_bar,
+                self.bend_dofs,
+                m_edges,
+                m_values,
+                *common,
+                t,
+                angles,
+                energy,
             )
             ev = Evaluation(r, potential, jacobian, t, np.zeros((0, 3)), np.zeros(0), angles)
         else:
@@ -443,11 +473,30 @@ class Model:
             u = np.empty((self.n_edges, 3))
             twist = np.empty(self.n_stencils)
             potential = assemble_3d(
-                y, self.node_dofs, self.edge_dofs, self.edge_nodes, source.tangents,
-                source.directors, source.ref_twist, self.rest_length, self.axial_stiffness,
-                self.tension_only, self.stretch_dofs, self.st_nodes, self.st_edges, self.st_signs,
-                self.bend_k, self.twist_k, self.kappa_bar, self.twist_bar, self.bend_dofs,
-                *common, t, u, twist, energy,
+                y,
+                self.node_dofs,
+                self.edge_dofs,
+                self.edge_nodes,
+                source.tangents,
+                source.directors,
+                source.ref_twist,
+                self.rest_length,
+                self.axial_stiffness,
+                self.tension_only,
+                self.stretch_dofs,
+                self.st_nodes,
+                self.st_edges,
+                self.st_signs,
+                self.bend_k,
+                self.twist_k,
+                self.kappa_bar,
+                self.twist_bar,
+                self.bend_dofs,
+                *common,
+                t,
+                u,
+                twist,
+                energy,
             )
             ev = Evaluation(r, potential, jacobian, t, u, twist, np.zeros(0))
         self._last_energy = energy
@@ -496,7 +545,9 @@ class Model:
     def material_frames(self, state: RodState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Tangent, m1 and m2 of every real edge (n_edges, 3 each) at ``state``."""
         if self.planar:
-            t = np.column_stack([state.tangents[:, 0], np.zeros(self.n_edges), state.tangents[:, 1]])
+            t = np.column_stack(
+                [state.tangents[:, 0], np.zeros(self.n_edges), state.tangents[:, 1]]
+            )
             m1 = np.column_stack([-t[:, 2], np.zeros(self.n_edges), t[:, 0]])
             m2 = np.tile([0.0, -1.0, 0.0], (self.n_edges, 1))
         else:
@@ -531,8 +582,15 @@ class Model:
         x = q[self.node_dofs]
         if self.planar:
             t = self._planar_tangents(x)
-            return Evaluation(np.zeros(0), 0.0, None, t, np.zeros((0, 3)), np.zeros(0),
-                              self._unwrap_angles(t, source))
+            return Evaluation(
+                np.zeros(0),
+                0.0,
+                None,
+                t,
+                np.zeros((0, 3)),
+                np.zeros(0),
+                self._unwrap_angles(t, source),
+            )
         t = np.empty((self.n_edges, 3))
         u = np.empty((self.n_edges, 3))
         frames.transport_frames(x, self.edge_nodes, source.tangents, source.directors, t, u)

@@ -125,7 +125,9 @@ class RodNetwork:
                 nodes.append(self._existing(end, "end"))
             else:
                 nodes.append(self.add_node(p))
-        lengths = np.linalg.norm(np.diff(np.array([self.positions[n] for n in nodes]), axis=0), axis=1)
+        lengths = np.linalg.norm(
+            np.diff(np.array([self.positions[n] for n in nodes]), axis=0), axis=1
+        )
         if np.any(lengths <= 1e-12 * max(1.0, lengths.max())):
             raise ValueError("rod points must be distinct: every edge length must be positive")
         hint = None if m1_hint is None else tuple(check_finite_array("m1_hint", m1_hint, (3,)))

@@ -53,6 +53,7 @@ def solve_static(
     """
     check_int_at_least("increments", increments, 1)
     current = (model.rest_state() if state is None else state).copy()
+    check_finite_array("state.q", current.q, (model.n_dofs,))
     current.v[:] = 0.0
     targets = {
         int(n): check_finite_array("prescribed position", p, (model.dim,))
@@ -74,8 +75,9 @@ def solve_static(
         guess = current.q.copy()
         if previous is not None:
             guess += (step / (lam - previous[0])) * (current.q - previous[1])
-        res = _solve_increment(model, current, guess, targets, starts, trial_lam, f_start,
-                               f_end, moments, jac, options)
+        res = _solve_increment(
+            model, current, guess, targets, starts, trial_lam, f_start, f_end, moments, jac, options
+        )
         iterations += res.iterations
         if res.converged:
             previous = (lam, current.q.copy())
@@ -87,18 +89,22 @@ def solve_static(
         d_lam = step / 2
         if d_lam < min_d_lam:
             raise ConvergenceError(
-                f"static solve failed: {res.message}", step=len(factors), time=lam,
-                residual=res.residual_norm, partial=current,
+                f"static solve failed: {res.message}",
+                step=len(factors),
+                time=lam,
+                residual=res.residual_norm,
+                partial=current,
             )
-    full = model.evaluate(current.q, current, dead_load=f_end, end_moments=moments,
-                          constrain=False)
+    full = model.evaluate(current.q, current, dead_load=f_end, end_moments=moments, constrain=False)
     reactions = np.where(model.fixed, -full.residual, 0.0)
-    return StaticResult(current, reactions, factors, iterations,
-                        0.0 if res is None else res.residual_norm)
+    return StaticResult(
+        current, reactions, factors, iterations, 0.0 if res is None else res.residual_norm
+    )
 
 
-def _solve_increment(model, current, y0, targets, starts, lam, f_start, f_end, moments, jac,
-                     options):
+def _solve_increment(
+    model, current, y0, targets, starts, lam, f_start, f_end, moments, jac, options
+):
     for n, target in targets.items():
         dofs = model.node_dofs[n]
         y0[dofs] = starts[n] + lam * (target - starts[n])
@@ -107,18 +113,29 @@ def _solve_increment(model, current, y0, targets, starts, lam, f_start, f_end, m
     scaled_moments = {e: lam * m for e, m in moments.items()}
 
     def evaluate(y, jacobian):
-        return model.evaluate(y, current, dead_load=dead, end_moments=scaled_moments,
-                              jacobian=jacobian)
+        return model.evaluate(
+            y, current, dead_load=dead, end_moments=scaled_moments, jacobian=jacobian
+        )
 
-    return newton_solve(evaluate, y0, jac, force_scale=float(np.linalg.norm(dead)),
-                        length_scale=model.length_scale, force_floor=model.force_floor,
-                        options=options)
+    return newton_solve(
+        evaluate,
+        y0,
+        jac,
+        force_scale=float(np.linalg.norm(dead)),
+        length_scale=model.length_scale,
+        force_floor=model.force_floor,
+        options=options,
+    )
 
 
 def _accept(model: Model, res, time: float) -> RodState:
     ev = res.evaluation
     return RodState(
-        time=time, q=res.y.copy(), v=np.zeros(model.n_dofs), tangents=ev.tangents.copy(),
-        directors=ev.directors.copy(), ref_twist=ev.ref_twist.copy(),
+        time=time,
+        q=res.y.copy(),
+        v=np.zeros(model.n_dofs),
+        tangents=ev.tangents.copy(),
+        directors=ev.directors.copy(),
+        ref_twist=ev.ref_twist.copy(),
         edge_angles=ev.edge_angles.copy(),
     )

@@ -55,6 +55,11 @@ def stretch_terms(x, edge_nodes, rest_length, axial_stiffness, tension_only, ene
     """
     for j in range(edge_nodes.shape[0]):
         energy[j] = stretch_edge(
-            x[edge_nodes[j, 0]], x[edge_nodes[j, 1]], rest_length[j], axial_stiffness[j],
-            tension_only[j], grad[j], hess[j],
+            x[edge_nodes[j, 0]],
+            x[edge_nodes[j, 1]],
+            rest_length[j],
+            axial_stiffness[j],
+            tension_only[j],
+            grad[j],
+            hess[j],
         )

@@ -1,0 +1,1 @@
+"""Benchmarks: scripts that print tables of measured speed and accuracy (``python -m benchmarks.NAME``)."""
