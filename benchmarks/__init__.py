@@ -1,1 +1,4 @@
-"""Benchmarks: scripts that print tables of measured speed and accuracy (``python -m benchmarks.NAME``)."""
+"""Benchmarks: scripts that print tables of measured speed and accuracy.
+
+Run one with ``python -m benchmarks.NAME``.
+"""

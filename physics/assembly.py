@@ -5,8 +5,8 @@ single call with no Python-level loops or temporary arrays. Both evaluate
 
     r(y) = c M (y - y_tilde) + grad E(y) - f_dead - f_moments(y),
 
-and the potential ``c/2 |y - y_tilde|_M^2 + E(y) - f_dead . y - sum M_k phi_k`` whose gradient it is;
-the rows and columns of fixed DOFs become identity rows.
+and the potential ``c/2 |y - y_tilde|_M^2 + E(y) - f_dead . y - sum M_k phi_k`` whose
+gradient it is; the rows and columns of fixed DOFs become identity rows.
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ two rest lengths),
 * planar scenes:  E_b = EI / (2 l) (kappa - kappa_bar)^2 with ``kappa = 2 tan(phi / 2)`` and ``phi``
   the signed turning angle from ``e`` to ``f``;
 * 3-D scenes (Bergou et al. 2008): the curvature binormal ``kb = 2 (t_e x t_f) / (1 + t_e . t_f)``
-  has material components ``kappa1 = kb . (m2_e + m2_f) / 2`` and ``kappa2 = -kb . (m1_e + m1_f) / 2``;
+  has material components ``kappa1 = kb . (m2_e + m2_f) / 2`` and
+  ``kappa2 = -kb . (m1_e + m1_f) / 2``;
   E_b = sum_i EI_i / (2 l) (kappa_i - kappa_bar_i)^2 and E_t = GJ / (2 l) (tau - tau_bar)^2 with the
   twist ``tau = theta_f - theta_e + reference twist``.
 

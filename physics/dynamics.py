@@ -28,7 +28,7 @@ from scipy.optimize import brentq
 
 from physics.errors import ConvergenceError
 from physics.model import Evaluation, Model
-from physics.newton import NewtonOptions, NewtonResult, newton_solve
+from physics.newton import DEFAULT_NEWTON, NewtonOptions, NewtonResult, newton_solve
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_int_at_least, check_positive
 
@@ -52,7 +52,7 @@ class TimeStepper(ABC):
     name: str = ""
     order: int = 0
 
-    def __init__(self, model: Model, options: NewtonOptions = NewtonOptions()) -> None:
+    def __init__(self, model: Model, options: NewtonOptions = DEFAULT_NEWTON) -> None:
         self.model = model
         self.options = options
         self._jacobian = model.new_jacobian()
@@ -314,7 +314,7 @@ def integrate(
     store_every: int = 1,
     record_energies: bool = True,
     max_halvings: int = 6,
-    options: NewtonOptions = NewtonOptions(),
+    options: NewtonOptions = DEFAULT_NEWTON,
 ) -> DynamicsResult:
     """March ``state`` to ``t_end`` (s) with time step ``dt`` (s).
 

@@ -45,7 +45,8 @@ class Evaluation:
     """Residual (N, N m), merit (J), Jacobian and the frames at the evaluated configuration.
 
     ``potential`` is the incremental potential whose gradient the residual is (elastic energy,
-    minus the work of the dead loads, plus the inertial term ``c/2 (y - y_tilde)^T M (y - y_tilde)``).
+    minus the work of the dead loads, plus the inertial term
+    ``c/2 (y - y_tilde)^T M (y - y_tilde)``).
     """
 
     residual: np.ndarray

@@ -28,6 +28,9 @@ class NewtonOptions:
     max_backtracks: int = 8
 
 
+DEFAULT_NEWTON = NewtonOptions()
+
+
 @dataclass(frozen=True)
 class NewtonResult:
     """Outcome of one Newton solve (residuals in N)."""
@@ -48,7 +51,7 @@ def newton_solve(
     force_scale: float,
     length_scale: float,
     force_floor: float = 0.0,
-    options: NewtonOptions = NewtonOptions(),
+    options: NewtonOptions = DEFAULT_NEWTON,
 ) -> NewtonResult:
     """Solve ``residual(y) = 0`` from ``y0``.
 

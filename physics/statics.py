@@ -8,7 +8,7 @@ import numpy as np
 
 from physics.errors import ConvergenceError
 from physics.model import Model
-from physics.newton import NewtonOptions, newton_solve
+from physics.newton import DEFAULT_NEWTON, NewtonOptions, newton_solve
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_int_at_least
 
@@ -41,7 +41,7 @@ def solve_static(
     start_loads: Loads | None = None,
     increments: int = 1,
     max_cuts: int = 8,
-    options: NewtonOptions = NewtonOptions(),
+    options: NewtonOptions = DEFAULT_NEWTON,
 ) -> StaticResult:
     """Find the equilibrium under gravity and ``loads``, with nodes moved to ``prescribed``.
 

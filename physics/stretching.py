@@ -5,8 +5,9 @@ For an edge ``e = x_b - x_a`` of rest length ``l0`` and axial stiffness ``EA`` (
     E_s = EA / (2 l0) (|e| - l0)^2,
 
 the discrete form of ``(EA / 2) int eps^2 ds`` with the engineering strain ``eps = |e| / l0 - 1``.
-A *tension-only* edge (a cable or rubber band) stores no energy while slack (``|e| < l0``): it cannot
-push. The kernels work in 2-D (planar scenes) and 3-D alike; ``d`` is the number of coordinates.
+A *tension-only* edge (a cable or rubber band) stores no energy while slack (``|e| < l0``):
+it cannot push. The kernels work in 2-D (planar scenes) and 3-D alike; ``d`` is the number of
+coordinates.
 """
 
 from __future__ import annotations
