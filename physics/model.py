@@ -166,16 +166,43 @@ class Model:
         self.u0 = np.zeros((self.n_edges, 3))
         if self.planar:
             return
+        anchors: dict[int, tuple[int, float]] = {}  # node -> (framed edge, +1 if it points in)
         for rod in network.rods:
             edges = self.rod_edges[rod.index]
-            hint = None if rod.m1_hint is None else np.array(rod.m1_hint)
-            start = frames.initial_director(self.t0[edges[0]], hint)
-            self.u0[edges] = frames.space_parallel_directors(self.t0[edges], start)
+            t = self.t0[edges]
+            start, end = rod.nodes[0], rod.nodes[-1]
+            if rod.m1_hint is not None:
+                u = frames.space_parallel_directors(
+                    t, frames.initial_director(t[0], np.array(rod.m1_hint))
+                )
+            elif start in anchors:
+                u = frames.space_parallel_directors(t, self._seed(anchors[start], t[0]))
+            elif end in anchors:
+                # frame the rod from its end, continuing the neighbour's frame, then walk back
+                reversed_t = -t[::-1]  # a flipped edge keeps its director
+                seed = self._seed(anchors[end], reversed_t[0])
+                u = frames.space_parallel_directors(reversed_t, seed)[::-1]
+            else:
+                u = frames.space_parallel_directors(t, frames.initial_director(t[0], None))
+            self.u0[edges] = u
+            anchors.setdefault(start, (edges[0], -1.0))
+            anchors.setdefault(end, (edges[-1], 1.0))
         for ghost_edge, (_, _, _, ea, eb) in zip(
             self.ghost_edges, self.clamp_stencils, strict=True
         ):
             real = eb if ea == ghost_edge else ea
             self.u0[ghost_edge] = self.u0[real]
+
+    def _seed(self, anchor: tuple[int, float], leaving: np.ndarray) -> np.ndarray:
+        """A director for an edge leaving a joint along ``leaving``: the framed neighbour's
+        (oriented into the joint), parallel transported.
+
+        So the joint's rest reference twist is zero and the bend-twist spring compares material
+        frames that line up (exactly so in a planar network).
+        """
+        edge, points_in = anchor
+        u = frames.parallel_transport(self.u0[edge], self.t0[edge] * points_in, leaving)
+        return frames.initial_director(leaving, u)
 
     def _build_stencils(self, network: RodNetwork) -> None:
         st = []  # (n0, n1, n2, e_a, e_b, s_a, s_b, voronoi, k1, k2, kt)
@@ -420,7 +447,8 @@ class Model:
 
         Frames are parallel transported from ``source``. ``mass_coefficient`` is ``c`` in
         ``c M (y - y_tilde)`` (1/s^2); ``dead_load`` defaults to gravity alone. With
-        ``constrain=False`` the residual keeps its entries at fixed DOFs (minus the reactions).
+        ``constrain=False`` the residual keeps its entries at fixed DOFs: there, at an equilibrium,
+        they are the forces the supports exert.
         """
         dead = self.gravity_vector if dead_load is None else dead_load
         target = y if y_tilde is None else y_tilde
@@ -601,9 +629,18 @@ class Model:
 
     @property
     def force_floor(self) -> float:
-        """Round-off level of the residual (N): stiff axial springs cannot be balanced better."""
+        """Round-off level of the residual (N).
+
+        Edge vectors are differences of positions of size ``X``, so they carry an absolute error
+        ``eps X``; over an edge of length ``l`` that is a strain of ``eps X / l``, felt through the
+        stiffest spring (EA, or EI / l^2 for bending).
+        """
         eps = np.finfo(float).eps
-        return float(100.0 * eps * self.axial_stiffness.max() * np.sqrt(self.n_real_edges))
+        l_min = float(self.rest_length.min())
+        size = float(np.abs(self.x0).max()) + self.length_scale
+        bending = float(np.max(self.bend_stiffness, initial=0.0)) / l_min**2
+        stiffest = max(float(self.axial_stiffness.max()), bending)
+        return 2.0 * eps * np.sqrt(self.n_real_edges) * (size / l_min) * stiffest
 
     @property
     def length_scale(self) -> float:

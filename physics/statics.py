@@ -96,7 +96,8 @@ def solve_static(
                 partial=current,
             )
     full = model.evaluate(current.q, current, dead_load=f_end, end_moments=moments, constrain=False)
-    reactions = np.where(model.fixed, -full.residual, 0.0)
+    # At equilibrium grad E - f_dead equals the support forces on the rod.
+    reactions = np.where(model.fixed, full.residual, 0.0)
     return StaticResult(
         current, reactions, factors, iterations, 0.0 if res is None else res.residual_norm
     )
