@@ -31,6 +31,26 @@ class NewtonOptions:
 DEFAULT_NEWTON = NewtonOptions()
 
 
+@dataclass
+class LoadControl:
+    """Displacement control of one load: its size is an unknown of the Newton solve.
+
+    The residual includes ``-multiplier * pattern``; the solve also enforces
+    ``direction . y == target`` (bordered Newton: two back substitutions per iteration).
+
+    Attributes:
+        pattern: the load per unit multiplier (N per DOF).
+        direction: the measured combination of DOFs.
+        target: the value it must reach (m).
+        multiplier: current size of the load (N); updated in place by the solve.
+    """
+
+    pattern: np.ndarray
+    direction: np.ndarray
+    target: float
+    multiplier: float = 0.0
+
+
 @dataclass(frozen=True)
 class NewtonResult:
     """Outcome of one Newton solve (residuals in N)."""
@@ -52,13 +72,16 @@ def newton_solve(
     length_scale: float,
     force_floor: float = 0.0,
     options: NewtonOptions = DEFAULT_NEWTON,
+    control: LoadControl | None = None,
 ) -> NewtonResult:
     """Solve ``residual(y) = 0`` from ``y0``.
 
     Converged when the correction is below ``xtol * length_scale`` and the residual norm below
     ``max(rtol * max(force_scale, |r(y0)|), force_floor)``: the residual of a stiff rod cannot
     drop below the round-off of its axial forces. The line search backtracks until the
-    incremental potential satisfies Armijo's condition or the residual norm decreases.
+    incremental potential satisfies Armijo's condition or the residual norm decreases. With a
+    ``control`` the potential is no merit function and the start may have zero residual, so
+    full steps are taken (backtracking only away from non-finite values).
     """
     y = y0.copy()
     ev = evaluate(y, jacobian)
@@ -69,17 +92,25 @@ def newton_solve(
     for it in range(1, options.max_iter + 1):
         try:
             dy = jacobian.solve(-ev.residual)
+            d_lam = 0.0
+            if control is not None:
+                dy, d_lam = _border(jacobian, control, y, dy)
         except SingularMatrixError as exc:
             return NewtonResult(y, ev, it, r_norm, False, str(exc))
-        if not np.all(np.isfinite(dy)):
+        if not np.all(np.isfinite(dy)) or not np.isfinite(d_lam):
             return NewtonResult(y, ev, it, r_norm, False, "non-finite Newton correction")
-        slope = float(ev.residual @ dy)
+        slope = float(ev.residual @ dy) if control is None else 0.0
+        lam0 = control.multiplier if control is not None else 0.0
         alpha = 1.0
         for _ in range(options.max_backtracks + 1):
             trial = y + alpha * dy
+            if control is not None:
+                control.multiplier = lam0 + alpha * d_lam
             ev_trial = evaluate(trial, jacobian)
             n_trial = float(np.linalg.norm(ev_trial.residual))
             if np.isfinite(n_trial) and np.isfinite(ev_trial.potential):
+                if control is not None:
+                    break  # full bordered steps; continuation keeps them small
                 armijo = slope < 0 and ev_trial.potential <= ev.potential + 1e-4 * alpha * slope
                 if armijo or n_trial <= (1.0 - 1e-4 * alpha) * r_norm:
                     break
@@ -91,3 +122,11 @@ def newton_solve(
         if alpha * float(np.max(np.abs(dy))) <= options.xtol * length_scale and r_norm <= r_tol:
             return NewtonResult(y, ev, it, r_norm, True, "converged")
     return NewtonResult(y, ev, options.max_iter, r_norm, False, "maximum iterations reached")
+
+
+def _border(jacobian: BandMatrix, control: LoadControl, y: np.ndarray, a: np.ndarray):
+    """Newton correction of the bordered system ``[J, -p; d^T, 0] [dy; dlam] = [-r; gap]``."""
+    b = jacobian.resolve(control.pattern)
+    gap = control.target - float(control.direction @ y)
+    d_lam = (gap - float(control.direction @ a)) / float(control.direction @ b)
+    return a + d_lam * b, d_lam

@@ -8,9 +8,31 @@ import numpy as np
 
 from physics.errors import ConvergenceError
 from physics.model import Model
-from physics.newton import DEFAULT_NEWTON, NewtonOptions, newton_solve
+from physics.newton import DEFAULT_NEWTON, LoadControl, NewtonOptions, newton_solve
 from physics.state import Loads, RodState
-from physics.validation import check_finite_array, check_int_at_least
+from physics.validation import check_finite_array, check_int_at_least, check_nonnegative
+
+
+@dataclass(frozen=True)
+class Pull:
+    """A hand pulling ``node`` along ``direction`` until it has moved ``distance`` (m) that way.
+
+    The pulling force is a dead load along ``direction`` whose size the solve finds
+    (displacement control); the node stays free across the pull, so a stiff beam is not
+    stretched by a slightly wrong target point.
+    """
+
+    node: int
+    direction: np.ndarray
+    distance: float
+
+    def __post_init__(self) -> None:
+        d = check_finite_array("pull direction", self.direction)
+        norm = float(np.linalg.norm(d))
+        if norm == 0.0:
+            raise ValueError("pull direction must be a non-zero vector")
+        object.__setattr__(self, "direction", d / norm)
+        check_nonnegative("pull distance", self.distance)
 
 
 @dataclass(frozen=True)
@@ -23,6 +45,7 @@ class StaticResult:
         load_factors: the accepted continuation parameters, ending at 1.
         newton_iterations: total over all increments.
         residual_norm: of the last solve (N).
+        pull_force: size of the pulling force of a :class:`Pull` (N), else 0.
     """
 
     state: RodState
@@ -30,6 +53,7 @@ class StaticResult:
     load_factors: list[float]
     newton_iterations: int
     residual_norm: float
+    pull_force: float = 0.0
 
 
 def solve_static(
@@ -39,6 +63,7 @@ def solve_static(
     loads: Loads | None = None,
     prescribed: dict[int, np.ndarray] | None = None,
     start_loads: Loads | None = None,
+    pull: Pull | None = None,
     increments: int = 1,
     max_cuts: int = 8,
     options: NewtonOptions = DEFAULT_NEWTON,
@@ -47,7 +72,8 @@ def solve_static(
 
     From ``state`` (the rest shape by default), the dead load ramps linearly from ``start_loads``
     (zero by default) to gravity plus ``loads`` and each prescribed node moves on a straight line
-    to its target, over ``increments`` equal steps of the load factor; a step whose Newton solve
+    to its target, and a ``pull`` grows to its distance, over ``increments`` equal steps of the
+    load factor; a step whose Newton solve
     fails is halved (up to ``max_cuts`` times) and then grown again. Raises
     :class:`~physics.errors.ConvergenceError` carrying the last equilibrium reached.
     """
@@ -65,6 +91,8 @@ def solve_static(
     f_start = np.zeros(model.n_dofs) if start_loads is None else model.dead_load_vector(start_loads)
     f_end = model.dead_load_vector(loads)
     moments = loads.end_moments if loads is not None else {}
+    control = _pull_control(model, current, pull)
+    pull_start = float(control.pattern @ current.q) if control is not None else 0.0
     jac = model.new_jacobian()
     lam, d_lam, min_d_lam = 0.0, 1.0 / increments, 1.0 / increments / 2**max_cuts
     factors, iterations, res = [], 0, None
@@ -75,10 +103,26 @@ def solve_static(
         guess = current.q.copy()
         if previous is not None:
             guess += (step / (lam - previous[0])) * (current.q - previous[1])
+        accepted_force = control.multiplier if control is not None else 0.0
         res = _solve_increment(
-            model, current, guess, targets, starts, trial_lam, f_start, f_end, moments, jac, options
+            model,
+            current,
+            guess,
+            targets,
+            starts,
+            trial_lam,
+            f_start,
+            f_end,
+            moments,
+            jac,
+            options,
+            control,
+            pull,
+            pull_start,
         )
         iterations += res.iterations
+        if not res.converged and control is not None:
+            control.multiplier = accepted_force
         if res.converged:
             previous = (lam, current.q.copy())
             current = _accept(model, res, current.time)
@@ -95,16 +139,50 @@ def solve_static(
                 residual=res.residual_norm,
                 partial=current,
             )
+    pull_force = control.multiplier if control is not None else 0.0
+    if control is not None:
+        f_end = f_end + pull_force * control.pattern
     full = model.evaluate(current.q, current, dead_load=f_end, end_moments=moments, constrain=False)
     # At equilibrium grad E - f_dead equals the support forces on the rod.
     reactions = np.where(model.fixed, full.residual, 0.0)
     return StaticResult(
-        current, reactions, factors, iterations, 0.0 if res is None else res.residual_norm
+        current,
+        reactions,
+        factors,
+        iterations,
+        0.0 if res is None else res.residual_norm,
+        pull_force,
     )
 
 
+def _pull_control(model: Model, state: RodState, pull: Pull | None) -> LoadControl | None:
+    if pull is None:
+        return None
+    dofs = model.node_dofs[model._node(pull.node)]
+    if pull.direction.shape != (model.dim,):
+        raise ValueError(f"pull direction must have {model.dim} components")
+    if model.fixed[dofs].any():
+        raise ValueError("the pulled node must not be fixed or prescribed")
+    pattern = np.zeros(model.n_dofs)
+    pattern[dofs] = pull.direction
+    return LoadControl(pattern, pattern, float(pattern @ state.q))
+
+
 def _solve_increment(
-    model, current, y0, targets, starts, lam, f_start, f_end, moments, jac, options
+    model,
+    current,
+    y0,
+    targets,
+    starts,
+    lam,
+    f_start,
+    f_end,
+    moments,
+    jac,
+    options,
+    control,
+    pull,
+    pull_start,
 ):
     for n, target in targets.items():
         dofs = model.node_dofs[n]
@@ -112,10 +190,13 @@ def _solve_increment(
         model.prescribe(current, n, y0[dofs])
     dead = (1.0 - lam) * f_start + lam * f_end
     scaled_moments = {e: lam * m for e, m in moments.items()}
+    if control is not None:
+        control.target = pull_start + lam * pull.distance
 
     def evaluate(y, jacobian):
+        load = dead if control is None else dead + control.multiplier * control.pattern
         return model.evaluate(
-            y, current, dead_load=dead, end_moments=scaled_moments, jacobian=jacobian
+            y, current, dead_load=load, end_moments=scaled_moments, jacobian=jacobian
         )
 
     return newton_solve(
@@ -126,6 +207,7 @@ def _solve_increment(
         length_scale=model.length_scale,
         force_floor=model.force_floor,
         options=options,
+        control=control,
     )
 
 
