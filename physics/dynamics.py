@@ -76,13 +76,18 @@ class TimeStepper(ABC):
             )
 
         inertia = float(np.linalg.norm(c * model.mass * (y0 - y_tilde)))
+        # The inertial term c M (y - y_tilde) carries its own round-off, ~ eps c M |y|.
+        eps = np.finfo(float).eps
+        inertia_floor = (
+            2.0 * eps * c * float(np.linalg.norm(model.mass * (np.abs(y0) + np.abs(y_tilde))))
+        )
         result = newton_solve(
             evaluate,
             y0,
             self._jacobian,
             force_scale=max(float(np.linalg.norm(dead_load)), inertia),
             length_scale=model.length_scale,
-            force_floor=model.force_floor,
+            force_floor=max(model.force_floor, inertia_floor),
             options=self.options,
         )
         if not result.converged:

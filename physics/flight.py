@@ -122,8 +122,15 @@ def _with_drag(p0, v0, ground, g, k, samples) -> Flight:
     hit_ground.direction = -1
     # The vacuum flight time bounds the drag flight time from above.
     t_max = 2.0 * vacuum_time_of_flight(v0[2], p0[2] - ground, g) + 1.0
-    sol = solve_ivp(rhs, (0.0, t_max), np.concatenate([p0, v0]), events=hit_ground,
-                    rtol=1e-10, atol=1e-12, dense_output=True)
+    sol = solve_ivp(
+        rhs,
+        (0.0, t_max),
+        np.concatenate([p0, v0]),
+        events=hit_ground,
+        rtol=1e-10,
+        atol=1e-12,
+        dense_output=True,
+    )
     if sol.status != 1 or not len(sol.t_events[0]):
         raise SolverError(f"drag flight did not reach the ground: {sol.message}")
     tf = float(sol.t_events[0][0])

@@ -108,7 +108,9 @@ SEED_STEEL = Material(
     youngs_modulus=200e9,
     density=7500.0,
     poisson_ratio=0.3,
-    source="seed paper, section II.A",
+    yield_strain=1.0e9 / 200e9,
+    source="seed paper, section II.A (E, density); nu 0.3 and a 1 GPa yield strength are "
+    "assumed, typical of tempered carbon spring steel: the seed gives neither",
 )
 
 MATERIALS: dict[str, Material] = {

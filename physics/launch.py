@@ -1,0 +1,90 @@
+"""The record of one launch, shared by every scene: plain, serialisable, in SI units.
+
+Angles are reported in degrees (a user-facing edge); everything else is SI.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class LaunchResult:
+    """What a launch computed.
+
+    Attributes:
+        scene: scene name ("beam", "y").
+        status: "ok"; "no_release" when the bird never separated within the time limit;
+            "failed" when a solve failed (see ``message``).
+        range: downrange distance (m) on the ground from the catapult's base to the landing point.
+        lateral: sideways offset (m) of the landing point (y).
+        landing_point: [x, y, z] (m).
+        release_time: time from letting go to separation (s).
+        release_position, release_velocity: of the bird at separation ([x, y, z] m, m/s).
+        launch_angle: angle of the bird's velocity above the horizontal at separation (deg).
+        release_angle: scene-specific angle at separation (deg), e.g. the beam's last edge.
+        time_of_flight: s.
+        stored_energy: elastic energy at the hold (J).
+        bird_kinetic_energy: at separation (J).
+        structure_kinetic_energy: of the rods at separation (J).
+        efficiency: bird kinetic energy / stored energy.
+        energy: further energy terms (J) by name, e.g. the frame / string split.
+        pull_force: force that holds the pull (N).
+        warnings: conditions worth knowing (e.g. yield exceeded).
+        message: details of a failure.
+        wall_time: s.
+        solver: statistics (steps, Newton iterations, rejected steps).
+        trajectory: sampled flight path [[x, y, z], ...] (m); left out of JSON unless asked.
+    """
+
+    scene: str
+    status: str
+    range: float | None = None
+    lateral: float | None = None
+    landing_point: list[float] | None = None
+    release_time: float | None = None
+    release_position: list[float] | None = None
+    release_velocity: list[float] | None = None
+    launch_angle: float | None = None
+    release_angle: float | None = None
+    time_of_flight: float | None = None
+    stored_energy: float | None = None
+    bird_kinetic_energy: float | None = None
+    structure_kinetic_energy: float | None = None
+    efficiency: float | None = None
+    energy: dict[str, float] = field(default_factory=dict)
+    pull_force: float | None = None
+    warnings: list[str] = field(default_factory=list)
+    message: str = ""
+    wall_time: float = 0.0
+    solver: dict[str, float] = field(default_factory=dict)
+    trajectory: list[list[float]] = field(default_factory=list)
+
+    def to_dict(self, trajectory: bool = False) -> dict:
+        """Plain Python types only (floats, lists, dicts)."""
+        out = {k: _plain(v) for k, v in asdict(self).items()}
+        if not trajectory:
+            out.pop("trajectory")
+        return out
+
+    def to_json(self, trajectory: bool = False, **kwargs) -> str:
+        return json.dumps(self.to_dict(trajectory), **kwargs)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> LaunchResult:
+        return cls(**data)
+
+
+def _plain(value):
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return value

@@ -1,0 +1,293 @@
+"""The planar beam catapult (seed paper, part 1).
+
+A slender elastic beam is clamped at its base, leaning back from the vertical by the *clamp angle*;
+a bird rests on its tip. A hand pulls the tip back along the beam's backward normal by the *pull*
+distance (a displacement-controlled static solve with gravity), holds it, and lets go. The beam
+swings forward; the bird leaves the tip when the beam would have to pull it back (the normal
+contact force changes sign, located as an event inside a time step), with the tip's velocity at
+that instant, and flies to the ground.
+
+Choices the seed leaves open (documented defaults):
+
+* Length 1 m: with the seed's 3 cm x 3.5 mm steel section this is a beam a person can bend by hand
+  (tip stiffness 3EI/L^3 of about 64 N/m) and slender (L/h of about 286).
+* The clamp angle is measured from the vertical, leaning back (towards -x). The tip then swings
+  out roughly perpendicular to the beam, so the clamp angle sets the launch angle; the bird leaves
+  near the straight shape, slightly before it.
+* The clamp sits on the ground (``base_height`` 0) at the origin; range is measured along +x.
+* The contact is unilateral along the tip's forward normal: with ``m_t`` the beam's share of the
+  tip node and ``m_b`` the bird, the force on the bird is ``m_b / (m_t + m_b)`` times the elastic
+  force on the tip node, which needs only positions and is exact at interpolated states.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from physics.dynamics import Event, integrate
+from physics.errors import SolverError
+from physics.flight import Drag, fly
+from physics.launch import LaunchResult
+from physics.materials import Material, get_material
+from physics.model import STANDARD_GRAVITY, Model
+from physics.network import RodNetwork
+from physics.sections import Rectangle
+from physics.state import RodState
+from physics.statics import Pull, solve_static
+from physics.validation import (
+    check_int_at_least,
+    check_nonnegative,
+    check_positive,
+    check_range,
+)
+
+MAX_CLAMP_ANGLE_DEG = 80.0
+
+
+@dataclass(frozen=True)
+class BeamParams:
+    """Parameters of the beam catapult (SI units).
+
+    Attributes:
+        length: beam length (m).
+        width, thickness: rectangular section (m); bending is through the thickness.
+        material: a preset name (see ``physics.materials.MATERIALS``).
+        youngs_modulus, density: override the material's values when given (Pa, kg/m^3).
+        n_nodes: nodes along the beam (>= 3).
+        bird_mass: kg. bird_diameter: m (for drag).
+        base_height: height of the clamp above the ground (m).
+        gravity: m/s^2.
+        drag: quadratic air drag in flight; drag_coefficient, air_density (kg/m^3).
+        scheme, dt: time integrator and step (s) of the release.
+        max_time: longest release simulated before reporting "no_release" (s).
+        pull_increments: load steps of the static pull.
+    """
+
+    length: float = 1.0
+    width: float = 0.03
+    thickness: float = 0.0035
+    material: str = "seed_steel"
+    youngs_modulus: float | None = None
+    density: float | None = None
+    n_nodes: int = 50
+    bird_mass: float = 0.01
+    bird_diameter: float = 0.04
+    base_height: float = 0.0
+    gravity: float = STANDARD_GRAVITY
+    drag: bool = False
+    drag_coefficient: float = 0.47
+    air_density: float = 1.225
+    scheme: str = "implicit_midpoint"
+    dt: float = 2e-4
+    max_time: float = 1.0
+    pull_increments: int = 10
+
+    def __post_init__(self) -> None:
+        for name in (
+            "length",
+            "width",
+            "thickness",
+            "bird_mass",
+            "bird_diameter",
+            "dt",
+            "max_time",
+        ):
+            check_positive(name, getattr(self, name))
+        for name in ("base_height", "gravity", "drag_coefficient", "air_density"):
+            check_nonnegative(name, getattr(self, name))
+        for name in ("youngs_modulus", "density"):
+            if getattr(self, name) is not None:
+                check_positive(name, getattr(self, name))
+        check_int_at_least("n_nodes", self.n_nodes, 3)
+        check_int_at_least("pull_increments", self.pull_increments, 1)
+        get_material(self.material)
+        if self.scheme not in ("implicit_euler", "implicit_midpoint", "newmark"):
+            raise ValueError(
+                f"scheme must be implicit_euler, implicit_midpoint or newmark, got {self.scheme!r}"
+            )
+
+    @property
+    def resolved_material(self) -> Material:
+        base = get_material(self.material)
+        return replace(
+            base,
+            youngs_modulus=self.youngs_modulus or base.youngs_modulus,
+            density=self.density or base.density,
+        )
+
+    def with_values(self, **changes) -> BeamParams:
+        """A copy with some fields changed (validated); unknown names are rejected."""
+        unknown = set(changes) - set(asdict(self))
+        if unknown:
+            raise ValueError(
+                f"unknown beam parameter(s) {sorted(unknown)}; valid: {sorted(asdict(self))}"
+            )
+        return replace(self, **changes)
+
+
+PRESETS: dict[str, BeamParams] = {
+    "default": BeamParams(),
+    # The seed's own numerics: implicit Euler with dt = 0.01 s.
+    "seed": BeamParams(scheme="implicit_euler", dt=0.01),
+}
+
+
+@dataclass
+class BeamLaunch:
+    """Everything a launch computed, for plots: the result and the key states."""
+
+    result: LaunchResult
+    model: Model
+    hold: RodState
+    release: RodState | None
+    release_path: list[RodState]
+
+
+class BeamCatapult:
+    """The beam catapult scene: ``launch(pull, angle)`` -> :class:`LaunchResult`."""
+
+    name = "beam"
+
+    def __init__(self, params: BeamParams | None = None) -> None:
+        self.params = params or BeamParams()
+
+    def launch(self, pull: float, angle: float) -> LaunchResult:
+        """Pull the tip back by ``pull`` (m) with the beam leaning back by ``angle`` (rad)."""
+        return self.simulate(pull, angle).result
+
+    def simulate(self, pull: float, angle: float) -> BeamLaunch:
+        """As :meth:`launch`, keeping the model and states."""
+        p = self.params
+        pull = check_range("pull", pull, 0.0, 0.8 * p.length)
+        angle = check_range("clamp angle", angle, 0.0, np.radians(MAX_CLAMP_ANGLE_DEG))
+        started = time.perf_counter()
+        model, tip, prev = self._build(angle)
+        forward = np.array([np.cos(angle), np.sin(angle)])
+        result = LaunchResult(scene=self.name, status="ok")
+        try:
+            held = solve_static(model, pull=Pull(tip, -forward, pull), increments=p.pull_increments)
+        except SolverError as exc:
+            result.status, result.message = "failed", f"pull: {exc}"
+            result.wall_time = time.perf_counter() - started
+            return BeamLaunch(result, model, model.rest_state(), None, [])
+        result.pull_force = held.pull_force
+        result.stored_energy = model.elastic_energy(held.state)
+        result.warnings.extend(self._yield_warnings(model, held.state))
+        launch = self._release(model, held.state, tip, prev, result)
+        result.wall_time = time.perf_counter() - started
+        return launch
+
+    # ------------------------------------------------------------------ pieces
+    def _build(self, angle: float) -> tuple[Model, int, int]:
+        p = self.params
+        net = RodNetwork(planar=True)
+        base = np.array([0.0, p.base_height])
+        direction = np.array([-np.sin(angle), np.cos(angle)])
+        rod = net.add_rod(
+            section=Rectangle(p.width, p.thickness),
+            material=p.resolved_material,
+            start=base,
+            end=base + p.length * direction,
+            n_nodes=p.n_nodes,
+        )
+        net.clamp(rod)
+        net.add_mass(rod.nodes[-1], p.bird_mass)
+        return Model(net, gravity=p.gravity), rod.nodes[-1], rod.nodes[-2]
+
+    def _release(self, model, held, tip, prev, result) -> BeamLaunch:
+        p = self.params
+        share = p.bird_mass / model.node_mass[tip]
+        tip_dofs = model.node_dofs[tip]
+        no_load = np.zeros(model.n_dofs)
+
+        def contact_force(state: RodState) -> float:
+            """Normal force of the tip on the bird (N): positive while the beam pushes it."""
+            ev = model.evaluate(state.q, state, dead_load=no_load)
+            f_elastic = -ev.residual[tip_dofs]
+            x = state.q[model.node_dofs[[prev, tip]]]
+            t = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
+            return float(share * f_elastic @ np.array([t[1], -t[0]]))
+
+        separation = Event(contact_force, terminal=True, direction=-1.0, name="separation")
+        try:
+            out = integrate(
+                model,
+                held,
+                p.max_time,
+                p.dt,
+                scheme=p.scheme,
+                events=[separation],
+                store_every=max(1, int(round(2e-3 / p.dt))),
+            )
+        except SolverError as exc:
+            result.status, result.message = "failed", f"release: {exc}"
+            return BeamLaunch(result, model, held, None, [])
+        result.solver = {
+            "steps": out.n_steps,
+            "newton_iterations": out.n_newton,
+            "rejected_steps": out.n_rejected,
+        }
+        if out.status != 1:
+            result.status = "no_release"
+            result.message = f"the bird did not separate within {p.max_time} s"
+            return BeamLaunch(result, model, held, None, out.states)
+        sep = out.state_events[0][0]
+        self._fill_release(model, held, sep, tip, prev, result)
+        return BeamLaunch(result, model, held, sep, out.states)
+
+    def _fill_release(self, model, held, sep, tip, prev, result) -> None:
+        p = self.params
+        pos = model.positions(sep)
+        vel = model.velocities(sep)[tip]
+        edge = pos[tip] - pos[prev]
+        e_hold, e_sep = model.energies(held), model.energies(sep)
+        bird_ke = 0.5 * p.bird_mass * float(vel @ vel)
+        result.release_time = sep.time - held.time
+        result.release_position = pos[tip].tolist()
+        result.release_velocity = vel.tolist()
+        result.launch_angle = float(np.degrees(np.arctan2(vel[2], vel[0])))
+        result.release_angle = float(np.degrees(np.arctan2(edge[2], edge[0])))
+        result.bird_kinetic_energy = bird_ke
+        result.structure_kinetic_energy = e_sep["kinetic"] - bird_ke
+        result.efficiency = bird_ke / result.stored_energy if result.stored_energy else 0.0
+        elastic_sep = e_sep["stretch"] + e_sep["bend"]
+        result.energy = {
+            "elastic_at_release": elastic_sep,
+            "gravity_change": e_sep["gravity"] - e_hold["gravity"],
+            "balance_error": (e_sep["kinetic"] + elastic_sep + e_sep["gravity"])
+            - (result.stored_energy + e_hold["gravity"]),
+        }
+        drag = Drag(p.drag_coefficient, p.bird_diameter, p.air_density) if p.drag else None
+        flight = fly(pos[tip], vel, mass=p.bird_mass, drag=drag, ground=0.0, gravity=p.gravity)
+        result.landing_point = flight.landing_point.tolist()
+        result.range = float(flight.landing_point[0])
+        result.lateral = float(flight.landing_point[1])
+        result.time_of_flight = flight.time_of_flight
+        result.trajectory = flight.positions.tolist()
+
+    def _yield_warnings(self, model: Model, state: RodState) -> list[str]:
+        """Flag a hold whose peak strain (bending plus axial) exceeds the yield strain."""
+        material = self.params.resolved_material
+        if material.yield_strain is None:
+            return []
+        x = model.positions(state, include_ghosts=True)[:, [0, 2]]
+        kappa = np.zeros(model.n_stencils)
+        from physics.bending import planar_curvature
+
+        planar_curvature(x, model.st_nodes, kappa)
+        bending = np.abs(kappa) / model.voronoi * 0.5 * self.params.thickness
+        e = (
+            x[model.edge_nodes[: model.n_real_edges, 1]]
+            - x[model.edge_nodes[: model.n_real_edges, 0]]
+        )
+        axial = np.abs(np.linalg.norm(e, axis=1) / model.rest_length - 1.0)
+        peak = float(bending.max() + axial.max())
+        if peak > material.yield_strain:
+            return [
+                f"peak strain {peak:.2e} at the hold exceeds the yield strain "
+                f"{material.yield_strain:.2e} of {material.name}: the beam would deform plastically"
+            ]
+        return []

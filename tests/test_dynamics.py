@@ -1,0 +1,391 @@
+"""Time integration of the rod engine against vibration theory and exact conservation laws.
+
+Every reference is independent of the engine's output: Euler-Bernoulli frequencies from
+``references.py``, generalised eigenvalues of the engine's own Jacobian and lumped mass computed
+here with scipy, the closed-form energy behaviour of each scheme on a linear mode, the exact
+energy envelope of a mass-proportionally damped oscillator, and free fall under constant gravity.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+from references import cantilever_frequencies
+
+from physics import (
+    ConvergenceError,
+    DynamicsResult,
+    Event,
+    Loads,
+    Model,
+    NewtonOptions,
+    Rectangle,
+    RodNetwork,
+    integrate,
+    solve_static,
+)
+from physics.materials import SEED_STEEL
+
+L = 1.0  # m, cantilever length
+STRIP = Rectangle(width=0.03, thickness=0.0035)  # the seed steel strip, thickness along m1
+EI_SOFT = SEED_STEEL.youngs_modulus * STRIP.I1  # N m^2, bending along m1 (the thickness)
+EI_STIFF = SEED_STEEL.youngs_modulus * STRIP.I2  # N m^2, bending along m2 (the width)
+RHO_A = SEED_STEEL.density * STRIP.area  # kg/m
+AMPLITUDE = 1e-5 * L  # m, tip amplitude of the linear-mode tests
+# At dt ~ 1e-5 s the round-off of the inertia term c M (y - y_tilde) (c ~ 1/dt^2) exceeds the
+# model's force_floor and Newton stalls just above its tolerance; a residual tolerance relative
+# to the ~10 N elastic forces keeps the fine reference run converging (still ~1e-14 m per step).
+REFERENCE_NEWTON = NewtonOptions(rtol=1e-5)
+
+
+def cantilever(n_nodes, *, planar=True, damping=0.0):
+    """A straight strip along +x from the origin, clamped at its start, no gravity."""
+    net = RodNetwork(planar=planar)
+    if planar:
+        rod = net.add_rod(
+            section=STRIP, material=SEED_STEEL, start=[0.0, 0.0], end=[L, 0.0], n_nodes=n_nodes
+        )
+    else:
+        rod = net.add_rod(
+            section=STRIP,
+            material=SEED_STEEL,
+            start=[0.0, 0.0, 0.0],
+            end=[L, 0.0, 0.0],
+            n_nodes=n_nodes,
+            m1_hint=[0.0, 0.0, 1.0],
+        )
+    net.clamp(rod, end="start")
+    return Model(net, gravity=0.0, damping=damping), rod
+
+
+def rest_modes(model):
+    """Generalised eigenpairs (omega in rad/s, full-length mode vectors) of K at rest vs M."""
+    rest = model.rest_state()
+    jac = model.new_jacobian()
+    model.evaluate(rest.q, rest, jacobian=jac)
+    free = ~model.fixed
+    stiffness = jac.to_dense()[np.ix_(free, free)]
+    eigvals, vectors = scipy.linalg.eigh(stiffness, np.diag(model.mass[free]))
+    modes = np.zeros((model.n_dofs, len(eigvals)))
+    modes[free] = vectors
+    return np.sqrt(eigvals), modes
+
+
+def mode_state(model, rod, mode):
+    """The rest state displaced along ``mode``, scaled to a tip lift of AMPLITUDE, at rest."""
+    rest = model.rest_state()
+    tip_z = model.node_dofs[rod.nodes[-1]][-1]
+    state = rest.copy()
+    state.q = rest.q + mode * (AMPLITUDE / mode[tip_z])
+    frames = model.frames_at(state.q, rest)
+    state.tangents = frames.tangents
+    state.directors = frames.directors
+    state.ref_twist = frames.ref_twist
+    state.edge_angles = frames.edge_angles
+    return state
+
+
+def total_energy(result):
+    """Stretch + bend + kinetic energy (J) of every stored state."""
+    e = result.energies
+    return e["stretch"] + e["bend"] + e["kinetic"]
+
+
+@pytest.fixture(scope="module")
+def planar_50():
+    """The 50-node planar cantilever, its rest modes and the first-mode initial state."""
+    model, rod = cantilever(50)
+    omega, modes = rest_modes(model)
+    return model, rod, omega, modes, mode_state(model, rod, modes[:, 0])
+
+
+@pytest.fixture(scope="module")
+def released_beam():
+    """10-node cantilever pre-bent by a tip load P L^2 / EI = 0.5, released (no load, no gravity).
+
+    With the load removed the tip node carries an unbalanced point force, which excites every
+    bending mode with a tip participation whose phase error grows like k^2 for mode k; the
+    classical orders only appear once dt resolves the top bending mode, so the mesh is kept
+    coarse (top bending mode ~1650 rad/s at 10 nodes, ~7500 rad/s at 20).
+    """
+    model, rod = cantilever(10)
+    omega, _ = rest_modes(model)
+    tip = rod.nodes[-1]
+    loads = Loads(forces={tip: np.array([0.0, -0.5 * EI_SOFT / L**2])})
+    bent = solve_static(model, loads=loads, increments=5).state
+    period = 2.0 * math.pi / omega[0]
+    dt = period / 800.0
+    t_end = 200 * dt  # a quarter period
+    reference = integrate(
+        model,
+        bent,
+        t_end,
+        dt / 64,
+        scheme="implicit_midpoint",
+        record_energies=False,
+        options=REFERENCE_NEWTON,
+    )
+    assert reference.n_rejected == 0
+    return model, tip, bent, t_end, dt, reference
+
+
+# ---------------------------------------------------------------------------------------------
+# natural frequencies
+
+
+def test_planar_frequencies_match_euler_bernoulli(planar_50) -> None:
+    """First two eigenfrequencies of (K, M) at rest vs Euler-Bernoulli, within 1%."""
+    _, _, omega, _, _ = planar_50
+    reference = cantilever_frequencies(2, L, EI_SOFT, RHO_A)
+    np.testing.assert_allclose(omega[:2], reference, rtol=0.01)
+
+
+def test_3d_soft_plane_mode_matches_euler_bernoulli() -> None:
+    """3-D strip with m1 along z: the lowest mode bends in x-z and matches EB with I1 (1%).
+
+    The first mode polarised along y (bending across the width) matches EB with I2 too.
+    """
+    model, rod = cantilever(50, planar=False)
+    omega, modes = rest_modes(model)
+    nodes = list(rod.nodes)
+    y_dofs, z_dofs = model.node_dofs[nodes, 1], model.node_dofs[nodes, 2]
+
+    def share(k, dofs):
+        return np.sum(model.mass[dofs] * modes[dofs, k] ** 2)  # modes are M-normalised
+
+    assert share(0, z_dofs) > 0.99
+    assert omega[0] == pytest.approx(cantilever_frequencies(1, L, EI_SOFT, RHO_A)[0], rel=0.01)
+    first_y = next(k for k in range(len(omega)) if share(k, y_dofs) > 0.99)
+    assert omega[first_y] == pytest.approx(
+        cantilever_frequencies(1, L, EI_STIFF, RHO_A)[0], rel=0.01
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# energy behaviour of the schemes on the first mode
+
+
+@pytest.mark.parametrize("scheme", ["implicit_midpoint", "newmark"])
+def test_second_order_schemes_conserve_energy(planar_50, scheme) -> None:
+    """Undamped first mode, 20 periods at dt = T/100: energy within 0.1% of the initial one."""
+    model, _, omega, _, start = planar_50
+    period = 2.0 * math.pi / omega[0]
+    out = integrate(model, start, 20 * period, period / 100, scheme=scheme)
+    assert out.n_steps == 2000
+    energy = total_energy(out)
+    assert np.max(np.abs(energy / energy[0] - 1.0)) < 1e-3
+
+
+@pytest.mark.parametrize("steps_per_period", [50, 20])
+def test_implicit_euler_energy_decay(planar_50, steps_per_period) -> None:
+    """Implicit Euler on the first mode: log(E_n / E_0) vs -n log(1 + (omega dt)^2), within 1%.
+
+    omega is the discrete eigenfrequency of the mode; checked at every step of one period.
+    """
+    model, _, omega, _, start = planar_50
+    period = 2.0 * math.pi / omega[0]
+    dt = period / steps_per_period
+    out = integrate(model, start, period, dt, scheme="implicit_euler")
+    energy = total_energy(out)
+    n = np.arange(len(energy))[1:]
+    predicted = -n * math.log1p((omega[0] * dt) ** 2)
+    np.testing.assert_allclose(np.log(energy[1:] / energy[0]), predicted, rtol=0.01)
+
+
+def test_mass_proportional_damping_decay_rate() -> None:
+    """Damped first mode (implicit midpoint, dt = T_d/100): energy decay rate vs gamma, 2%.
+
+    For q'' + gamma q' + omega^2 q = 0 started from rest, the velocity vanishes again at every
+    multiple of the damped period T_d = 2 pi / sqrt(omega^2 - gamma^2 / 4), where the energy is
+    exactly E_0 exp(-gamma t).
+    """
+    gamma = 1.0  # 1/s
+    model, rod = cantilever(50, damping=gamma)
+    omega, modes = rest_modes(model)
+    damped_period = 2.0 * math.pi / math.sqrt(omega[0] ** 2 - gamma**2 / 4)
+    start = mode_state(model, rod, modes[:, 0])
+    out = integrate(
+        model, start, 5 * damped_period, damped_period / 100, scheme="implicit_midpoint"
+    )
+    energy = total_energy(out)
+    at_periods = np.arange(100, len(energy), 100)
+    rates = -np.log(energy[at_periods] / energy[0]) / out.t[at_periods]
+    np.testing.assert_allclose(rates, gamma, rtol=0.02)
+
+
+# ---------------------------------------------------------------------------------------------
+# temporal convergence on a nonlinear release
+
+
+def tip_errors(model, tip, result, reference):
+    """Max over the run's stored times of |tip - reference tip| (m); dt_ref divides dt."""
+    stride = round((len(reference.states) - 1) / (len(result.states) - 1))
+    assert result.n_rejected == 0
+    assert len(reference.states[::stride]) == len(result.states)
+    tips = np.array([model.positions(s)[tip] for s in result.states])
+    ref = np.array([model.positions(s)[tip] for s in reference.states[::stride]])
+    return float(np.max(np.linalg.norm(tips - ref, axis=1)))
+
+
+@pytest.mark.parametrize(
+    ("scheme", "low", "high"),
+    [("implicit_euler", 0.8, 1.2), ("implicit_midpoint", 1.8, 2.2), ("newmark", 1.8, 2.2)],
+)
+def test_temporal_convergence_order(released_beam, scheme, low, high) -> None:
+    """Order from tip errors at dt, dt/2, dt/4 vs an implicit-midpoint run at dt/64.
+
+    The error is the largest tip-position error over the stored times up to t_end (a quarter
+    period), not only at t_end: the leading error coefficient is a sum of modal terms that
+    oscillate in time, and at one instant it can nearly cancel (for implicit Euler it does at
+    exactly T/4, where the first mode's amplitude error multiplies cos(omega t) = 0).
+    """
+    model, tip, bent, t_end, dt, reference = released_beam
+    errors = [
+        tip_errors(
+            model,
+            tip,
+            integrate(model, bent, t_end, dt / 2**k, scheme=scheme, record_energies=False),
+            reference,
+        )
+        for k in range(3)
+    ]
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((orders >= low) & (orders <= high)), (errors, orders)
+
+
+# ---------------------------------------------------------------------------------------------
+# events
+
+
+def tip_vz(model, rod):
+    """Event function: vertical velocity (m/s) of the rod's tip."""
+    dof = model.node_dofs[rod.nodes[-1]][-1]
+    return lambda state: float(state.v[dof])
+
+
+def test_terminal_event_at_half_period(planar_50) -> None:
+    """From rest at max lift the tip velocity first rises through zero at T/2 (0.5%).
+
+    T = 2 pi / omega of the discrete mode; implicit midpoint at dt = T/200. The terminal event
+    stops the run: status 1, the last stored time and state are the interpolated event's.
+    """
+    model, rod, omega, _, start = planar_50
+    period = 2.0 * math.pi / omega[0]
+    dt = period / 200
+    event = Event(tip_vz(model, rod), terminal=True, direction=1.0, name="tip at rest")
+    out = integrate(model, start, period, dt, scheme="implicit_midpoint", events=[event])
+    assert out.status == 1
+    assert len(out.t_events[0]) == 1
+    t_event = out.t_events[0][0]
+    assert t_event == pytest.approx(period / 2, rel=0.005)
+    assert out.t[-1] == t_event
+    assert out.t[-2] < t_event < out.t[-2] + dt  # interpolated inside a step, not a step end
+    last, hit = out.states[-1], out.state_events[0][0]
+    assert last.time == t_event
+    np.testing.assert_array_equal(last.q, hit.q)
+    np.testing.assert_array_equal(last.v, hit.v)
+    assert abs(event.function(last)) < 1e-8 * omega[0] * AMPLITUDE
+
+
+def test_non_terminal_event_records_every_crossing(planar_50) -> None:
+    """direction=0 over three periods: six zero crossings of the tip velocity, at k T/2 (0.5%).
+
+    The run goes to 3.25 T so that the crossing at 3 T lies inside a step.
+    """
+    model, rod, omega, _, start = planar_50
+    period = 2.0 * math.pi / omega[0]
+    event = Event(tip_vz(model, rod), terminal=False, direction=0.0)
+    out = integrate(
+        model, start, 3.25 * period, period / 200, scheme="implicit_midpoint", events=[event]
+    )
+    assert out.status == 0
+    assert out.t[-1] == pytest.approx(3.25 * period)
+    np.testing.assert_allclose(
+        out.t_events[0], np.arange(1, 7) * period / 2, rtol=0, atol=0.005 * period / 2
+    )
+    assert len(out.state_events[0]) == 6
+
+
+# ---------------------------------------------------------------------------------------------
+# failure handling and input validation
+
+
+@pytest.mark.parametrize(
+    ("scheme", "dt"),
+    [
+        ("implicit_euler", 1.0),
+        ("implicit_euler", 10.0),
+        ("implicit_midpoint", 1.0),
+        ("newmark", 1.0),
+        ("newmark", 10.0),
+    ],
+)
+def test_huge_step_converges_or_raises_without_nan(scheme, dt) -> None:
+    """A strongly bent 20-node beam released with dt >> T: converge, or ConvergenceError.
+
+    Either way no stored state holds a NaN; the error carries step, time, residual and the
+    partial DynamicsResult up to the failing step.
+    """
+    model, rod = cantilever(20)
+    loads = Loads(forces={rod.nodes[-1]: np.array([0.0, -2.0 * EI_SOFT / L**2])})
+    bent = solve_static(model, loads=loads, increments=15).state
+    t_end = 3 * dt
+    try:
+        result = integrate(model, bent, t_end, dt, scheme=scheme)
+    except ConvergenceError as err:
+        result = err.partial
+        assert isinstance(result, DynamicsResult)
+        assert isinstance(err.step, int) and err.step == result.n_steps
+        assert 0.0 <= err.time < t_end and err.time == pytest.approx(result.t[-1])
+        assert math.isfinite(err.residual) and err.residual > 0.0
+    assert len(result.states) == len(result.t) >= 1
+    for state in result.states:
+        assert np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))
+
+
+@pytest.mark.parametrize(
+    ("t_end", "dt", "field"),
+    [
+        (1.0, 0.0, "dt"),
+        (1.0, -1e-3, "dt"),
+        (1.0, math.nan, "dt"),
+        (0.0, 1e-3, "t_end"),
+        (-1.0, 1e-3, "t_end"),
+        (math.nan, 1e-3, "t_end"),
+    ],
+)
+def test_bad_time_arguments_raise_value_error(t_end, dt, field) -> None:
+    """dt <= 0 (or NaN) and t_end <= start time raise a ValueError naming the field."""
+    model, _ = cantilever(5)
+    with pytest.raises(ValueError, match=field):
+        integrate(model, model.rest_state(), t_end, dt)
+
+
+# ---------------------------------------------------------------------------------------------
+# free fall
+
+
+@pytest.mark.parametrize("planar", [True, False])
+def test_free_rod_falls_as_g_t_squared_over_two(planar) -> None:
+    """Free inclined rod under gravity: centre-of-mass drop vs g t^2 / 2 at every step (1e-9).
+
+    Implicit midpoint is exact for a constant force; the lumped masses are half an edge at the
+    ends and a full edge inside (equal edges), which the centre of mass is weighted with.
+    """
+    g = 9.80665
+    n = 6
+    net = RodNetwork(planar=planar)
+    start, end = ([0.0, 0.5], [0.2, 0.6]) if planar else ([0.0, 0.0, 0.5], [0.2, 0.1, 0.6])
+    net.add_rod(section=STRIP, material=SEED_STEEL, start=start, end=end, n_nodes=n)
+    model = Model(net, gravity=g)
+    weights = np.r_[0.5, np.ones(n - 2), 0.5]
+    weights /= weights.sum()
+    out = integrate(model, model.rest_state(), 0.1, 1e-3, scheme="implicit_midpoint")
+    com = np.array([weights @ model.positions(s) for s in out.states])
+    drop = com[0, 2] - com[1:, 2]
+    exact = 0.5 * g * out.t[1:] ** 2
+    np.testing.assert_allclose(drop, exact, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(com[:, :2] - com[0, :2], 0.0, rtol=0, atol=1e-12)
