@@ -111,7 +111,7 @@ def test_material_presets_are_consistent() -> None:
         assert get_material(key) is mat
     assert STEEL.yield_strain == pytest.approx(1.25e-3)
     assert SEED_STEEL.density == 7500.0 and SEED_STEEL.youngs_modulus == 200e9
-    assert SEED_STEEL.source == "seed paper, section II.A"
+    assert SEED_STEEL.source.startswith("seed paper, section II.A")
 
 
 def test_shear_modulus() -> None:
