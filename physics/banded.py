@@ -72,9 +72,10 @@ class BandMatrix:
         self._lu = None
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """Solve ``A x = rhs`` by banded LU, keeping the factors for :meth:`resolve`."""
+        """Solve ``A x = rhs`` by banded LU, in place: afterwards ``ab`` holds the LU factors,
+        used by :meth:`resolve` until the matrix is assembled again."""
         kl = self.half_width
-        lu, piv, x, info = dgbsv(kl, kl, self.ab, rhs, overwrite_ab=False, overwrite_b=False)
+        lu, piv, x, info = dgbsv(kl, kl, self.ab, rhs, overwrite_ab=True, overwrite_b=False)
         if info != 0:
             raise SingularMatrixError(f"banded LU failed (LAPACK info {info}): singular matrix")
         self._lu, self._piv = lu, piv

@@ -93,6 +93,7 @@ class Model:
         self._build_masses(network)
         self._build_fixed(network)
         self._rest_state = self._make_rest_state()
+        self.force_floor = self._round_off_floor()
 
     # ------------------------------------------------------------------ construction
     @staticmethod
@@ -627,8 +628,7 @@ class Model:
         frames.reference_twist(t, u, self.st_edges, self.st_signs, source.ref_twist, twist)
         return Evaluation(np.zeros(0), 0.0, None, t, u, twist, np.zeros(0))
 
-    @property
-    def force_floor(self) -> float:
+    def _round_off_floor(self) -> float:
         """Round-off level of the residual (N).
 
         Edge vectors are differences of positions of size ``X``, so they carry an absolute error

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 from physics.banded import BandMatrix, SingularMatrixError
@@ -85,7 +87,7 @@ def newton_solve(
     """
     y = y0.copy()
     ev = evaluate(y, jacobian)
-    r_norm = float(np.linalg.norm(ev.residual))
+    r_norm = _norm(ev.residual)
     if not np.isfinite(r_norm):
         return NewtonResult(y, ev, 0, r_norm, False, "non-finite residual at the initial guess")
     r_tol = max(options.rtol * max(force_scale, r_norm), force_floor)
@@ -97,7 +99,7 @@ def newton_solve(
                 dy, d_lam = _border(jacobian, control, y, dy)
         except SingularMatrixError as exc:
             return NewtonResult(y, ev, it, r_norm, False, str(exc))
-        if not np.all(np.isfinite(dy)) or not np.isfinite(d_lam):
+        if not np.isfinite(float(dy.sum()) + d_lam):
             return NewtonResult(y, ev, it, r_norm, False, "non-finite Newton correction")
         slope = float(ev.residual @ dy) if control is None else 0.0
         lam0 = control.multiplier if control is not None else 0.0
@@ -107,7 +109,7 @@ def newton_solve(
             if control is not None:
                 control.multiplier = lam0 + alpha * d_lam
             ev_trial = evaluate(trial, jacobian)
-            n_trial = float(np.linalg.norm(ev_trial.residual))
+            n_trial = _norm(ev_trial.residual)
             if np.isfinite(n_trial) and np.isfinite(ev_trial.potential):
                 if control is not None:
                     break  # full bordered steps; continuation keeps them small
@@ -122,6 +124,10 @@ def newton_solve(
         if alpha * float(np.max(np.abs(dy))) <= options.xtol * length_scale and r_norm <= r_tol:
             return NewtonResult(y, ev, it, r_norm, True, "converged")
     return NewtonResult(y, ev, options.max_iter, r_norm, False, "maximum iterations reached")
+
+
+def _norm(v: np.ndarray) -> float:
+    return math.sqrt(float(v @ v))
 
 
 def _border(jacobian: BandMatrix, control: LoadControl, y: np.ndarray, a: np.ndarray):
