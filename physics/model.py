@@ -24,7 +24,7 @@ the form shared by statics (``c = 0``) and every implicit time stepper.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -38,10 +38,11 @@ from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_nonnegative
 
 STANDARD_GRAVITY = 9.80665  # m/s^2
+_NO_DIRECTORS = np.zeros((0, 3))  # planar models carry no reference directors
+_NO_VALUES = np.zeros(0)
 
 
-@dataclass(frozen=True)
-class Evaluation:
+class Evaluation(NamedTuple):
     """Residual (N, N m), merit (J), Jacobian and the frames at the evaluated configuration.
 
     ``potential`` is the incremental potential whose gradient the residual is (elastic energy,
@@ -495,7 +496,7 @@ class Model:
                 angles,
                 energy,
             )
-            ev = Evaluation(r, potential, jacobian, t, np.zeros((0, 3)), np.zeros(0), angles)
+            ev = Evaluation(r, potential, jacobian, t, _NO_DIRECTORS, _NO_VALUES, angles)
         else:
             if end_moments:
                 raise ValueError("end_moments are in-plane moments: planar models only")
@@ -528,7 +529,7 @@ class Model:
                 twist,
                 energy,
             )
-            ev = Evaluation(r, potential, jacobian, t, u, twist, np.zeros(0))
+            ev = Evaluation(r, potential, jacobian, t, u, twist, _NO_VALUES)
         self._last_energy = energy
         return ev
 
