@@ -320,11 +320,14 @@ def integrate(
     record_energies: bool = True,
     max_halvings: int = 6,
     options: NewtonOptions = DEFAULT_NEWTON,
+    load_scale: Callable[[float], float] | None = None,
 ) -> DynamicsResult:
     """March ``state`` to ``t_end`` (s) with time step ``dt`` (s).
 
     A step whose Newton solve fails is retried with half the step, down to ``dt / 2**max_halvings``;
-    after two good steps the step grows back. If it still fails, raises
+    after two good steps the step grows back. ``load_scale(t)`` multiplies ``loads`` (not gravity)
+    at the end of each step, e.g. a hand letting go over a few milliseconds. If it still fails,
+    raises
     :class:`~physics.errors.ConvergenceError` whose ``partial`` is the result so far.
     """
     check_positive("dt", dt)
@@ -336,6 +339,7 @@ def integrate(
     started = _time.perf_counter()
     stepper = make_stepper(model, scheme, options)
     dead = model.dead_load_vector(loads)
+    gravity_only = model.gravity_vector.copy()
     moments = loads.end_moments if loads is not None else {}
     current = state.copy()
     current.a = accelerations(model, current, dead, moments)
@@ -346,6 +350,9 @@ def integrate(
     while current.time < t_end - 1e-9 * dt:
         step = min(h, t_end - current.time)
         try:
+            if load_scale is not None:
+                factor = float(load_scale(current.time + step))
+                dead = gravity_only + factor * (model.dead_load_vector(loads) - gravity_only)
             new, res = stepper.step(current, step, dead, moments)
         except StepFailure as failure:
             out.n_rejected += 1
@@ -386,22 +393,43 @@ def _locate_events(model, events, s0, s1, g_prev, out) -> tuple[int, RodState] |
         g1 = float(event.function(s1))
         g0 = g_prev[i]
         g_prev[i] = g1
-        rising, falling = g0 < 0 <= g1, g0 > 0 >= g1
-        if not ((rising and event.direction >= 0) or (falling and event.direction <= 0)):
-            continue
 
         def g(t, fn=event.function):
             return float(fn(hermite_state(model, s0, s1, t)))
 
-        if g0 == 0.0:
+        bracket = _bracket(g, s0.time, s1.time, g0, g1, event.direction)
+        if bracket is None:
             continue
-        t_root = s1.time if g1 == 0.0 else brentq(g, s0.time, s1.time, xtol=1e-14 * s1.time)
+        a, b, g_b = bracket
+        tol = 1e-12 * (s1.time - s0.time)
+        t_root = b if g_b == 0.0 else brentq(g, a, b, xtol=tol)
         st = hermite_state(model, s0, s1, t_root) if t_root < s1.time else s1.copy()
         out.t_events[i].append(t_root)
         out.state_events[i].append(st)
         if event.terminal and (first_terminal is None or t_root < first_terminal[0]):
             first_terminal = (t_root, i, st)
     return None if first_terminal is None else first_terminal[1:]
+
+
+def _bracket(g, t0, t1, g0, g1, direction, samples: int = 8):
+    """An interval [a, b] holding a crossing of ``g`` in the event's direction, or None.
+
+    A step that starts exactly on the surface (``g0 == 0``, e.g. just after a contact opened)
+    is scanned at interior points, so a crossing after a brief excursion is not missed.
+    """
+
+    def crosses(ga, gb):
+        rising, falling = ga < 0 <= gb, ga > 0 >= gb
+        return (rising and direction >= 0) or (falling and direction <= 0)
+
+    if g0 != 0.0:
+        return (t0, t1, g1) if crosses(g0, g1) else None
+    ts = np.linspace(t0, t1, samples + 1)[1:]
+    values = [g(t) for t in ts[:-1]] + [g1]
+    for k in range(1, len(ts)):
+        if values[k - 1] != 0.0 and crosses(values[k - 1], values[k]):
+            return ts[k - 1], ts[k], values[k]
+    return None
 
 
 class _Recorder:

@@ -326,7 +326,7 @@ class Model:
             m = rho * rod.section.area * self.rest_length[j]
             node_mass[self.edge_nodes[j]] += 0.5 * m
             edge_inertia[j] = rho * rod.section.polar * self.rest_length[j]
-        self.bird_masses = dict(network.point_masses)
+        self.point_masses = dict(network.point_masses)
         for node, m in network.point_masses.items():
             node_mass[node] += m
         self.node_mass = node_mass
@@ -398,6 +398,17 @@ class Model:
         self.fixed[dofs] = self._permanent[dofs]
         self._fixed_dofs = np.flatnonzero(self.fixed)
         self._prescribed.pop(int(node), None)
+
+    def set_point_mass(self, node: int, mass: float) -> None:
+        """Replace the point mass at ``node`` (kg; 0 removes it), e.g. when the bird leaves."""
+        node = self._node(node)
+        check_nonnegative("mass", mass)
+        delta = mass - self.point_masses.get(node, 0.0)
+        self.point_masses[node] = mass
+        self.node_mass[node] += delta
+        dofs = self.node_dofs[node]
+        self.mass[dofs] = self.node_mass[node]
+        self.gravity_vector[dofs[-1]] = -self.gravity * self.node_mass[node]
 
     @property
     def prescribed_nodes(self) -> dict[int, np.ndarray]:

@@ -35,7 +35,7 @@ from physics.materials import Material, get_material
 from physics.model import STANDARD_GRAVITY, Model
 from physics.network import RodNetwork
 from physics.sections import Rectangle
-from physics.state import RodState
+from physics.state import Loads, RodState
 from physics.statics import Pull, solve_static
 from physics.validation import (
     check_int_at_least,
@@ -64,6 +64,7 @@ class BeamParams:
         scheme, dt: time integrator and step (s) of the release.
         max_time: longest release simulated before reporting "no_release" (s).
         pull_increments: load steps of the static pull.
+        release_duration: time over which the hand's force falls to zero when it lets go (s).
     """
 
     length: float = 1.0
@@ -84,6 +85,7 @@ class BeamParams:
     dt: float = 2e-4
     max_time: float = 1.0
     pull_increments: int = 10
+    release_duration: float = 5e-3
 
     def __post_init__(self) -> None:
         for name in (
@@ -94,6 +96,7 @@ class BeamParams:
             "bird_diameter",
             "dt",
             "max_time",
+            "release_duration",
         ):
             check_positive(name, getattr(self, name))
         for name in ("base_height", "gravity", "drag_coefficient", "air_density"):
@@ -174,9 +177,10 @@ class BeamCatapult:
             result.wall_time = time.perf_counter() - started
             return BeamLaunch(result, model, model.rest_state(), None, [])
         result.pull_force = held.pull_force
+        self._hand = (Loads(forces={tip: -forward * held.pull_force}), held.state.time)
         result.stored_energy = model.elastic_energy(held.state)
         result.warnings.extend(self._yield_warnings(model, held.state))
-        launch = self._release(model, held.state, tip, prev, result)
+        launch = self._release(model, held.state, tip, prev, forward, result)
         result.wall_time = time.perf_counter() - started
         return launch
 
@@ -197,46 +201,72 @@ class BeamCatapult:
         net.add_mass(rod.nodes[-1], p.bird_mass)
         return Model(net, gravity=p.gravity), rod.nodes[-1], rod.nodes[-2]
 
-    def _release(self, model, held, tip, prev, result) -> BeamLaunch:
+    def _release(self, model, held, tip, prev, forward, result) -> BeamLaunch:
+        """Let go (the hand's force falls to zero over ``release_duration``) and follow the
+        beam until the bird separates: the first time the contact force would turn tensile."""
         p = self.params
-        share = p.bird_mass / model.node_mass[tip]
+        stats = {"steps": 0, "newton_iterations": 0, "rejected_steps": 0}
+        path: list[RodState] = []
+        separation = self._separation_event(model, tip, prev)
+        out = self._run(model, held, held.time + p.max_time, [separation], stats, path)
+        result.solver = stats
+        if out is None or out.status != 1:
+            result.status = "failed" if out is None else "no_release"
+            result.message = (
+                "the release solve failed"
+                if out is None
+                else f"the bird did not leave within {p.max_time} s"
+            )
+            return BeamLaunch(result, model, held, None, path)
+        sep = out.state_events[0][0]
+        self._fill_release(model, held, sep, tip, prev, result)
+        return BeamLaunch(result, model, held, sep, path)
+
+    def _run(self, model, state, t_limit, events, stats, path):
+        """Integrate until a terminal event or ``t_limit``; None if the solve failed."""
+        p = self.params
+        if state.time >= t_limit:
+            return None
+        try:
+            hand, t0 = self._hand
+            out = integrate(
+                model,
+                state,
+                t_limit,
+                p.dt,
+                scheme=p.scheme,
+                events=events,
+                store_every=max(1, int(round(2e-3 / p.dt))),
+                record_energies=False,
+                loads=hand,
+                load_scale=lambda t: max(0.0, 1.0 - (t - t0) / p.release_duration),
+            )
+        except SolverError:
+            return None
+        stats["steps"] += out.n_steps
+        stats["newton_iterations"] += out.n_newton
+        stats["rejected_steps"] += out.n_rejected
+        path.extend(out.states)
+        return out
+
+    @staticmethod
+    def _tip_frame(model, state, tip, prev):
+        x = state.q[model.node_dofs[[prev, tip]]]
+        t = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
+        return x[1], np.array([t[1], -t[0]])  # tip position, forward normal
+
+    def _separation_event(self, model, tip, prev) -> Event:
         tip_dofs = model.node_dofs[tip]
         no_load = np.zeros(model.n_dofs)
+        share = self.params.bird_mass / model.node_mass[tip]
 
         def contact_force(state: RodState) -> float:
             """Normal force of the tip on the bird (N): positive while the beam pushes it."""
             ev = model.evaluate(state.q, state, dead_load=no_load)
-            f_elastic = -ev.residual[tip_dofs]
-            x = state.q[model.node_dofs[[prev, tip]]]
-            t = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
-            return float(share * f_elastic @ np.array([t[1], -t[0]]))
+            _, normal = self._tip_frame(model, state, tip, prev)
+            return float(share * -ev.residual[tip_dofs] @ normal)
 
-        separation = Event(contact_force, terminal=True, direction=-1.0, name="separation")
-        try:
-            out = integrate(
-                model,
-                held,
-                p.max_time,
-                p.dt,
-                scheme=p.scheme,
-                events=[separation],
-                store_every=max(1, int(round(2e-3 / p.dt))),
-            )
-        except SolverError as exc:
-            result.status, result.message = "failed", f"release: {exc}"
-            return BeamLaunch(result, model, held, None, [])
-        result.solver = {
-            "steps": out.n_steps,
-            "newton_iterations": out.n_newton,
-            "rejected_steps": out.n_rejected,
-        }
-        if out.status != 1:
-            result.status = "no_release"
-            result.message = f"the bird did not separate within {p.max_time} s"
-            return BeamLaunch(result, model, held, None, out.states)
-        sep = out.state_events[0][0]
-        self._fill_release(model, held, sep, tip, prev, result)
-        return BeamLaunch(result, model, held, sep, out.states)
+        return Event(contact_force, terminal=True, direction=-1.0, name="separation")
 
     def _fill_release(self, model, held, sep, tip, prev, result) -> None:
         p = self.params
