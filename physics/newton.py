@@ -23,8 +23,8 @@ class NewtonOptions:
         max_backtracks: step halvings of the line search.
     """
 
-    rtol: float = 1e-8
-    xtol: float = 1e-6
+    rtol: float = 1e-6
+    xtol: float = 1e-4
     max_iter: int = 30
     max_backtracks: int = 8
 

@@ -12,12 +12,21 @@ Choices the seed leaves open (documented defaults):
 * Length 1 m: with the seed's 3 cm x 3.5 mm steel section this is a beam a person can bend by hand
   (tip stiffness 3EI/L^3 of about 64 N/m) and slender (L/h of about 286).
 * The clamp angle is measured from the vertical, leaning back (towards -x). The tip then swings
-  out roughly perpendicular to the beam, so the clamp angle sets the launch angle; the bird leaves
-  near the straight shape, slightly before it.
+  out roughly perpendicular to the beam, so the clamp angle sets the launch angle.
 * The clamp sits on the ground (``base_height`` 0) at the origin; range is measured along +x.
+* The hand lets go over ``release_duration`` (5 ms): its force on the tip falls linearly to zero.
+  An instantaneous release of a point force rings the highest, unresolved bending modes and makes
+  the separation time depend on the mesh; a ramp of a few milliseconds (how long fingers take to
+  open) leaves them unexcited, and the separation converges with nodes and time step.
 * The contact is unilateral along the tip's forward normal: with ``m_t`` the beam's share of the
   tip node and ``m_b`` the bird, the force on the bird is ``m_b / (m_t + m_b)`` times the elastic
-  force on the tip node, which needs only positions and is exact at interpolated states.
+  and hand forces on the tip node, which need only positions and are exact at interpolated states.
+  Re-contact after separation is not modelled.
+* A light bird (the seed's 10 g on a 0.79 kg beam) leaves early: the second bending mode makes
+  the tip decelerate after about half its period (~27 ms), well before the beam is straight. A
+  heavier bird (0.1 kg) rides until the beam is nearly straight.
+* ``energy["balance_error"]`` is (kinetic + elastic + gravity at separation) minus (stored +
+  gravity at the hold); it includes the negative work of the hand while it lets go.
 """
 
 from __future__ import annotations
@@ -99,7 +108,8 @@ class BeamParams:
             "release_duration",
         ):
             check_positive(name, getattr(self, name))
-        for name in ("base_height", "gravity", "drag_coefficient", "air_density"):
+        check_positive("gravity", self.gravity)
+        for name in ("base_height", "drag_coefficient", "air_density"):
             check_nonnegative(name, getattr(self, name))
         for name in ("youngs_modulus", "density"):
             if getattr(self, name) is not None:
@@ -222,6 +232,10 @@ class BeamCatapult:
         self._fill_release(model, held, sep, tip, prev, result)
         return BeamLaunch(result, model, held, sep, path)
 
+    def _hand_scale(self, t: float, t0: float) -> float:
+        """Fraction of the hand's force still acting at time ``t`` (s) after letting go at t0."""
+        return max(0.0, 1.0 - (t - t0) / self.params.release_duration)
+
     def _run(self, model, state, t_limit, events, stats, path):
         """Integrate until a terminal event or ``t_limit``; None if the solve failed."""
         p = self.params
@@ -239,7 +253,7 @@ class BeamCatapult:
                 store_every=max(1, int(round(2e-3 / p.dt))),
                 record_energies=False,
                 loads=hand,
-                load_scale=lambda t: max(0.0, 1.0 - (t - t0) / p.release_duration),
+                load_scale=lambda t: self._hand_scale(t, t0),
             )
         except SolverError:
             return None
@@ -257,12 +271,14 @@ class BeamCatapult:
 
     def _separation_event(self, model, tip, prev) -> Event:
         tip_dofs = model.node_dofs[tip]
-        no_load = np.zeros(model.n_dofs)
+        hand, t0 = self._hand
+        hand_force = model.dead_load_vector(hand) - model.gravity_vector
         share = self.params.bird_mass / model.node_mass[tip]
 
         def contact_force(state: RodState) -> float:
             """Normal force of the tip on the bird (N): positive while the beam pushes it."""
-            ev = model.evaluate(state.q, state, dead_load=no_load)
+            held = self._hand_scale(state.time, t0)
+            ev = model.evaluate(state.q, state, dead_load=held * hand_force)
             _, normal = self._tip_frame(model, state, tip, prev)
             return float(share * -ev.residual[tip_dofs] @ normal)
 
