@@ -94,6 +94,8 @@ class Model:
         self._build_masses(network)
         self._build_fixed(network)
         self._rest_state = self._make_rest_state()
+        # size of the structure (m): the diagonal of its rest bounding box
+        self.length_scale = float(np.linalg.norm(np.ptp(self.x0, axis=0)))
         self.force_floor = self._round_off_floor()
 
     # ------------------------------------------------------------------ construction
@@ -653,11 +655,6 @@ class Model:
         bending = float(np.max(self.bend_stiffness, initial=0.0)) / l_min**2
         stiffest = max(float(self.axial_stiffness.max()), bending)
         return 2.0 * eps * np.sqrt(self.n_real_edges) * (size / l_min) * stiffest
-
-    @property
-    def length_scale(self) -> float:
-        """Size of the structure (m): the diagonal of its rest bounding box."""
-        return float(np.linalg.norm(np.ptp(self.x0, axis=0)))
 
     def elastic_energy(self, state: RodState) -> float:
         e = self.energies(state)
