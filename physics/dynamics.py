@@ -51,6 +51,7 @@ class TimeStepper(ABC):
 
     name: str = ""
     order: int = 0
+    load_fraction: float = 1.0  # where in the step time-dependent loads are evaluated
 
     def __init__(self, model: Model, options: NewtonOptions = DEFAULT_NEWTON) -> None:
         self.model = model
@@ -157,6 +158,7 @@ class ImplicitMidpoint(ImplicitEuler):
 
     name = "implicit_midpoint"
     order = 2
+    load_fraction = 0.5
 
     def _system(self, state, dt):
         h = 0.5 * dt
@@ -326,7 +328,8 @@ def integrate(
 
     A step whose Newton solve fails is retried with half the step, down to ``dt / 2**max_halvings``;
     after two good steps the step grows back. ``load_scale(t)`` multiplies ``loads`` (not gravity)
-    at the end of each step, e.g. a hand letting go over a few milliseconds. If it still fails,
+    in each step, at the time where the scheme evaluates forces (the end, or the midpoint), e.g. a
+    hand letting go over a few milliseconds. If it still fails,
     raises
     :class:`~physics.errors.ConvergenceError` whose ``partial`` is the result so far.
     """
@@ -351,7 +354,7 @@ def integrate(
         step = min(h, t_end - current.time)
         try:
             if load_scale is not None:
-                factor = float(load_scale(current.time + step))
+                factor = float(load_scale(current.time + stepper.load_fraction * step))
                 dead = gravity_only + factor * (model.dead_load_vector(loads) - gravity_only)
             new, res = stepper.step(current, step, dead, moments)
         except StepFailure as failure:

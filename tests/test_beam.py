@@ -181,6 +181,7 @@ def test_energy_balance_at_separation(request, name):
     stored = e_hold["stretch"] + e_hold["bend"]
     assert r.stored_energy == pytest.approx(stored, rel=1e-12)
     balance = (kinetic + e_sep["stretch"] + e_sep["bend"] + gravity_sep) - (stored + gravity_hold)
+    balance -= r.energy["hand_work"]
     assert r.energy["balance_error"] == pytest.approx(balance, abs=1e-10 * stored)
     assert r.energy["gravity_change"] == pytest.approx(gravity_sep - gravity_hold, rel=1e-10)
 
@@ -196,7 +197,7 @@ def test_near_instant_release_conserves_energy(quick_release):
     assert abs(r.energy["balance_error"]) <= 1e-4 * r.stored_energy
 
 
-def test_missing_energy_is_the_hands_work_during_the_ramp(reference):
+def test_hand_work_is_bounded_by_the_tip_travel(reference):
     """The hand's force P lambda(t) (lambda falling 1 -> 0 over tau) points backwards while the
     tip moves forwards by s(t): its work W = -P int lambda ds is negative, and for a tip moving
     steadily forward P lambda(t1) s(t1) <= -W <= P s(tau) for every t1 <= tau."""
@@ -212,19 +213,19 @@ def test_missing_energy_is_the_hands_work_during_the_ramp(reference):
     assert np.all(np.diff(travel[: after + 1]) > 0.0)
     before = after - 1
     lam = 1.0 - times[before] / tau
-    work = -r.energy["balance_error"]
-    slack = 1e-4 * r.stored_energy  # the integrator's own share (see the test above)
-    assert r.pull_force * lam * travel[before] - slack <= work
-    assert work <= r.pull_force * travel[after] + slack
+    work = -r.energy["hand_work"]
+    assert r.pull_force * lam * travel[before] <= work
+    assert work <= r.pull_force * travel[after]
     assert work > 0.0
 
 
-def test_balance_error_shrinks_with_the_release_duration():
-    """The hand's work scales like tau^2: a faster release wastes less."""
-    errors = [
-        abs(launch(release_duration=tau).result.energy["balance_error"]) for tau in (5e-3, 1e-3)
-    ]
-    assert errors[1] < 0.2 * errors[0]
+def test_hand_work_shrinks_with_the_release_duration():
+    """The hand's work scales like tau^2: a faster release wastes less, and with it accounted
+    for the balance closes to the integrator's error whatever the release time."""
+    results = [launch(release_duration=tau).result for tau in (5e-3, 1e-3)]
+    assert abs(results[1].energy["hand_work"]) < 0.2 * abs(results[0].energy["hand_work"])
+    for r in results:
+        assert abs(r.energy["balance_error"]) <= 1e-3 * r.stored_energy
 
 
 # ---------------------------------------------------------------------------------- statics

@@ -14,19 +14,21 @@ Choices the seed leaves open (documented defaults):
 * The clamp angle is measured from the vertical, leaning back (towards -x). The tip then swings
   out roughly perpendicular to the beam, so the clamp angle sets the launch angle.
 * The clamp sits on the ground (``base_height`` 0) at the origin; range is measured along +x.
-* The hand lets go over ``release_duration`` (5 ms): its force on the tip falls linearly to zero.
-  An instantaneous release of a point force rings the highest, unresolved bending modes and makes
-  the separation time depend on the mesh; a ramp of a few milliseconds (how long fingers take to
-  open) leaves them unexcited, and the separation converges with nodes and time step.
+* The hand lets go over ``release_duration`` (20 ms): its force on the tip falls linearly to
+  zero. An instantaneous release of a point force rings the highest, unresolved bending modes and
+  makes the separation time depend on the mesh; a ramp leaves them unexcited, and the separation
+  converges with nodes and time step.
 * The contact is unilateral along the tip's forward normal: with ``m_t`` the beam's share of the
   tip node and ``m_b`` the bird, the force on the bird is ``m_b / (m_t + m_b)`` times the elastic
   and hand forces on the tip node, which need only positions and are exact at interpolated states.
   Re-contact after separation is not modelled.
-* A light bird (the seed's 10 g on a 0.79 kg beam) leaves early: the second bending mode makes
-  the tip decelerate after about half its period (~27 ms), well before the beam is straight. A
-  heavier bird (0.1 kg) rides until the beam is nearly straight.
-* ``energy["balance_error"]`` is (kinetic + elastic + gravity at separation) minus (stored +
-  gravity at the hold); it includes the negative work of the hand while it lets go.
+* How fast the hand lets go matters for a light bird (the seed's 10 g on a 0.79 kg beam): let go
+  within a few milliseconds, the second bending mode makes the tip decelerate after about half its
+  period (~27 ms) and the bird leaves early, at half the speed; over 20 ms or more that mode is
+  barely excited and the bird rides until the beam is nearly straight (``docs/beam-study.md``).
+* ``energy["hand_work"]`` is the (negative) work of the hand while it lets go, and
+  ``energy["balance_error"]`` what is left of (kinetic + elastic + gravity at separation) minus
+  (stored + gravity at the hold + hand work): the integrator's energy error.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from physics.dynamics import Event, integrate
+from physics.dynamics import STEPPERS, Event, integrate
 from physics.errors import SolverError
 from physics.flight import Drag, fly
 from physics.launch import LaunchResult
@@ -94,7 +96,7 @@ class BeamParams:
     dt: float = 2e-4
     max_time: float = 1.0
     pull_increments: int = 10
-    release_duration: float = 5e-3
+    release_duration: float = 0.02
 
     def __post_init__(self) -> None:
         for name in (
@@ -230,7 +232,25 @@ class BeamCatapult:
             return BeamLaunch(result, model, held, None, path)
         sep = out.state_events[0][0]
         self._fill_release(model, held, sep, tip, prev, result)
+        result.energy["hand_work"] = self._hand_work(model, held, path, sep, tip, forward)
+        result.energy["balance_error"] -= result.energy["hand_work"]
         return BeamLaunch(result, model, held, sep, path)
+
+    def _hand_work(self, model, held, path, sep, tip, forward) -> float:
+        """Work (J) of the hand's force on the tip while it lets go, as the integrator applies
+        it: step by step, the force at the scheme's load time times the tip's displacement."""
+        hand, t0 = self._hand
+        force = hand.forces[tip]
+        fraction = STEPPERS[self.params.scheme].load_fraction
+        dofs = model.node_dofs[tip]
+        states = [st for st in path if st.time < sep.time] + [sep]
+        work = 0.0
+        for a, b in zip(states[:-1], states[1:], strict=True):
+            if a.time >= t0 + self.params.release_duration:
+                break
+            scale = self._hand_scale(a.time + fraction * (b.time - a.time), t0)
+            work += scale * float(force @ (b.q[dofs] - a.q[dofs]))
+        return work
 
     def _hand_scale(self, t: float, t0: float) -> float:
         """Fraction of the hand's force still acting at time ``t`` (s) after letting go at t0."""
@@ -250,7 +270,7 @@ class BeamCatapult:
                 p.dt,
                 scheme=p.scheme,
                 events=events,
-                store_every=max(1, int(round(2e-3 / p.dt))),
+                store_every=1,  # the hand's work is integrated over the stored states
                 record_energies=False,
                 loads=hand,
                 load_scale=lambda t: self._hand_scale(t, t0),
