@@ -1,0 +1,92 @@
+"""The ``catapult`` command: launch, demo and study run end to end from their arguments."""
+
+import json
+
+import pytest
+
+from catapult_cli.main import main, parse_settings
+
+
+def test_launch_json_has_the_documented_fields(capsys):
+    assert main(["launch", "--scene", "beam", "--pull", "0.2", "--angle", "20", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    for key in (
+        "range",
+        "landing_point",
+        "release_time",
+        "release_position",
+        "release_velocity",
+        "launch_angle",
+        "stored_energy",
+        "bird_kinetic_energy",
+        "efficiency",
+        "status",
+        "wall_time",
+    ):
+        assert key in data
+    assert data["status"] == "ok"
+    assert data["landing_point"][0] == pytest.approx(data["range"])
+
+
+def test_launch_plot_and_settings(tmp_path, capsys):
+    png = tmp_path / "launch.png"
+    code = main(
+        [
+            "launch",
+            "--pull",
+            "0.1",
+            "--angle",
+            "10",
+            "--set",
+            "bird_mass=0.05",
+            "--set",
+            "n_nodes=30",
+            "--plot",
+            str(png),
+        ]
+    )
+    assert code == 0
+    assert png.stat().st_size > 10_000
+    assert "range" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["launch", "--pull", "-0.1", "--angle", "20"],
+        ["launch", "--pull", "0.1", "--angle", "95"],
+        ["launch", "--pull", "0.1", "--angle", "20", "--set", "nonsense=1"],
+        ["launch", "--pull", "0.1", "--angle", "20", "--set", "n_nodes"],
+        ["launch", "--scene", "trebuchet", "--pull", "0.1", "--angle", "20"],
+    ],
+)
+def test_bad_arguments_exit_with_a_message(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "error" in capsys.readouterr().err
+
+
+def test_settings_parse_numbers_and_flags():
+    assert parse_settings(["a=1", "b=2.5", "c=true", "d=seed_steel"]) == {
+        "a": 1,
+        "b": 2.5,
+        "c": True,
+        "d": "seed_steel",
+    }
+
+
+def test_demo_writes_its_plot(tmp_path):
+    png = tmp_path / "demo.png"
+    assert main(["demo", "--plot", str(png), "--nodes", "20", "--dt", "5e-4"]) == 0
+    assert png.stat().st_size > 10_000
+
+
+def test_quick_beam_study_writes_outputs_and_resumes(tmp_path):
+    assert main(["study", "beam", "--quick", "--out", str(tmp_path)]) == 0
+    csvs = sorted(tmp_path.glob("beam_*.csv"))
+    assert csvs and all((tmp_path / f"{c.stem}.png").exists() for c in csvs)
+    from catapult_cli.beam_study import run_beam_study
+
+    again = run_beam_study(tmp_path, quick=True)
+    assert again["launches_computed"] == 0
