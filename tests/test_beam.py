@@ -308,10 +308,10 @@ def test_heavier_bird_takes_more_of_the_energy(reference, heavy):
         assert r.bird_kinetic_energy + r.structure_kinetic_energy <= r.stored_energy + abs(
             r.energy["gravity_change"]
         )
-    # the heavy bird rides the beam closer to its straight (rest) shape
+    # with the default slow release both ride to near the straight (rest) shape
     rest = 90.0 + math.degrees(ANGLE)
-    assert abs(big.release_angle - rest) < abs(light.release_angle - rest)
-    assert big.energy["elastic_at_release"] < light.energy["elastic_at_release"]
+    for r in (light, big):
+        assert abs(r.release_angle - rest) < 10.0
 
 
 def test_rigid_light_beam_efficiency_is_at_most_one(rigid):

@@ -14,7 +14,7 @@ Choices the seed leaves open (documented defaults):
 * The clamp angle is measured from the vertical, leaning back (towards -x). The tip then swings
   out roughly perpendicular to the beam, so the clamp angle sets the launch angle.
 * The clamp sits on the ground (``base_height`` 0) at the origin; range is measured along +x.
-* The hand lets go over ``release_duration`` (20 ms): its force on the tip falls linearly to
+* The hand lets go over ``release_duration`` (25 ms): its force on the tip falls linearly to
   zero. An instantaneous release of a point force rings the highest, unresolved bending modes and
   makes the separation time depend on the mesh; a ramp leaves them unexcited, and the separation
   converges with nodes and time step.
@@ -23,9 +23,10 @@ Choices the seed leaves open (documented defaults):
   and hand forces on the tip node, which need only positions and are exact at interpolated states.
   Re-contact after separation is not modelled.
 * How fast the hand lets go matters for a light bird (the seed's 10 g on a 0.79 kg beam): let go
-  within a few milliseconds, the second bending mode makes the tip decelerate after about half its
-  period (~27 ms) and the bird leaves early, at half the speed; over 20 ms or more that mode is
-  barely excited and the bird rides until the beam is nearly straight (``docs/beam-study.md``).
+  within less than about 19 ms, the second bending mode makes the tip decelerate after about half its
+  period (~27 ms) and the bird leaves early, at half the speed or less; over 20 ms or more it is
+  barely excited and the bird rides until the beam is nearly straight (``docs/beam-study.md``);
+  the default keeps a margin from the jump between the two regimes (near 19 ms).
 * ``energy["hand_work"]`` is the (negative) work of the hand while it lets go, and
   ``energy["balance_error"]`` what is left of (kinetic + elastic + gravity at separation) minus
   (stored + gravity at the hold + hand work): the integrator's energy error.
@@ -96,7 +97,7 @@ class BeamParams:
     dt: float = 2e-4
     max_time: float = 1.0
     pull_increments: int = 10
-    release_duration: float = 0.02
+    release_duration: float = 0.025
 
     def __post_init__(self) -> None:
         for name in (

@@ -1,0 +1,581 @@
+"""The Y catapult (seed paper, part 2): a forked elastic frame with an elastic string, in 3-D.
+
+Geometry (z up, launch towards +x; the unloaded frame lies in the vertical y-z plane, facing +x):
+
+* the *stem* is clamped at the ground, from the origin up to joint J1 at ``(0, 0, stem_length)``;
+* two *arms* of ``arm_length`` run from J1 to the tips J2 (+y) and J3 (-y), each at
+  ``y_angle / 2`` from the vertical; stem and arms share one hollow circular section;
+* the *string* runs straight from J2 to J3 with an odd number of nodes; its middle node is the
+  *pouch*, which carries the bird as a point mass.
+
+Joints are shared nodes: J1 joins three rods, J2 and J3 two, each holding its rest angles with a
+bend-twist spring (none towards a string without bending stiffness, which is then hinged there).
+
+Action: a hand moves the pouch by the *pull* ``d`` from its rest point (the midpoint of the arm
+tips in the unloaded frame) to ``rest - d (cos(theta) cos(psi), cos(theta) sin(psi), sin(theta))``,
+back and down, so the string aims along ``(cos(theta) cos(psi), cos(theta) sin(psi), sin(theta))``:
+``theta`` is the *pull angle* above the horizontal, ``psi`` the optional *yaw* towards +y. The seed's
+"backward displacement" delta is measured at the string's centre node, which is also moved "downward
+by the same amount" at theta = 45 degrees: delta is the backward component, so ``d = delta /
+cos(theta)`` (``pull_from_backward_displacement``); the seed's methodology (30 mm back and 30 mm
+down) is ``d = 42.4 mm`` at 45 degrees.
+
+Launch: a static solve with displacement stepping holds the pouch at its target; the hand lets go
+at once (the pouch is freed), and the implicit dynamics run until the bird separates. The bird is
+lumped into the pouch node (mass ``m_b + m_pouch``); the pouch pushes it along the pouch's direction
+of motion, with ``m_b / (m_b + m_pouch)`` of the elastic force on the pouch node (gravity acts on
+both alike and cancels from the contact force). The bird leaves when that force would turn
+tensile, located as an event inside a time step, and flies (vacuum or quadratic drag) to the ground
+``z = 0``. Range is the landing x, lateral offset the landing y, both from the stem's base. The
+structure is not followed after separation.
+
+Choices the seed leaves open (documented defaults):
+
+* Catapult height ``h_c`` is ``stem_length + arm_length`` (Table I's 1.1 m = the methodology's
+  0.5 m stem + 0.6 m arms); the tips stand ``stem_length + arm_length cos(y_angle / 2)`` high.
+* Prestretch: the string is tied on shorter than the tip distance, rest length = chord /
+  ``(1 + prestretch)``. A tension-only cable needs it (at zero tension it has no transverse
+  stiffness, and the static problem is singular); the bending "rod" string gets it too, so the two
+  models differ only in their mechanics. The engine takes rest lengths from the initial geometry,
+  whose string ends are the arm tips; the string is therefore built along the chord and its edges'
+  rest lengths are shortened in the model afterwards. Its mass and bending rest lengths stay those
+  of the chord (a difference of ``prestretch``, 1 % by default).
+* The hand lets go instantaneously: the pouch is a heavy node (bird plus string share), so the
+  release does not ring unresolved modes the way a point load on a light beam tip does.
+* ``energy["balance_error"]`` is (kinetic + elastic + gravity at separation) minus (stored +
+  gravity at the hold); nothing else does work after the release.
+
+Presets (``PRESETS``; the default, ``"paper"``, reproduces the seed's Table I so results can be
+compared with the paper):
+
+* ``"paper"``: Table I as it reads: frame r_c = 4 mm outer with the methodology's R_in = 3 mm,
+  string radius r_s = 10 mm, alpha = 80 degrees, h_c = 1.1 m (0.5 m + 0.6 m), E_c = 5 GPa, E_s =
+  5 MPa, bird 0.2 kg; action theta = 45 degrees, pull 0.3 m (``PAPER_ACTION``). The methodology
+  differs: R_out = 5 mm and a 5 mm string radius, a 30 mm x 30 mm pull. Densities are not given:
+  the frame "represents wood" (``WOOD``, 705 kg/m^3, with its Poisson ratio) and the string is
+  rubber (``LATEX``, 950 kg/m^3, nu 0.499). The seed's string bends ("rod"). With these values
+  the frame is far softer than the string (arm tip stiffness 3 E_c I / L^3 of about 10 N/m against
+  a string axial stiffness E_s A of 1.6 kN): the pull bends the frame, the string hardly stretches,
+  and the bird leaves slowly.
+* ``"realistic"``: a garden catapult: a solid sugar-maple fork (``WOOD``; 12 mm radius, 0.5 m
+  stake, 15 cm arms at 60 degrees), a latex band (``LATEX``, E = 1.5 MPa; the 5 mm x 1 mm flat band
+  as a round cord of equal area, radius 1.26 mm) modelled as a tension-only cable, a 20 g stone
+  (25 mm, about 2600 kg/m^3) and air drag.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from typing import NamedTuple
+
+import numpy as np
+from scipy.optimize import brentq
+
+from physics.dynamics import Event, integrate
+from physics.errors import SolverError
+from physics.flight import Drag, fly
+from physics.launch import LaunchResult
+from physics.materials import LATEX, WOOD, Material
+from physics.model import STANDARD_GRAVITY, Model
+from physics.network import Rod, RodNetwork
+from physics.sections import HollowCircle, SolidCircle
+from physics.state import RodState
+from physics.statics import StaticResult, solve_static
+from physics.validation import (
+    check_int_at_least,
+    check_nonnegative,
+    check_positive,
+    check_range,
+)
+
+MAX_ANGLE_DEG = 80.0
+MAX_YAW_DEG = 60.0
+STRING_MODELS = ("rod", "cable")
+SCHEMES = ("implicit_euler", "implicit_midpoint", "newmark")
+
+
+@dataclass(frozen=True)
+class YParams:
+    """Parameters of the Y catapult (SI units; the defaults are the ``"paper"`` preset).
+
+    Attributes:
+        stem_length, arm_length: m. y_angle: angle between the arms (rad), in (0, pi).
+        frame_r_out, frame_r_in: hollow circular section of stem and arms (m), r_in < r_out.
+        frame_youngs_modulus (Pa), frame_density (kg/m^3), frame_poisson_ratio.
+        string_radius: solid circular section (m).
+        string_youngs_modulus (Pa), string_density (kg/m^3), string_poisson_ratio.
+        string_model: "rod" (stretching, bending and twisting) or "cable" (tension only).
+        prestretch: string strain when tied between the unloaded tips; > 0 for "cable".
+        bird_mass: kg. bird_diameter: m (for drag).
+        stem_nodes, arm_nodes, string_nodes: nodes per rod (string: odd, its middle is the pouch).
+        gravity: m/s^2.
+        drag: quadratic air drag in flight; drag_coefficient, air_density (kg/m^3).
+        scheme, dt: time integrator and step (s) of the release.
+        max_time: longest release simulated before reporting "no_release" (s).
+        pull_increments: load steps of the static pull.
+    """
+
+    stem_length: float = 0.5
+    arm_length: float = 0.6
+    y_angle: float = math.radians(80.0)
+    frame_r_out: float = 0.004
+    frame_r_in: float = 0.003
+    frame_youngs_modulus: float = 5e9
+    frame_density: float = WOOD.density
+    frame_poisson_ratio: float = WOOD.poisson_ratio
+    string_radius: float = 0.01
+    string_youngs_modulus: float = 5e6
+    string_density: float = LATEX.density
+    string_poisson_ratio: float = LATEX.poisson_ratio
+    string_model: str = "rod"
+    prestretch: float = 0.01
+    bird_mass: float = 0.2
+    bird_diameter: float = 0.05
+    stem_nodes: int = 9
+    arm_nodes: int = 11
+    string_nodes: int = 31
+    gravity: float = STANDARD_GRAVITY
+    drag: bool = False
+    drag_coefficient: float = 0.47
+    air_density: float = 1.225
+    scheme: str = "implicit_midpoint"
+    dt: float = 4e-3
+    max_time: float = 1.0
+    pull_increments: int = 5
+
+    def __post_init__(self) -> None:
+        for name in (
+            "stem_length",
+            "arm_length",
+            "frame_r_out",
+            "frame_youngs_modulus",
+            "frame_density",
+            "string_radius",
+            "string_youngs_modulus",
+            "string_density",
+            "bird_mass",
+            "bird_diameter",
+            "gravity",
+            "dt",
+            "max_time",
+        ):
+            check_positive(name, getattr(self, name))
+        for name in ("frame_r_in", "drag_coefficient", "air_density"):
+            check_nonnegative(name, getattr(self, name))
+        check_range("y_angle", self.y_angle, 0.0, math.pi, lo_inclusive=False, hi_inclusive=False)
+        if not self.frame_r_in < self.frame_r_out:
+            raise ValueError(
+                f"frame_r_in must be smaller than frame_r_out ({self.frame_r_out!r} m), "
+                f"got {self.frame_r_in!r}"
+            )
+        for name in ("frame_poisson_ratio", "string_poisson_ratio"):
+            check_range(name, getattr(self, name), -1.0, 0.5, lo_inclusive=False)
+        check_range("prestretch", self.prestretch, 0.0, 1.0, hi_inclusive=False)
+        if self.string_model not in STRING_MODELS:
+            raise ValueError(f"string_model must be one of {STRING_MODELS}, got {self.string_model!r}")
+        if self.string_model == "cable" and self.prestretch <= 0.0:
+            raise ValueError("prestretch must be positive for the cable string model (got 0)")
+        check_int_at_least("stem_nodes", self.stem_nodes, 3)
+        check_int_at_least("arm_nodes", self.arm_nodes, 3)
+        check_int_at_least("string_nodes", self.string_nodes, 3)
+        if self.string_nodes % 2 == 0:
+            raise ValueError(f"string_nodes must be odd (the pouch), got {self.string_nodes}")
+        check_int_at_least("pull_increments", self.pull_increments, 1)
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if not isinstance(self.drag, bool):
+            raise ValueError(f"drag must be True or False, got {self.drag!r}")
+
+    @property
+    def catapult_height(self) -> float:
+        """h_c = stem_length + arm_length (m), as the seed's Table I counts it."""
+        return self.stem_length + self.arm_length
+
+    @property
+    def tip_height(self) -> float:
+        """Height of the unloaded arm tips and of the pouch's rest point (m)."""
+        return self.stem_length + self.arm_length * math.cos(0.5 * self.y_angle)
+
+    @property
+    def tip_spacing(self) -> float:
+        """Distance between the unloaded arm tips (m)."""
+        return 2.0 * self.arm_length * math.sin(0.5 * self.y_angle)
+
+    @property
+    def frame_material(self) -> Material:
+        return Material(
+            "y_frame", self.frame_youngs_modulus, self.frame_density, self.frame_poisson_ratio
+        )
+
+    @property
+    def string_material(self) -> Material:
+        return Material(
+            "y_string", self.string_youngs_modulus, self.string_density, self.string_poisson_ratio
+        )
+
+    def with_values(self, **changes) -> YParams:
+        """A copy with some fields changed (validated); unknown names are rejected."""
+        unknown = set(changes) - set(asdict(self))
+        if unknown:
+            raise ValueError(
+                f"unknown y parameter(s) {sorted(unknown)}; valid: {sorted(asdict(self))}"
+            )
+        return replace(self, **changes)
+
+
+PRESETS: dict[str, YParams] = {
+    "paper": YParams(),
+    "realistic": YParams(
+        stem_length=0.5,
+        arm_length=0.15,
+        y_angle=math.radians(60.0),
+        frame_r_out=0.012,
+        frame_r_in=0.0,
+        frame_youngs_modulus=WOOD.youngs_modulus,
+        frame_density=WOOD.density,
+        frame_poisson_ratio=WOOD.poisson_ratio,
+        string_radius=math.sqrt(0.005 * 0.001 / math.pi),
+        string_youngs_modulus=LATEX.youngs_modulus,
+        string_density=LATEX.density,
+        string_poisson_ratio=LATEX.poisson_ratio,
+        string_model="cable",
+        bird_mass=0.02,
+        bird_diameter=0.025,
+        stem_nodes=13,
+        arm_nodes=7,
+        string_nodes=21,
+        drag=True,
+        dt=5e-4,
+    ),
+}
+DEFAULT_PRESET = "paper"
+# Table I: launch angle 45 degrees, backward displacement 0.3 m (taken as the pull).
+PAPER_ACTION = {"pull": 0.3, "angle": math.radians(45.0)}
+
+
+def launch_direction(angle: float, yaw: float = 0.0) -> np.ndarray:
+    """Unit vector the string aims along: pull angle ``angle`` up, ``yaw`` towards +y (rad)."""
+    return np.array(
+        [math.cos(angle) * math.cos(yaw), math.cos(angle) * math.sin(yaw), math.sin(angle)]
+    )
+
+
+def pull_from_backward_displacement(delta: float, angle: float) -> float:
+    """The pull ``d`` (m) whose backward component is the seed's displacement ``delta`` (m)."""
+    return check_positive("delta", delta) / math.cos(angle)
+
+
+class Rig(NamedTuple):
+    """Where things are in a built model: the pouch node and the rods by part."""
+
+    pouch: int
+    string: Rod
+    frame: tuple[Rod, ...]
+
+
+@dataclass
+class YLaunch:
+    """Everything a launch computed, for plots: the result and the key states."""
+
+    result: LaunchResult
+    model: Model
+    rig: Rig
+    hold: RodState
+    release: RodState | None
+    release_path: list[RodState] = field(default_factory=list)
+
+
+class YCatapult:
+    """The Y catapult scene: ``launch(pull, angle, yaw)`` -> :class:`LaunchResult`."""
+
+    name = "y"
+
+    def __init__(self, params: YParams | None = None) -> None:
+        self.params = params or YParams()
+
+    def launch(self, pull: float, angle: float, yaw: float = 0.0) -> LaunchResult:
+        """Pull the pouch back by ``pull`` (m) at ``angle`` (rad) above the horizontal, turned
+        by ``yaw`` (rad) towards +y, and let go."""
+        return self.simulate(pull, angle, yaw).result
+
+    def simulate(self, pull: float, angle: float, yaw: float = 0.0) -> YLaunch:
+        """As :meth:`launch`, keeping the model and states."""
+        started = time.perf_counter()
+        target = self.pull_target(pull, angle, yaw)
+        model, rig = self.build()
+        result = LaunchResult(scene=self.name, status="ok")
+        try:
+            held = self._hold(model, rig, target)
+        except SolverError as exc:
+            result.status, result.message = "failed", f"pull: {exc}"
+            result.wall_time = time.perf_counter() - started
+            return YLaunch(result, model, rig, model.rest_state(), None)
+        result.pull_force = float(np.linalg.norm(held.reactions[model.node_dofs[rig.pouch]]))
+        result.stored_energy = model.elastic_energy(held.state)
+        result.solver = {"static_iterations": held.newton_iterations}
+        launch = self._release(model, rig, held.state, result)
+        result.wall_time = time.perf_counter() - started
+        return launch
+
+    def hold(self, pull: float, angle: float, yaw: float = 0.0) -> tuple[Model, Rig, StaticResult]:
+        """The static hold of a pull alone: the model, where things are, and the equilibrium
+        (whose ``reactions`` at the pouch are the hand's force, N). Raises
+        :class:`~physics.errors.SolverError` if the pull cannot be solved."""
+        target = self.pull_target(pull, angle, yaw)
+        model, rig = self.build()
+        return model, rig, self._hold(model, rig, target)
+
+    def stored_energy(self, pull: float, angle: float, yaw: float = 0.0) -> float:
+        """Elastic energy (J) at the hold of a pull, without the launch."""
+        model, _, held = self.hold(pull, angle, yaw)
+        return model.elastic_energy(held.state)
+
+    def pull_target(self, pull: float, angle: float, yaw: float = 0.0) -> np.ndarray:
+        """Where the hand holds the pouch (m); checks the action."""
+        p = self.params
+        pull = check_range("pull", pull, 0.0, p.catapult_height, lo_inclusive=False)
+        angle = check_range("pull angle", angle, 0.0, math.radians(MAX_ANGLE_DEG))
+        yaw = check_range("yaw", yaw, -math.radians(MAX_YAW_DEG), math.radians(MAX_YAW_DEG))
+        target = self.pouch_rest() - pull * launch_direction(angle, yaw)
+        if target[2] <= 0.0:
+            raise ValueError(
+                f"pull of {pull} m at {math.degrees(angle):g} deg would put the pouch below the "
+                f"ground (pouch rest height {p.tip_height:.3f} m)"
+            )
+        return target
+
+    def pouch_rest(self) -> np.ndarray:
+        """Rest point of the pouch (m): the midpoint of the unloaded arm tips."""
+        return np.array([0.0, 0.0, self.params.tip_height])
+
+    def build(self) -> tuple[Model, Rig]:
+        """The rod network as a model, with the string prestretched."""
+        p = self.params
+        net = RodNetwork(planar=False)
+        frame_section = HollowCircle(p.frame_r_out, p.frame_r_in)
+        half = 0.5 * p.y_angle
+        j1 = net.add_joint([0.0, 0.0, p.stem_length])
+        tips = [
+            net.add_joint([0.0, side * p.arm_length * math.sin(half), p.tip_height])
+            for side in (1.0, -1.0)
+        ]
+        frame_rod = {"section": frame_section, "material": p.frame_material}
+        stem = net.add_rod(**frame_rod, start=[0.0, 0.0, 0.0], end=j1, n_nodes=p.stem_nodes)
+        net.clamp(stem)
+        arms = [net.add_rod(**frame_rod, start=j1, end=tip, n_nodes=p.arm_nodes) for tip in tips]
+        cable = p.string_model == "cable"
+        # Cosine spacing: short edges at the tips, where the string meets the arms at a large
+        # angle and the joint springs' discretisation error is of the order of the edge length.
+        s = 0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, p.string_nodes))
+        a, b = net.positions[tips[0]], net.positions[tips[1]]
+        string = net.add_rod(
+            section=SolidCircle(p.string_radius),
+            material=p.string_material,
+            points=a + s[:, None] * (b - a),
+            start=tips[0],
+            end=tips[1],
+            tension_only=cable,
+            bending=not cable,
+        )
+        pouch = string.nodes[p.string_nodes // 2]
+        net.add_mass(pouch, p.bird_mass)
+        model = Model(net, gravity=p.gravity)
+        # The engine's rest lengths are the initial (chord) lengths: shorten them to prestretch.
+        model.rest_length[model.rod_edges[string.index]] /= 1.0 + p.prestretch
+        return model, Rig(pouch, string, (stem, *arms))
+
+    # ------------------------------------------------------------------ pieces
+    def _hold(self, model: Model, rig: Rig, target: np.ndarray) -> StaticResult:
+        return solve_static(
+            model, prescribed={rig.pouch: target}, increments=self.params.pull_increments
+        )
+
+    def _release(self, model: Model, rig: Rig, held: RodState, result: LaunchResult) -> YLaunch:
+        """Let go of the pouch and follow the structure until the bird separates."""
+        p = self.params
+        model.release(rig.pouch)
+        try:
+            out = integrate(
+                model,
+                held,
+                held.time + p.max_time,
+                p.dt,
+                scheme=p.scheme,
+                events=[self._separation_event(model, rig.pouch)],
+                store_every=max(1, round(2e-3 / p.dt)),
+                record_energies=False,
+            )
+        except SolverError as exc:
+            result.status, result.message = "failed", f"release: {exc}"
+            return YLaunch(result, model, rig, held, None)
+        result.solver.update(
+            steps=out.n_steps, newton_iterations=out.n_newton, rejected_steps=out.n_rejected
+        )
+        if out.status != 1:
+            result.status = "no_release"
+            result.message = f"the bird did not leave within {p.max_time} s"
+            return YLaunch(result, model, rig, held, None, out.states)
+        sep = out.state_events[0][0]
+        self._fill_release(model, rig, held, sep, result)
+        return YLaunch(result, model, rig, held, sep, out.states)
+
+    def _separation_event(self, model: Model, pouch: int) -> Event:
+        dofs = model.node_dofs[pouch]
+        share = self.params.bird_mass / model.node_mass[pouch]
+        no_load = np.zeros(model.n_dofs)
+
+        def contact_force(state: RodState) -> float:
+            """Force of the pouch on the bird along the pouch's motion (N); from rest, along
+            the elastic force (the direction the pouch starts to move in)."""
+            force = -model.evaluate(state.q, state, dead_load=no_load).residual[dofs]
+            v = state.v[dofs]
+            speed = float(np.linalg.norm(v))
+            if speed > 0.0:
+                return share * float(force @ v) / speed
+            return share * float(np.linalg.norm(force))
+
+        return Event(contact_force, terminal=True, direction=-1.0, name="separation")
+
+    def _fill_release(
+        self, model: Model, rig: Rig, held: RodState, sep: RodState, result: LaunchResult
+    ) -> None:
+        p = self.params
+        pos = model.positions(sep)[rig.pouch]
+        vel = model.velocities(sep)[rig.pouch]
+        result.release_time = sep.time - held.time
+        result.release_position = pos.tolist()
+        result.release_velocity = vel.tolist()
+        result.launch_angle = math.degrees(math.atan2(vel[2], math.hypot(vel[0], vel[1])))
+        result.release_angle = math.degrees(math.atan2(vel[1], vel[0]))
+        if result.release_time < p.dt:
+            result.warnings.append(
+                "the bird left the pouch within the first time step: from the start the string's "
+                "force on the pouch opposes its motion, so the string cannot carry the bird"
+            )
+        self._fill_energy(model, rig, held, sep, result)
+        if pos[2] < 0.0:
+            result.status = "failed"
+            result.message = f"the bird separated below the ground (z = {pos[2]:.3g} m)"
+            return
+        drag = Drag(p.drag_coefficient, p.bird_diameter, p.air_density) if p.drag else None
+        flight = fly(pos, vel, mass=p.bird_mass, drag=drag, ground=0.0, gravity=p.gravity)
+        result.landing_point = flight.landing_point.tolist()
+        result.range = float(flight.landing_point[0])
+        result.lateral = float(flight.landing_point[1])
+        result.time_of_flight = flight.time_of_flight
+        result.trajectory = flight.positions.tolist()
+
+    def _fill_energy(
+        self, model: Model, rig: Rig, held: RodState, sep: RodState, result: LaunchResult
+    ) -> None:
+        p = self.params
+        e_hold, e_sep = model.energies(held), model.energies(sep)
+        stored = result.stored_energy
+        elastic_sep = e_sep["stretch"] + e_sep["bend"] + e_sep["twist"]
+        v = model.velocities(sep)[rig.pouch]
+        bird_ke = 0.5 * p.bird_mass * float(v @ v)
+        frame_ke = kinetic_energy(model, sep, rig.frame)
+        string_ke = kinetic_energy(model, sep, (rig.string,))
+        result.bird_kinetic_energy = bird_ke
+        result.structure_kinetic_energy = frame_ke + string_ke
+        result.efficiency = bird_ke / stored if stored > 0.0 else 0.0
+        result.energy = {
+            "frame_stored": elastic_energy(model, held, rig.frame),
+            "string_stored": elastic_energy(model, held, (rig.string,)),
+            "frame_kinetic": frame_ke,
+            "string_kinetic": string_ke,
+            "elastic_at_release": elastic_sep,
+            "gravity_change": e_sep["gravity"] - e_hold["gravity"],
+            "balance_error": (e_sep["kinetic"] + elastic_sep + e_sep["gravity"])
+            - (stored + e_hold["gravity"]),
+            # The seed assumes all of the stored energy ends up in the bird.
+            "seed_bird_kinetic": stored,
+            "seed_excess": stored - bird_ke,
+        }
+
+
+# ---------------------------------------------------------------------------------- energy split
+def elastic_energy(model: Model, state: RodState, rods: tuple[Rod, ...]) -> float:
+    """Elastic energy (J) stored in ``rods``: their edges' stretching and their stencils' bending
+    and twisting. A spring at a joint between one of ``rods`` and another rod is two half-edge
+    springs in series; each side holds the share of its energy proportional to its compliance.
+    """
+    edge_weight, stencil_weight = _part_weights(model, {r.index for r in rods})
+    part = copy.copy(model)  # same geometry and frames; only the stiffnesses are masked
+    part.axial_stiffness = model.axial_stiffness * edge_weight
+    part.bend_k = model.bend_k * stencil_weight[:, :2]
+    part.twist_k = model.twist_k * stencil_weight[:, 2]
+    return part.elastic_energy(state)
+
+
+def _part_weights(model: Model, rods: set[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Share of every real edge's stretching and every stencil's (bend1, bend2, twist) energy
+    that belongs to ``rods``."""
+    network = model.network
+    edge_weight = np.isin(model.edge_rod[: model.n_real_edges], list(rods)).astype(float)
+    stencil_weight = np.zeros((model.n_stencils, 3))
+    for k, (ea, eb) in enumerate(model.st_edges):
+        ra, rb = int(model.edge_rod[ea]), int(model.edge_rod[eb])
+        if ra == rb:
+            stencil_weight[k] = float(ra in rods)
+            continue
+        compliance = [
+            0.5 * model.rest_edge_length[e] / _rod_stiffness(network.rods[r])
+            for e, r in ((ea, ra), (eb, rb))
+        ]
+        share_a = compliance[0] / (compliance[0] + compliance[1])
+        stencil_weight[k] = share_a * (ra in rods) + (1.0 - share_a) * (rb in rods)
+    return edge_weight, stencil_weight
+
+
+def _rod_stiffness(rod: Rod) -> np.ndarray:
+    """EI1, EI2, GJ of a rod (N m^2)."""
+    m, s = rod.material, rod.section
+    return np.array([m.youngs_modulus * s.I1, m.youngs_modulus * s.I2, m.shear_modulus * s.J])
+
+
+def kinetic_energy(model: Model, state: RodState, rods: tuple[Rod, ...]) -> float:
+    """Kinetic energy (J) of the rods' own mass: half of every edge's rho A l on each end node,
+    and the edges' spin; point masses (the bird) are not included."""
+    v = model.velocities(state)
+    spin = state.v[model.edge_dofs]
+    total = 0.0
+    for rod in rods:
+        edges = model.rod_edges[rod.index]
+        ends = model.edge_nodes[edges]
+        mass = rod.material.density * rod.section.area * model.rest_edge_length[edges]
+        total += 0.25 * float(mass @ np.sum(v[ends[:, 0]] ** 2 + v[ends[:, 1]] ** 2, axis=1))
+        total += 0.5 * float(model.mass[model.edge_dofs[edges]] @ spin[edges] ** 2)
+    return total
+
+
+# ---------------------------------------------------------------------------------- seed method
+def seed_energy_pull(scene: YCatapult, target_range: float, angle: float) -> float:
+    """The seed's inverse method: the pull (m) for a ``target_range`` (m) at ``angle`` (rad).
+
+    Projectile kinematics on flat ground, ``R = v^2 sin(2 theta) / g``, give the launch speed;
+    the bird's kinetic energy ``m v^2 / 2`` is equated to the elastic energy stored at the hold,
+    and the pull whose static hold stores it is found by Brent's method. This ignores the energy
+    left in the structure at separation and the release height, as the seed does.
+    """
+    p = scene.params
+    target_range = check_positive("target_range", target_range)
+    angle = check_range("angle", angle, 0.0, math.pi / 2, lo_inclusive=False, hi_inclusive=False)
+    needed = 0.5 * p.bird_mass * p.gravity * target_range / math.sin(2.0 * angle)
+    # Longest pull: the catapult height, or just short of the ground along the pull.
+    longest = min(p.catapult_height, 0.999 * p.tip_height / math.sin(angle))
+    shortest = 1e-3 * longest
+
+    def excess(pull: float) -> float:
+        return scene.stored_energy(pull, angle) - needed
+
+    low, high = excess(shortest), excess(longest)
+    if low > 0.0 or high < 0.0:
+        raise ValueError(
+            f"target_range {target_range} m needs {needed:.4g} J, outside the {low + needed:.4g} "
+            f"to {high + needed:.4g} J stored by pulls of {shortest:.3g} to {longest:.3g} m"
+        )
+    return float(brentq(excess, shortest, longest, xtol=1e-6 * longest))
