@@ -23,7 +23,7 @@ Choices the seed leaves open (documented defaults):
   and hand forces on the tip node, which need only positions and are exact at interpolated states.
   Re-contact after separation is not modelled.
 * How fast the hand lets go matters for a light bird (the seed's 10 g on a 0.79 kg beam): let go
-  within less than about 19 ms, the second bending mode makes the tip decelerate after about half its
+  in less than about 19 ms, the second bending mode makes the tip decelerate after about half its
   period (~27 ms) and the bird leaves early, at half the speed or less; over 20 ms or more it is
   barely excited and the bird rides until the beam is nearly straight (``docs/beam-study.md``);
   the default keeps a margin from the jump between the two regimes (near 19 ms).
