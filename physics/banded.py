@@ -18,31 +18,6 @@ class SingularMatrixError(ArithmeticError):
 
 
 @njit(cache=True)
-def add_local_blocks(ab, offset, dofs, local):
-    """Add stencil matrices ``local`` (n, m, m) at global rows/columns ``dofs`` (n, m)."""
-    for k in range(dofs.shape[0]):
-        for p in range(dofs.shape[1]):
-            i = dofs[k, p]
-            for r in range(dofs.shape[1]):
-                j = dofs[k, r]
-                ab[offset + i - j, j] += local[k, p, r]
-
-
-@njit(cache=True)
-def scatter_add(vector, dofs, local):
-    """Add stencil vectors ``local`` (n, m) into ``vector`` at ``dofs`` (n, m)."""
-    for k in range(dofs.shape[0]):
-        for p in range(dofs.shape[1]):
-            vector[dofs[k, p]] += local[k, p]
-
-
-@njit(cache=True)
-def add_diagonal(ab, offset, diag):
-    for i in range(diag.shape[0]):
-        ab[offset, i] += diag[i]
-
-
-@njit(cache=True)
 def impose_fixed(ab, offset, half_width, fixed_dofs, rhs):
     """Replace the rows and columns of fixed DOFs by identity rows; zero their residual."""
     n = ab.shape[1]

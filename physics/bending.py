@@ -96,23 +96,6 @@ def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
 
 
 @njit(cache=True)
-def planar_bend_terms(x, st_nodes, stiffness, voronoi, kappa_bar, energy, grad, hess):
-    """Planar bending: energy (J), local gradient (6) and Hessian (6 x 6) of every stencil."""
-    work = np.empty((8, 4))
-    for k in range(st_nodes.shape[0]):
-        energy[k] = planar_bend_stencil(
-            x[st_nodes[k, 0]],
-            x[st_nodes[k, 1]],
-            x[st_nodes[k, 2]],
-            stiffness[k] / voronoi[k],
-            kappa_bar[k],
-            grad[k],
-            hess[k],
-            work,
-        )
-
-
-@njit(cache=True)
 def planar_curvature(x, st_nodes, out):
     """Discrete curvature ``2 tan(phi / 2)`` of every planar stencil."""
     for k in range(st_nodes.shape[0]):
@@ -356,67 +339,6 @@ def bend_twist_stencil(
                 hess[col, r] *= sg
                 hess[r, col] *= sg
     return 0.5 * (k1 * d1 * d1 + k2 * d2 * d2), 0.5 * kt * dtau * dtau
-
-
-@njit(cache=True)
-def bend_twist_terms(
-    x,
-    st_nodes,
-    st_edges,
-    st_signs,
-    m1,
-    m2,
-    theta,
-    ref_twist,
-    bend_stiffness,
-    twist_stiffness,
-    voronoi,
-    kappa_bar,
-    twist_bar,
-    energy_bend,
-    energy_twist,
-    grad,
-    hess,
-):
-    """3-D bending and twisting of every stencil: energies (J), local gradient and Hessian.
-
-    ``bend_stiffness`` is (n, 2): EI1, EI2 (N m^2); ``twist_stiffness`` GJ (N m^2).
-    """
-    g1 = np.empty(11)
-    g2 = np.empty(11)
-    gt = np.empty(11)
-    acc = np.empty((7, 3, 3))
-    w = np.empty((16, 3))
-    for k in range(st_nodes.shape[0]):
-        ea, eb = st_edges[k, 0], st_edges[k, 1]
-        sa, sb = st_signs[k, 0], st_signs[k, 1]
-        tau = sb * theta[eb] - sa * theta[ea] + ref_twist[k]
-        inv_l = 1.0 / voronoi[k]
-        energy_bend[k], energy_twist[k] = bend_twist_stencil(
-            x[st_nodes[k, 0]],
-            x[st_nodes[k, 1]],
-            x[st_nodes[k, 2]],
-            m1[ea],
-            m2[ea],
-            m1[eb],
-            m2[eb],
-            sa,
-            sb,
-            tau,
-            bend_stiffness[k, 0] * inv_l,
-            bend_stiffness[k, 1] * inv_l,
-            twist_stiffness[k] * inv_l,
-            kappa_bar[k, 0],
-            kappa_bar[k, 1],
-            twist_bar[k],
-            grad[k],
-            hess[k],
-            g1,
-            g2,
-            gt,
-            acc,
-            w,
-        )
 
 
 @njit(cache=True)

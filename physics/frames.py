@@ -49,21 +49,6 @@ def parallel_transport(u, t0, t1):
 
 
 @njit(cache=True)
-def rotate_about(v, axis, angle):
-    """Rotate ``v`` about the unit ``axis`` by ``angle`` (Rodrigues)."""
-    c = np.cos(angle)
-    s = np.sin(angle)
-    return c * v + s * cross3(axis, v) + (1.0 - c) * dot3(axis, v) * axis
-
-
-@njit(cache=True)
-def signed_angle(a, b, n):
-    """Angle from ``a`` to ``b`` measured about ``n`` (radians, in (-pi, pi])."""
-    w = cross3(a, b)
-    return np.arctan2(dot3(w, n), dot3(a, b))
-
-
-@njit(cache=True)
 def transport_frames(x, edge_nodes, t_src, u_src, t_out, u_out):
     """Tangents and time-parallel reference directors of every edge at positions ``x``."""
     for j in range(edge_nodes.shape[0]):

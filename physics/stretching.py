@@ -45,22 +45,3 @@ def stretch_edge(xa, xb, rest_length, axial_stiffness, tension_only, grad, hess)
             hess[p, d + r] = -h
             hess[d + p, r] = -h
     return 0.5 * k * stretch * stretch
-
-
-@njit(cache=True)
-def stretch_terms(x, edge_nodes, rest_length, axial_stiffness, tension_only, energy, grad, hess):
-    """Energy (J), local gradient (2d) and local Hessian (2d x 2d) of every edge.
-
-    ``x`` holds node positions (n_nodes, d); outputs are per edge, in the local order
-    ``(x_a, x_b)``.
-    """
-    for j in range(edge_nodes.shape[0]):
-        energy[j] = stretch_edge(
-            x[edge_nodes[j, 0]],
-            x[edge_nodes[j, 1]],
-            rest_length[j],
-            axial_stiffness[j],
-            tension_only[j],
-            grad[j],
-            hess[j],
-        )
