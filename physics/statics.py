@@ -73,63 +73,35 @@ def solve_static(
     From ``state`` (the rest shape by default), the dead load ramps linearly from ``start_loads``
     (zero by default) to gravity plus ``loads`` and each prescribed node moves on a straight line
     to its target, and a ``pull`` grows to its distance, over ``increments`` equal steps of the
-    load factor; a step whose Newton solve
-    fails is halved (up to ``max_cuts`` times) and then grown again. Raises
+    load factor; a step whose Newton solve fails is halved (up to ``max_cuts`` times) and then
+    grown again. Raises
     :class:`~physics.errors.ConvergenceError` carrying the last equilibrium reached.
     """
     check_int_at_least("increments", increments, 1)
     current = (model.rest_state() if state is None else state).copy()
     check_finite_array("state.q", current.q, (model.n_dofs,))
     current.v[:] = 0.0
-    targets = {
-        int(n): check_finite_array("prescribed position", p, (model.dim,))
-        for n, p in (prescribed or {}).items()
-    }
-    starts = {n: current.q[model.node_dofs[n]].copy() for n in targets}
-    for n in targets:
-        model.prescribe(current, n, starts[n])
-    f_start = np.zeros(model.n_dofs) if start_loads is None else model.dead_load_vector(start_loads)
-    f_end = model.dead_load_vector(loads)
-    moments = loads.end_moments if loads is not None else {}
-    control = _pull_control(model, current, pull)
-    pull_start = float(control.pattern @ current.q) if control is not None else 0.0
+    path = _LoadPath(model, current, loads, prescribed, start_loads, pull)
     jac = model.new_jacobian()
     lam, d_lam, min_d_lam = 0.0, 1.0 / increments, 1.0 / increments / 2**max_cuts
     factors, iterations, res = [], 0, None
     previous: tuple[float, np.ndarray] | None = None  # last accepted (factor, q): secant predictor
     while lam < 1.0 - 1e-14:
         step = min(d_lam, 1.0 - lam)
-        trial_lam = lam + step
         guess = current.q.copy()
         if previous is not None:
             guess += (step / (lam - previous[0])) * (current.q - previous[1])
-        accepted_force = control.multiplier if control is not None else 0.0
-        res = _solve_increment(
-            model,
-            current,
-            guess,
-            targets,
-            starts,
-            trial_lam,
-            f_start,
-            f_end,
-            moments,
-            jac,
-            options,
-            control,
-            pull,
-            pull_start,
-        )
+        accepted_force = path.pull_force
+        res = path.solve(current, guess, lam + step, jac, options)
         iterations += res.iterations
-        if not res.converged and control is not None:
-            control.multiplier = accepted_force
         if res.converged:
             previous = (lam, current.q.copy())
             current = _accept(model, res, current.time)
-            lam = trial_lam
+            lam += step
             factors.append(lam)
             d_lam = min(1.5 * d_lam, 1.0 / increments)
             continue
+        path.pull_force = accepted_force
         d_lam = step / 2
         if d_lam < min_d_lam:
             raise ConvergenceError(
@@ -139,10 +111,9 @@ def solve_static(
                 residual=res.residual_norm,
                 partial=current,
             )
-    pull_force = control.multiplier if control is not None else 0.0
-    if control is not None:
-        f_end = f_end + pull_force * control.pattern
-    full = model.evaluate(current.q, current, dead_load=f_end, end_moments=moments, constrain=False)
+    full = model.evaluate(
+        current.q, current, dead_load=path.dead_load(1.0), end_moments=path.moments, constrain=False
+    )
     # At equilibrium grad E - f_dead equals the support forces on the rod.
     reactions = np.where(model.fixed, full.residual, 0.0)
     return StaticResult(
@@ -151,8 +122,72 @@ def solve_static(
         factors,
         iterations,
         0.0 if res is None else res.residual_norm,
-        pull_force,
+        path.pull_force,
     )
+
+
+class _LoadPath:
+    """The loads, prescribed positions and pull as functions of the load factor in [0, 1]."""
+
+    def __init__(self, model, state, loads, prescribed, start_loads, pull) -> None:
+        self.model = model
+        self.targets = {
+            int(n): check_finite_array("prescribed position", p, (model.dim,))
+            for n, p in (prescribed or {}).items()
+        }
+        self.starts = {n: state.q[model.node_dofs[n]].copy() for n in self.targets}
+        for n in self.targets:
+            model.prescribe(state, n, self.starts[n])
+        zero = np.zeros(model.n_dofs)
+        self.f_start = zero if start_loads is None else model.dead_load_vector(start_loads)
+        self.f_end = model.dead_load_vector(loads)
+        self.moments = loads.end_moments if loads is not None else {}
+        self.pull = pull
+        self.control = _pull_control(model, state, pull)
+        self.pull_start = float(self.control.pattern @ state.q) if self.control else 0.0
+
+    @property
+    def pull_force(self) -> float:
+        return self.control.multiplier if self.control is not None else 0.0
+
+    @pull_force.setter
+    def pull_force(self, value: float) -> None:
+        if self.control is not None:
+            self.control.multiplier = value
+
+    def dead_load(self, lam: float) -> np.ndarray:
+        """Gravity and loads at factor ``lam``, plus the current pulling force (N)."""
+        dead = (1.0 - lam) * self.f_start + lam * self.f_end
+        if self.control is not None:
+            dead = dead + self.control.multiplier * self.control.pattern
+        return dead
+
+    def solve(self, current: RodState, y0: np.ndarray, lam: float, jac, options):
+        """Newton solve of the equilibrium at factor ``lam`` from the guess ``y0``."""
+        model = self.model
+        for n, target in self.targets.items():
+            dofs = model.node_dofs[n]
+            y0[dofs] = self.starts[n] + lam * (target - self.starts[n])
+            model.prescribe(current, n, y0[dofs])
+        if self.control is not None:
+            self.control.target = self.pull_start + lam * self.pull.distance
+        moments = {e: lam * m for e, m in self.moments.items()}
+
+        def evaluate(y, jacobian):
+            return model.evaluate(
+                y, current, dead_load=self.dead_load(lam), end_moments=moments, jacobian=jacobian
+            )
+
+        return newton_solve(
+            evaluate,
+            y0,
+            jac,
+            force_scale=float(np.linalg.norm(self.dead_load(lam))),
+            length_scale=model.length_scale,
+            force_floor=model.force_floor,
+            options=options,
+            control=self.control,
+        )
 
 
 def _pull_control(model: Model, state: RodState, pull: Pull | None) -> LoadControl | None:
@@ -166,49 +201,6 @@ def _pull_control(model: Model, state: RodState, pull: Pull | None) -> LoadContr
     pattern = np.zeros(model.n_dofs)
     pattern[dofs] = pull.direction
     return LoadControl(pattern, pattern, float(pattern @ state.q))
-
-
-def _solve_increment(
-    model,
-    current,
-    y0,
-    targets,
-    starts,
-    lam,
-    f_start,
-    f_end,
-    moments,
-    jac,
-    options,
-    control,
-    pull,
-    pull_start,
-):
-    for n, target in targets.items():
-        dofs = model.node_dofs[n]
-        y0[dofs] = starts[n] + lam * (target - starts[n])
-        model.prescribe(current, n, y0[dofs])
-    dead = (1.0 - lam) * f_start + lam * f_end
-    scaled_moments = {e: lam * m for e, m in moments.items()}
-    if control is not None:
-        control.target = pull_start + lam * pull.distance
-
-    def evaluate(y, jacobian):
-        load = dead if control is None else dead + control.multiplier * control.pattern
-        return model.evaluate(
-            y, current, dead_load=load, end_moments=scaled_moments, jacobian=jacobian
-        )
-
-    return newton_solve(
-        evaluate,
-        y0,
-        jac,
-        force_scale=float(np.linalg.norm(dead)),
-        length_scale=model.length_scale,
-        force_floor=model.force_floor,
-        options=options,
-        control=control,
-    )
 
 
 def _accept(model: Model, res, time: float) -> RodState:
