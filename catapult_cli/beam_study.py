@@ -368,7 +368,8 @@ def study_slenderness(out: Path, quick: bool) -> dict:
 
     The time step and the hand's release time scale with the first bending period (as L^2,
     relative to the 1 m default), so every length is resolved alike; a second series keeps the
-    hand's release time at the default 5 ms to show how much that choice matters.
+    hand's release time at the default (``BeamParams.release_duration``) to show how much that
+    choice matters.
     """
     table = PointTable(
         out / "beam_slenderness.csv",
@@ -407,7 +408,8 @@ def _slender_row(table: PointTable, hand: str, ratio: float) -> Row:
 
 def _plot_slenderness(rows: dict[str, list[Row]], path: Path) -> None:
     plt = _pyplot()
-    labels = {"scaled": "hand release 5 ms x (L / 1 m)^2", "fixed": "hand release 5 ms"}
+    ms = 1e3 * PRESETS["default"].release_duration
+    labels = {"scaled": f"hand release {ms:g} ms x (L / 1 m)^2", "fixed": f"hand release {ms:g} ms"}
     panels = (
         ("range_m", 1.0, "range (m)"),
         ("release_speed_m_s", 1.0, "release speed (m/s)"),
@@ -544,7 +546,8 @@ def _plot_bird_mass(rows: list[Row], path: Path) -> None:
 def study_hand_release(out: Path, quick: bool) -> dict:
     """Release time, speed and range against the time over which the hand lets go (s)."""
     table = PointTable(out / "beam_hand_release.csv", ("release_duration_s",), LAUNCH_COLUMNS)
-    ms = [4.0, 5.0] if quick else [1.0, 2.0, 3.0, 4.0, 4.5, 5.0, 6.0, 8.0, 12.0, 16.0, 20.0, 30.0]
+    full = (1, 2, 3, 4, 4.5, 5, 6, 8, 12, 16, 18, 19, 20, 25, 30, 40, 60, 100)
+    ms = [4.0, 5.0] if quick else [float(t) for t in full]
     base = PRESETS["default"]
     rows = [
         table.row(
@@ -569,10 +572,10 @@ def _plot_hand_release(rows: list[Row], default: float, path: Path) -> None:
     )
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
     for ax, (name, scale, label) in zip(axes, panels, strict=True):
-        ax.plot(hand, scale * _column(ok, name), "o-")
+        ax.semilogx(hand, scale * _column(ok, name), "o-")
         ax.axvline(1e3 * default, color="grey", lw=0.8, ls="--", label="default")
         ax.set(xlabel="time for the hand's force to fall to zero (ms)", ylabel=label)
-        ax.grid(alpha=0.3)
+        ax.grid(alpha=0.3, which="both")
     axes[0].set_title(f"1 m steel beam, 10 g bird, upright, pull {PULL} m")
     axes[0].legend()
     _save(fig, path)

@@ -2,16 +2,23 @@
 
     catapult demo [--plot FILE] [--pull M] [--nodes N] [--scheme NAME] [--dt S]
     catapult launch --scene beam --pull M --angle DEG [--set KEY=VALUE ...] [--json] [--plot FILE]
+    catapult launch --scene y [--preset NAME] --pull M --angle DEG [--yaw DEG] [--set KEY=VALUE ...]
+                    [--json] [--plot FILE] [--animate FILE.gif]
     catapult study beam [--out DIR] [--quick]
 
 ``demo`` runs the engine on a built-in default: the seed paper's steel beam (1 m, 3 cm x 3.5 mm)
 clamped upright, its tip pulled back by a static solve with displacement stepping, then released;
 it prints a summary and writes a plot of the beam's shapes, the tip's path and the energies.
+
+``launch --scene y`` runs the Y catapult (``physics.scenes.ycatapult``): ``--angle`` is the pull
+angle above the horizontal and ``--yaw`` turns the pull towards +y (degrees); ``--set`` values are
+SI (angles in rad); the preset ``default`` is the scene's default (``paper``).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 
@@ -118,10 +125,14 @@ def _parse_value(raw: str):
 
 
 def run_launch(args: argparse.Namespace) -> int:
+    if args.scene == "y":
+        return run_y_launch(args)
     from physics.scenes.beam import PRESETS, BeamCatapult
 
     if args.scene != "beam":
-        raise ValueError(f"scene must be one of ['beam'], got {args.scene!r}")
+        raise ValueError(f"scene must be one of ['beam', 'y'], got {args.scene!r}")
+    if args.yaw is not None or args.animate:
+        raise ValueError("--yaw and --animate apply to --scene y only")
     if args.preset not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
     params = PRESETS[args.preset].with_values(**parse_settings(args.set))
@@ -185,6 +196,158 @@ def _plot_beam_launch(launch, filename: str) -> None:
     plt.close(fig)
 
 
+def run_y_launch(args: argparse.Namespace) -> int:
+    from physics.scenes.ycatapult import (
+        DEFAULT_PRESET,
+        MAX_ANGLE_DEG,
+        MAX_YAW_DEG,
+        PRESETS,
+        YCatapult,
+    )
+
+    name = DEFAULT_PRESET if args.preset == "default" else args.preset
+    if name not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
+    params = PRESETS[name].with_values(**parse_settings(args.set))
+    angle = np.radians(check_range("angle", args.angle, 0.0, MAX_ANGLE_DEG))
+    yaw = 0.0 if args.yaw is None else args.yaw
+    yaw = np.radians(check_range("yaw", yaw, -MAX_YAW_DEG, MAX_YAW_DEG))
+    launch = YCatapult(params).simulate(args.pull, angle, yaw)
+    result = launch.result
+    if args.json:
+        print(result.to_json(indent=2))
+    else:
+        _print_y_launch(result)
+    for filename, write in ((args.plot, _plot_y_launch), (args.animate, _animate_y_launch)):
+        if filename:
+            write(launch, filename)
+            if not args.json:
+                print(f"written to {filename}")
+    return 0 if result.status == "ok" else 1
+
+
+def _print_y_launch(r) -> None:
+    print(f"status: {r.status} {r.message}".rstrip())
+    if r.status != "ok":
+        return
+    v = np.linalg.norm(r.release_velocity)
+    print(f"range {r.range:.3f} m, lateral {r.lateral:.3f} m, flight {r.time_of_flight:.3f} s")
+    print(
+        f"separation after {1e3 * r.release_time:.1f} ms at {v:.3f} m/s, launch angle "
+        f"{r.launch_angle:.1f} deg, heading {r.release_angle:.1f} deg"
+    )
+    e = r.energy
+    print(
+        f"stored {r.stored_energy:.4f} J (frame {e['frame_stored']:.4f} J, string "
+        f"{e['string_stored']:.4f} J), bird {r.bird_kinetic_energy:.4f} J, "
+        f"efficiency {100 * r.efficiency:.2f} % (the seed assumes 100 %)"
+    )
+    for w in r.warnings:
+        print(f"warning: {w}")
+
+
+def _y_figure(rows: int):
+    """pyplot and a figure of ``rows`` x 2 axes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(rows, 2, figsize=(11, 4.2 * rows), squeeze=False)
+    return plt, fig, axes
+
+
+def _frame_axes(ax, title: str, view: int, points: np.ndarray, margin: float) -> None:
+    """Title, unit labels and equal-scale limits around ``points`` (x against coordinate
+    ``view``: 1 is y, 2 is z)."""
+    ax.set_title(title)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel(f"{'xyz'[view]} (m)")
+    low, high = points.min(axis=0) - margin, points.max(axis=0) + margin
+    ax.set_xlim(low[0], high[0])
+    ax.set_ylim(min(low[view], 0.0) if view == 2 else low[view], high[view])
+    ax.set_aspect("equal", adjustable="box")
+    if view == 2:
+        ax.axhline(0.0, color="0.5", lw=1)
+
+
+def _draw_y(ax, launch, state, view: int, label=None, **style) -> list:
+    """Draw every rod at ``state`` on ``ax``, x against coordinate ``view``; returns the lines."""
+    x = launch.model.positions(state)
+    lines = []
+    for k, rod in enumerate(launch.model.network.rods):
+        p = x[list(rod.nodes)]
+        lines += ax.plot(p[:, 0], p[:, view], label=label if k == 0 else None, **style)
+    return lines
+
+
+def _plot_y_launch(launch, filename: str) -> None:
+    """The structure (top: side and top views) and the flight (bottom) of a Y launch."""
+    r = launch.result
+    plt, fig, axes = _y_figure(2)
+    shapes = [(launch.model.rest_state(), "0.7", "at rest"), (launch.hold, "tab:blue", "at pull")]
+    if launch.release is not None:
+        shapes.append((launch.release, "tab:orange", "at separation"))
+    structure = np.vstack([launch.model.positions(state) for state, _, _ in shapes])
+    path = np.array(r.trajectory) if r.trajectory else np.zeros((0, 3))
+    for row, (name, points, margin) in enumerate(
+        (("Structure", structure, 0.05), ("Flight", np.vstack([structure, path]), 0.5))
+    ):
+        for ax, (view, side) in zip(axes[row], ((2, "side"), (1, "top")), strict=True):
+            for state, color, label in shapes:
+                _draw_y(ax, launch, state, view, label=label, color=color, lw=2)
+            if len(path):
+                ax.plot(path[:, 0], path[:, view], "k--", lw=1, label="flight")
+                ax.plot(path[-1, 0], path[-1, view], "rv", ms=8, label="landing")
+            _frame_axes(ax, f"{name}, {side} view", view, points, margin)
+    axes[0, 0].legend(fontsize=8)
+    summary = f"range {r.range:.3f} m, lateral {r.lateral:.3f} m" if r.status == "ok" else r.status
+    fig.suptitle(f"Y catapult launch: {summary}")
+    fig.tight_layout()
+    fig.savefig(filename, dpi=120)
+    plt.close(fig)
+
+
+def _animate_y_launch(launch, filename: str, fps: int = 15) -> None:
+    """A GIF: the structure from the pull to separation (left, side view) and the bird's flight
+    (right)."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    r = launch.result
+    plt, fig, axes = _y_figure(1)
+    near, far = axes[0]
+    states = launch.release_path[:: max(1, math.ceil(len(launch.release_path) / 20))]
+    states.append(launch.release if launch.release is not None else launch.hold)
+    path = np.array(r.trajectory) if r.trajectory else np.zeros((0, 3))
+    path = path[np.unique(np.linspace(0, len(path) - 1, min(len(path), 20)).astype(int))]
+    structure = np.vstack([launch.model.positions(s) for s in states])
+    _frame_axes(near, "Structure, side view", 2, structure, 0.05)
+    _frame_axes(far, "Flight, side view", 2, np.vstack([structure, path]), 0.5)
+    if len(path):
+        far.plot(path[:, 0], path[:, 2], "k:", lw=0.8)
+    rods = _draw_y(near, launch, states[0], 2, color="tab:blue", lw=2)
+    rods_far = _draw_y(far, launch, states[0], 2, color="tab:blue", lw=1)
+    birds = [ax.plot([], [], "ro", ms=5)[0] for ax in (near, far)]
+    pouch, t0 = launch.rig.pouch, launch.hold.time
+
+    def frame(k: int) -> list:
+        if k < len(states):
+            x = launch.model.positions(states[k])
+            for line, rod in zip(rods + rods_far, 2 * launch.model.network.rods, strict=True):
+                line.set_data(x[list(rod.nodes), 0], x[list(rod.nodes), 2])
+            bird = x[pouch]
+            near.set_title(f"Structure, side view, t = {1e3 * (states[k].time - t0):.0f} ms")
+        else:
+            bird = path[k - len(states)]
+        for marker in birds:
+            marker.set_data([bird[0]], [bird[2]])
+        return rods + rods_far + birds
+
+    animation = FuncAnimation(fig, frame, frames=len(states) + len(path))
+    animation.save(filename, writer=PillowWriter(fps=fps), dpi=80)
+    plt.close(fig)
+
+
 def run_study(args: argparse.Namespace) -> int:
     if args.name != "beam":
         raise ValueError(f"study must be one of ['beam'], got {args.name!r}")
@@ -211,10 +374,17 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--dt", type=float, default=1e-4, help="time step (s)")
     demo.set_defaults(run=run_demo)
     launch = sub.add_parser("launch", help="simulate one launch")
-    launch.add_argument("--scene", default="beam", help="scene name (beam)")
-    launch.add_argument("--preset", default="default", help="parameter preset (default, seed)")
+    launch.add_argument("--scene", default="beam", help="scene name (beam, y)")
+    launch.add_argument(
+        "--preset",
+        default="default",
+        help="parameter preset (beam: default, seed; y: paper = default, realistic)",
+    )
     launch.add_argument("--pull", type=float, required=True, help="pull distance (m)")
-    launch.add_argument("--angle", type=float, required=True, help="clamp angle (deg)")
+    launch.add_argument(
+        "--angle", type=float, required=True, help="clamp angle (beam) or pull angle (y), deg"
+    )
+    launch.add_argument("--yaw", type=float, help="y: pull direction towards +y (deg, default 0)")
     launch.add_argument(
         "--set",
         action="append",
@@ -224,6 +394,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     launch.add_argument("--json", action="store_true", help="print the result as JSON")
     launch.add_argument("--plot", help="write a PNG of the launch")
+    launch.add_argument("--animate", metavar="FILE.gif", help="y: write a GIF of the launch")
     launch.set_defaults(run=run_launch)
     study = sub.add_parser("study", help="regenerate a parametric study (CSV + PNG)")
     study.add_argument("name", help="study name (beam)")

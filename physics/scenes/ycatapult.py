@@ -11,23 +11,23 @@ Geometry (z up, launch towards +x; the unloaded frame lies in the vertical y-z p
 Joints are shared nodes: J1 joins three rods, J2 and J3 two, each holding its rest angles with a
 bend-twist spring (none towards a string without bending stiffness, which is then hinged there).
 
-Action: a hand moves the pouch by the *pull* ``d`` from its rest point (the midpoint of the arm
-tips in the unloaded frame) to ``rest - d (cos(theta) cos(psi), cos(theta) sin(psi), sin(theta))``,
-back and down, so the string aims along ``(cos(theta) cos(psi), cos(theta) sin(psi), sin(theta))``:
-``theta`` is the *pull angle* above the horizontal, ``psi`` the optional *yaw* towards +y. The seed's
-"backward displacement" delta is measured at the string's centre node, which is also moved "downward
-by the same amount" at theta = 45 degrees: delta is the backward component, so ``d = delta /
-cos(theta)`` (``pull_from_backward_displacement``); the seed's methodology (30 mm back and 30 mm
-down) is ``d = 42.4 mm`` at 45 degrees.
+Action: a hand moves the pouch by the *pull* ``d`` from its rest point (the midpoint of the
+unloaded arm tips) to ``rest - d u``, ``u = (cos(theta) cos(psi), cos(theta) sin(psi),
+sin(theta))``: back and down, so that the string aims along ``u``; ``theta`` is the *pull angle*
+above the horizontal and ``psi`` the optional *yaw* towards +y. The seed's "backward displacement"
+delta is measured at the string's centre node, which at theta = 45 degrees also moves "downward by
+the same amount": read that way, delta is the backward component of the pull and
+``d = delta / cos(theta)`` (``pull_from_backward_displacement``; the methodology's 30 mm back and
+30 mm down is d = 42.4 mm). ``PAPER_ACTION`` takes Table I's delta = 0.3 m as the pull d itself.
 
 Launch: a static solve with displacement stepping holds the pouch at its target; the hand lets go
 at once (the pouch is freed), and the implicit dynamics run until the bird separates. The bird is
-lumped into the pouch node (mass ``m_b + m_pouch``); the pouch pushes it along the pouch's direction
-of motion, with ``m_b / (m_b + m_pouch)`` of the elastic force on the pouch node (gravity acts on
-both alike and cancels from the contact force). The bird leaves when that force would turn
-tensile, located as an event inside a time step, and flies (vacuum or quadratic drag) to the ground
-``z = 0``. Range is the landing x, lateral offset the landing y, both from the stem's base. The
-structure is not followed after separation.
+lumped into the pouch node (mass ``m_b + m_pouch``); the pouch pushes it along the pouch's
+direction of motion with ``m_b / (m_b + m_pouch)`` of the elastic force on the pouch node
+(gravity accelerates both alike and drops out of the contact force). The bird leaves when that
+force would turn tensile, located as an event inside a time step, and flies (vacuum or quadratic
+drag) to the ground ``z = 0``. Range is the landing x, lateral offset the landing y, both from the
+stem's base. The structure is not followed after separation.
 
 Choices the seed leaves open (documented defaults):
 
@@ -40,27 +40,42 @@ Choices the seed leaves open (documented defaults):
   whose string ends are the arm tips; the string is therefore built along the chord and its edges'
   rest lengths are shortened in the model afterwards. Its mass and bending rest lengths stay those
   of the chord (a difference of ``prestretch``, 1 % by default).
+* The string's nodes are cosine-spaced, densest at the tips: where the string meets an arm (at
+  130 degrees in the paper's geometry) the joint spring's error is of the order of the edge length
+  next to it. On the paper preset this brings the stored energy within 2 % of the converged value
+  with 11 string nodes (17 % too high with uniform spacing).
 * The hand lets go instantaneously: the pouch is a heavy node (bird plus string share), so the
   release does not ring unresolved modes the way a point load on a light beam tip does.
 * ``energy["balance_error"]`` is (kinetic + elastic + gravity at separation) minus (stored +
-  gravity at the hold); nothing else does work after the release.
+  gravity at the hold); nothing else does work after the release. ``energy`` also splits the
+  stored and kinetic energies between frame and string (``elastic_energy``, ``kinetic_energy``)
+  and holds the seed's assumption, all of the stored energy in the bird (``seed_bird_kinetic``),
+  and how much it overestimates the bird's energy (``seed_excess``).
 
-Presets (``PRESETS``; the default, ``"paper"``, reproduces the seed's Table I so results can be
-compared with the paper):
+Presets (``PRESETS``; the default, ``"paper"``, is the seed's Table I, so that results compare
+with the paper):
 
 * ``"paper"``: Table I as it reads: frame r_c = 4 mm outer with the methodology's R_in = 3 mm,
   string radius r_s = 10 mm, alpha = 80 degrees, h_c = 1.1 m (0.5 m + 0.6 m), E_c = 5 GPa, E_s =
   5 MPa, bird 0.2 kg; action theta = 45 degrees, pull 0.3 m (``PAPER_ACTION``). The methodology
-  differs: R_out = 5 mm and a 5 mm string radius, a 30 mm x 30 mm pull. Densities are not given:
-  the frame "represents wood" (``WOOD``, 705 kg/m^3, with its Poisson ratio) and the string is
-  rubber (``LATEX``, 950 kg/m^3, nu 0.499). The seed's string bends ("rod"). With these values
-  the frame is far softer than the string (arm tip stiffness 3 E_c I / L^3 of about 10 N/m against
-  a string axial stiffness E_s A of 1.6 kN): the pull bends the frame, the string hardly stretches,
-  and the bird leaves slowly.
-* ``"realistic"``: a garden catapult: a solid sugar-maple fork (``WOOD``; 12 mm radius, 0.5 m
-  stake, 15 cm arms at 60 degrees), a latex band (``LATEX``, E = 1.5 MPa; the 5 mm x 1 mm flat band
-  as a round cord of equal area, radius 1.26 mm) modelled as a tension-only cable, a 20 g stone
-  (25 mm, about 2600 kg/m^3) and air drag.
+  differs: R_out = 5 mm, a 5 mm string radius and a 30 mm x 30 mm pull. Densities are not given:
+  the frame "represents wood" (``WOOD``: 705 kg/m^3, and its Poisson ratio) and the string is
+  rubber (``LATEX``: 950 kg/m^3, nu 0.499). The seed's string bends ("rod"). With these values
+  the frame is far softer than the string (an arm's tip stiffness 3 E_c I / L^3 is about 10 N/m,
+  the string's E_s A 1.6 kN): the pull bends the frame back past the pouch and hardly stretches
+  the string. Released, the pouch moves up and back at about 1 m/s while the string's push fades
+  slowly (the contact force stays near zero for ~0.1 s), and the bird lands about 0.6 m *behind*
+  the stem, not the seed's 10 m or more. Numerics: 9/11/31 nodes (stem/arm/string), dt = 5 ms.
+* ``"realistic"``: a garden catapult: a solid sugar-maple fork (``WOOD``; 12 mm radius, a 0.5 m
+  stake and 15 cm arms at 60 degrees), a latex band (``LATEX``, E = 1.5 MPa; the common
+  5 mm x 1 mm flat band as a round cord of equal area, radius 1.26 mm) modelled as a tension-only
+  cable, a 20 g stone (25 mm, about 2600 kg/m^3) and air drag. The 0.3 m pull at 45 degrees
+  stores 5.4 J, 95 % of which the stone takes: about 23 m/s and 41 m with drag. Numerics:
+  13/7/21 nodes, dt = 0.5 ms (the bird leaves after 19 ms).
+
+Accuracy and speed of the defaults (``python -m benchmarks.launch``): against references with 4
+and 8 times as many edges on every rod and time steps 4 and 8 times shorter, the range is within
+7 mm on both presets, at about 40 ms (paper) and 20-35 ms (realistic) per launch on one core.
 """
 
 from __future__ import annotations
@@ -74,7 +89,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import brentq
 
-from physics.dynamics import Event, integrate
+from physics.dynamics import STEPPERS, Event, integrate
 from physics.errors import SolverError
 from physics.flight import Drag, fly
 from physics.launch import LaunchResult
@@ -94,7 +109,6 @@ from physics.validation import (
 MAX_ANGLE_DEG = 80.0
 MAX_YAW_DEG = 60.0
 STRING_MODELS = ("rod", "cable")
-SCHEMES = ("implicit_euler", "implicit_midpoint", "newmark")
 
 
 @dataclass(frozen=True)
@@ -142,7 +156,7 @@ class YParams:
     drag_coefficient: float = 0.47
     air_density: float = 1.225
     scheme: str = "implicit_midpoint"
-    dt: float = 4e-3
+    dt: float = 5e-3
     max_time: float = 1.0
     pull_increments: int = 5
 
@@ -175,7 +189,9 @@ class YParams:
             check_range(name, getattr(self, name), -1.0, 0.5, lo_inclusive=False)
         check_range("prestretch", self.prestretch, 0.0, 1.0, hi_inclusive=False)
         if self.string_model not in STRING_MODELS:
-            raise ValueError(f"string_model must be one of {STRING_MODELS}, got {self.string_model!r}")
+            raise ValueError(
+                f"string_model must be one of {STRING_MODELS}, got {self.string_model!r}"
+            )
         if self.string_model == "cable" and self.prestretch <= 0.0:
             raise ValueError("prestretch must be positive for the cable string model (got 0)")
         check_int_at_least("stem_nodes", self.stem_nodes, 3)
@@ -184,8 +200,8 @@ class YParams:
         if self.string_nodes % 2 == 0:
             raise ValueError(f"string_nodes must be odd (the pouch), got {self.string_nodes}")
         check_int_at_least("pull_increments", self.pull_increments, 1)
-        if self.scheme not in SCHEMES:
-            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if self.scheme not in STEPPERS:
+            raise ValueError(f"scheme must be one of {sorted(STEPPERS)}, got {self.scheme!r}")
         if not isinstance(self.drag, bool):
             raise ValueError(f"drag must be True or False, got {self.drag!r}")
 
@@ -206,12 +222,14 @@ class YParams:
 
     @property
     def frame_material(self) -> Material:
+        """The material of stem and arms."""
         return Material(
             "y_frame", self.frame_youngs_modulus, self.frame_density, self.frame_poisson_ratio
         )
 
     @property
     def string_material(self) -> Material:
+        """The material of the string."""
         return Material(
             "y_string", self.string_youngs_modulus, self.string_density, self.string_poisson_ratio
         )
@@ -264,7 +282,9 @@ def launch_direction(angle: float, yaw: float = 0.0) -> np.ndarray:
 
 
 def pull_from_backward_displacement(delta: float, angle: float) -> float:
-    """The pull ``d`` (m) whose backward component is the seed's displacement ``delta`` (m)."""
+    """The pull ``d`` (m) whose backward component is the seed's displacement ``delta`` (m), at
+    pull angle ``angle`` (rad)."""
+    angle = check_range("angle", angle, 0.0, math.radians(MAX_ANGLE_DEG))
     return check_positive("delta", delta) / math.cos(angle)
 
 
@@ -559,11 +579,12 @@ def seed_energy_pull(scene: YCatapult, target_range: float, angle: float) -> flo
     Projectile kinematics on flat ground, ``R = v^2 sin(2 theta) / g``, give the launch speed;
     the bird's kinetic energy ``m v^2 / 2`` is equated to the elastic energy stored at the hold,
     and the pull whose static hold stores it is found by Brent's method. This ignores the energy
-    left in the structure at separation and the release height, as the seed does.
+    left in the structure at separation and the release height, as the seed does. Raises
+    ValueError if no pull up to the catapult height (or the ground) stores that energy.
     """
     p = scene.params
     target_range = check_positive("target_range", target_range)
-    angle = check_range("angle", angle, 0.0, math.pi / 2, lo_inclusive=False, hi_inclusive=False)
+    angle = check_range("angle", angle, 0.0, math.radians(MAX_ANGLE_DEG), lo_inclusive=False)
     needed = 0.5 * p.bird_mass * p.gravity * target_range / math.sin(2.0 * angle)
     # Longest pull: the catapult height, or just short of the ground along the pull.
     longest = min(p.catapult_height, 0.999 * p.tip_height / math.sin(angle))
