@@ -34,7 +34,18 @@ def _scatter(r, ab, offset, want_jac, dofs, g, h):
 
 @njit(cache=True)
 def _stretch_all(
-    x, edge_nodes, rest_length, axial, tension_only, stretch_dofs, r, ab, offset, want_jac, energy
+    x,
+    edge_nodes,
+    rest_length,
+    axial,
+    tension_only,
+    neo_hookean,
+    stretch_dofs,
+    r,
+    ab,
+    offset,
+    want_jac,
+    energy,
 ):
     d = x.shape[1]
     g = np.empty(2 * d)
@@ -47,6 +58,7 @@ def _stretch_all(
             rest_length[j],
             axial[j],
             tension_only[j],
+            neo_hookean[j],
             g,
             h,
         )
@@ -87,6 +99,7 @@ def assemble_planar(
     rest_length,
     axial,
     tension_only,
+    neo_hookean,
     stretch_dofs,
     st_nodes,
     bend_k,
@@ -134,6 +147,7 @@ def assemble_planar(
         rest_length,
         axial,
         tension_only,
+        neo_hookean,
         stretch_dofs,
         r,
         ab,
@@ -213,6 +227,7 @@ def assemble_3d(
     rest_length,
     axial,
     tension_only,
+    neo_hookean,
     stretch_dofs,
     st_nodes,
     st_edges,
@@ -265,6 +280,7 @@ def assemble_3d(
         rest_length,
         axial,
         tension_only,
+        neo_hookean,
         stretch_dofs,
         r,
         ab,

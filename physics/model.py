@@ -113,7 +113,7 @@ class Model:
             raise ValueError("the network has no rods")
 
     def _build_edges(self, network: RodNetwork) -> None:
-        nodes, rod_of, l0, ea, tension = [], [], [], [], []
+        nodes, rod_of, l0, ea, tension, neo = [], [], [], [], [], []
         self.rod_edges: list[np.ndarray] = []
         for rod in network.rods:
             first = len(nodes)
@@ -123,6 +123,7 @@ class Model:
                 l0.append(np.linalg.norm(self.x0[b] - self.x0[a]))
                 ea.append(rod.material.youngs_modulus * rod.section.area)
                 tension.append(rod.tension_only)
+                neo.append(rod.stretch_law == "neo_hookean")
             self.rod_edges.append(np.arange(first, len(nodes)))
         self.n_real_edges = len(nodes)
         self.edge_nodes = np.array(nodes, dtype=np.int64)
@@ -130,6 +131,7 @@ class Model:
         self.rest_length = np.array(l0)
         self.axial_stiffness = np.array(ea)
         self.tension_only = np.array(tension, dtype=np.bool_)
+        self.neo_hookean = np.array(neo, dtype=np.bool_)
 
     def _add_clamps(self, network: RodNetwork) -> None:
         """Append a fixed ghost node and ghost edge behind every clamped end."""
@@ -497,6 +499,7 @@ class Model:
                 self.rest_length,
                 self.axial_stiffness,
                 self.tension_only,
+                self.neo_hookean,
                 self.stretch_dofs,
                 self.st_nodes,
                 self.bend_k,
@@ -527,6 +530,7 @@ class Model:
                 self.rest_length,
                 self.axial_stiffness,
                 self.tension_only,
+                self.neo_hookean,
                 self.stretch_dofs,
                 self.st_nodes,
                 self.st_edges,

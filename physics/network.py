@@ -17,6 +17,8 @@ from physics.materials import Material
 from physics.sections import Section
 from physics.validation import check_finite_array, check_int_at_least, check_positive
 
+STRETCH_LAWS = ("hookean", "neo_hookean")
+
 
 @dataclass(frozen=True)
 class Rod:
@@ -30,6 +32,8 @@ class Rod:
         m1_hint: vector the first material director of the first edge is aligned with (3-D only).
         tension_only: a cable or band: its edges store no energy while slack.
         bending: False for a string modelled without bending or twisting stiffness.
+        stretch_law: "hookean" or "neo_hookean" (rubber at large stretch); see
+            :mod:`physics.stretching`.
     """
 
     index: int
@@ -39,6 +43,7 @@ class Rod:
     m1_hint: tuple[float, float, float] | None
     tension_only: bool
     bending: bool
+    stretch_law: str = "hookean"
 
 
 @dataclass(frozen=True)
@@ -98,6 +103,7 @@ class RodNetwork:
         m1_hint=None,
         tension_only: bool = False,
         bending: bool = True,
+        stretch_law: str = "hookean",
     ) -> Rod:
         """Add a rod, either through explicit ``points`` or straight from ``start`` to ``end``.
 
@@ -131,7 +137,18 @@ class RodNetwork:
         if np.any(lengths <= 1e-12 * max(1.0, lengths.max())):
             raise ValueError("rod points must be distinct: every edge length must be positive")
         hint = None if m1_hint is None else tuple(check_finite_array("m1_hint", m1_hint, (3,)))
-        rod = Rod(len(self.rods), tuple(nodes), section, material, hint, tension_only, bending)
+        if stretch_law not in STRETCH_LAWS:
+            raise ValueError(f"stretch_law must be one of {STRETCH_LAWS}, got {stretch_law!r}")
+        rod = Rod(
+            len(self.rods),
+            tuple(nodes),
+            section,
+            material,
+            hint,
+            tension_only,
+            bending,
+            stretch_law,
+        )
         self.rods.append(rod)
         return rod
 

@@ -1,13 +1,18 @@
 """Stretching energy of rod edges, with exact gradient and Hessian.
 
-For an edge ``e = x_b - x_a`` of rest length ``l0`` and axial stiffness ``EA`` (N),
+For an edge ``e = x_b - x_a`` of rest length ``l0``, stretch ``lam = |e| / l0`` and axial
+stiffness ``EA`` (N, E the small-strain Young's modulus), two laws:
 
-    E_s = EA / (2 l0) (|e| - l0)^2,
+* Hookean (the default): ``E_s = EA l0 / 2 (lam - 1)^2``, the discrete ``(EA / 2) int eps^2 ds``.
+  Valid while the strain is small: for rubber within about 10-20 %.
+* incompressible neo-Hookean, for rubber bands stretched far: ``E_s = EA l0 / 6 (lam^2 + 2 / lam
+  - 3)`` (shear modulus E / 3). It agrees with the Hookean law to first order in the strain and,
+  for natural rubber, stays close to measured uniaxial curves up to stretches of about 3-4
+  (Treloar); beyond that the chains' finite extensibility stiffens real rubber.
 
-the discrete form of ``(EA / 2) int eps^2 ds`` with the engineering strain ``eps = |e| / l0 - 1``.
-A *tension-only* edge (a cable or rubber band) stores no energy while slack (``|e| < l0``):
-it cannot push. The kernels work in 2-D (planar scenes) and 3-D alike; ``d`` is the number of
-coordinates.
+A *tension-only* edge (a cable or band) stores no energy while slack (``lam < 1``): it cannot
+push. With ``f = dE/d|e|`` and ``k = d2E/d|e|^2`` the gradient is ``f t`` and the Hessian
+``k t t^T + (f / |e|)(I - t t^T)``. The kernels work in 2-D and 3-D alike.
 """
 
 from __future__ import annotations
@@ -17,31 +22,38 @@ from numba import njit
 
 
 @njit(cache=True)
-def stretch_edge(xa, xb, rest_length, axial_stiffness, tension_only, grad, hess):
+def stretch_edge(xa, xb, rest_length, axial_stiffness, tension_only, neo_hookean, grad, hess):
     """Energy (J) of one edge; fills its gradient (2d) and Hessian (2d x 2d), order (xa, xb)."""
     d = xa.shape[0]
     length = 0.0
     for p in range(d):
         length += (xb[p] - xa[p]) ** 2
     length = np.sqrt(length)
-    k = axial_stiffness / rest_length
-    stretch = length - rest_length
-    if tension_only and stretch <= 0.0:
+    lam = length / rest_length
+    if tension_only and lam <= 1.0:
         grad[:] = 0.0
         hess[:, :] = 0.0
         return 0.0
-    # d2E/de2 = k [t t^T + (1 - l0/|e|)(I - t t^T)]
-    a = k * stretch / length
+    ea = axial_stiffness
+    if neo_hookean:
+        energy = ea * rest_length / 6.0 * (lam * lam + 2.0 / lam - 3.0)
+        force = ea / 3.0 * (lam - 1.0 / (lam * lam))
+        stiffness = ea / (3.0 * rest_length) * (1.0 + 2.0 / (lam * lam * lam))
+    else:
+        energy = 0.5 * ea * rest_length * (lam - 1.0) ** 2
+        force = ea * (lam - 1.0)
+        stiffness = ea / rest_length
+    a = force / length
     for p in range(d):
         tp = (xb[p] - xa[p]) / length
-        grad[p] = -k * stretch * tp
-        grad[d + p] = k * stretch * tp
+        grad[p] = -force * tp
+        grad[d + p] = force * tp
         for r in range(d):
-            h = (k - a) * tp * (xb[r] - xa[r]) / length
+            h = (stiffness - a) * tp * (xb[r] - xa[r]) / length
             if p == r:
                 h += a
             hess[p, r] = h
             hess[d + p, d + r] = h
             hess[p, d + r] = -h
             hess[d + p, r] = -h
-    return 0.5 * k * stretch * stretch
+    return energy

@@ -101,8 +101,10 @@ def test_gradient_and_hessian_match_finite_differences(planar, builder):
         _check(model, _random_source(model, rng, 0.03))
 
 
-def test_tension_only_edges_and_end_moment_derivatives():
-    """A slack-or-taut cable and a dead end moment keep exact derivatives."""
+@pytest.mark.parametrize("law", ["hookean", "neo_hookean"])
+def test_tension_only_edges_and_end_moment_derivatives(law):
+    """A slack-or-taut cable (either stretching law) and a dead end moment keep exact
+    derivatives."""
     net = RodNetwork(planar=True)
     net.add_rod(
         section=SolidCircle(0.002),
@@ -111,6 +113,7 @@ def test_tension_only_edges_and_end_moment_derivatives():
         end=[1, 0],
         n_nodes=6,
         tension_only=True,
+        stretch_law=law,
     )
     model = Model(net, gravity=0.0)
     source = _random_source(model, np.random.default_rng(3), 0.05)
@@ -151,3 +154,34 @@ def test_dead_loads_enter_the_residual_and_potential():
     assert ev.potential == pytest.approx(-dead @ state.q)
     tip = model.node_dofs[rod.nodes[-1]]
     assert dead[tip[1]] == pytest.approx(-3.0 - 9.80665 * model.node_mass[rod.nodes[-1]])
+
+
+def test_neo_hookean_edge_follows_the_uniaxial_law_and_its_small_strain_limit():
+    """One edge stretched to lam: force (E A / 3)(lam - 1/lam^2) and energy
+    (E A l0 / 6)(lam^2 + 2/lam - 3); at small strain both reduce to Hooke's law."""
+    net = RodNetwork(planar=True)
+    net.add_rod(
+        section=SolidCircle(0.002),
+        material=SOFT,
+        start=[0, 0],
+        end=[0.5, 0],
+        n_nodes=3,
+        stretch_law="neo_hookean",
+        bending=False,
+    )
+    model = Model(net, gravity=0.0)
+    ea = SOFT.youngs_modulus * SolidCircle(0.002).area
+    l0 = model.rest_length[0]
+    for lam in (1.0 + 1e-6, 1.5, 3.0):
+        state = model.rest_state()
+        state.q[model.node_dofs[:, 0]] *= lam
+        ev = model.evaluate(state.q, state, dead_load=np.zeros(model.n_dofs), constrain=False)
+        force = ev.residual[model.node_dofs[2, 0]]
+        assert force == pytest.approx(ea / 3 * (lam - 1 / lam**2), rel=1e-9)
+        energy = 2 * ea * l0 / 6 * (lam**2 + 2 / lam - 3)
+        assert ev.potential == pytest.approx(energy, rel=1e-6)
+    assert force != pytest.approx(ea * (lam - 1), rel=0.1)  # far from Hooke at lam = 3
+    state = model.rest_state()
+    state.q[model.node_dofs[:, 0]] *= 1.0 + 1e-6
+    ev = model.evaluate(state.q, state, dead_load=np.zeros(model.n_dofs), constrain=False)
+    assert ev.residual[model.node_dofs[2, 0]] == pytest.approx(ea * 1e-6, rel=1e-5)

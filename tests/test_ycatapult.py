@@ -35,7 +35,9 @@ PULL = PAPER_ACTION["pull"]
 # Small meshes keep the suite fast; accuracy against refined meshes is benchmarks/launch.py's job.
 COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 PAPER = PRESETS["paper"].with_values(**COARSE)
-REALISTIC = PRESETS["realistic"].with_values(**COARSE, drag=False)
+# The closed forms below (T = E A strain, E A (l - l0)^2 / 2 l0) are Hookean: the realistic band is
+# checked with that law here and with the neo-Hookean law in test_neo_hookean_band_tension.
+REALISTIC = PRESETS["realistic"].with_values(**COARSE, drag=False, string_law="hookean")
 # Gravity must be positive for the bird to land; this small a gravity is negligible here.
 NO_GRAVITY = 1e-9
 
@@ -118,7 +120,7 @@ def test_presets_follow_table_one():
     # the seed's 30 mm back and 30 mm down is a pull of 30 sqrt(2) mm at 45 degrees
     assert pull_from_backward_displacement(0.03, ANGLE) == pytest.approx(0.03 * math.sqrt(2))
     r = PRESETS["realistic"]
-    assert r.string_model == "cable" and r.drag
+    assert r.string_model == "cable" and r.drag and r.string_law == "neo_hookean"
     assert math.pi * r.string_radius**2 == pytest.approx(0.005 * 0.001, rel=1e-12)
 
 
@@ -486,3 +488,27 @@ def test_cli_launch_json_plot_and_animation(tmp_path, capsys):
     assert data["scene"] == "y" and data["lateral"] > 0.0
     assert plot.stat().st_size > 0 and gif.stat().st_size > 0
     assert gif.read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+
+
+def test_neo_hookean_band_tension_matches_the_uniaxial_law():
+    """With the neo-Hookean band, the pull's reaction at the pouch is the vector sum of the two
+    adjacent edges' tensions T = (E A / 3) (lam - 1 / lam^2) (uniaxial incompressible
+    neo-Hookean), plus the weight the hand holds: same geometry check as the Hookean case."""
+    params = REALISTIC.with_values(string_law="neo_hookean", gravity=NO_GRAVITY)
+    model, rig, held = YCatapult(params).hold(0.2, ANGLE)
+    edges = model.rod_edges[rig.string.index]
+    x = held.state.q[model.node_dofs]
+    pouch = rig.pouch
+    ea = params.string_youngs_modulus * math.pi * params.string_radius**2
+    total = np.zeros(3)
+    for j in edges:
+        a, b = model.edge_nodes[j]
+        if pouch not in (a, b):
+            continue
+        vec = x[b] - x[a] if a == pouch else x[a] - x[b]
+        length = float(np.linalg.norm(vec))
+        lam = length / model.rest_length[j]
+        tension = ea / 3.0 * (lam - 1.0 / lam**2)
+        total += tension * vec / length
+    reaction = held.reactions[model.node_dofs[pouch]]
+    np.testing.assert_allclose(-reaction, total, atol=1e-6 * np.linalg.norm(total))

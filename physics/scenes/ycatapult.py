@@ -95,7 +95,7 @@ from physics.flight import Drag, fly
 from physics.launch import LaunchResult
 from physics.materials import LATEX, WOOD, Material
 from physics.model import STANDARD_GRAVITY, Model
-from physics.network import Rod, RodNetwork
+from physics.network import STRETCH_LAWS, Rod, RodNetwork
 from physics.sections import HollowCircle, SolidCircle
 from physics.state import RodState
 from physics.statics import StaticResult, solve_static
@@ -109,6 +109,9 @@ from physics.validation import (
 MAX_ANGLE_DEG = 80.0
 MAX_YAW_DEG = 60.0
 STRING_MODELS = ("rod", "cable")
+# Stretch (current / rest length) up to which each band law describes rubber (physics/stretching)
+HOOKEAN_STRETCH_LIMIT = 1.2
+NEO_HOOKEAN_STRETCH_LIMIT = 4.0
 
 
 @dataclass(frozen=True)
@@ -122,6 +125,9 @@ class YParams:
         string_radius: solid circular section (m).
         string_youngs_modulus (Pa), string_density (kg/m^3), string_poisson_ratio.
         string_model: "rod" (stretching, bending and twisting) or "cable" (tension only).
+        string_law: "hookean" or "neo_hookean": the band's stretching law. Hookean is valid for
+            strains up to about 10-20 %; a rubber band pulled to several times its length needs
+            the neo-Hookean law (valid to stretches of about 3-4, see physics/stretching.py).
         prestretch: string strain when tied between the unloaded tips; > 0 for "cable".
         bird_mass: kg. bird_diameter: m (for drag).
         stem_nodes, arm_nodes, string_nodes: nodes per rod (string: odd, its middle is the pouch).
@@ -145,6 +151,7 @@ class YParams:
     string_density: float = LATEX.density
     string_poisson_ratio: float = LATEX.poisson_ratio
     string_model: str = "rod"
+    string_law: str = "hookean"
     prestretch: float = 0.01
     bird_mass: float = 0.2
     bird_diameter: float = 0.05
@@ -192,6 +199,8 @@ class YParams:
             raise ValueError(
                 f"string_model must be one of {STRING_MODELS}, got {self.string_model!r}"
             )
+        if self.string_law not in STRETCH_LAWS:
+            raise ValueError(f"string_law must be one of {STRETCH_LAWS}, got {self.string_law!r}")
         if self.string_model == "cable" and self.prestretch <= 0.0:
             raise ValueError("prestretch must be positive for the cable string model (got 0)")
         check_int_at_least("stem_nodes", self.stem_nodes, 3)
@@ -260,6 +269,7 @@ PRESETS: dict[str, YParams] = {
         string_density=LATEX.density,
         string_poisson_ratio=LATEX.poisson_ratio,
         string_model="cable",
+        string_law="neo_hookean",
         bird_mass=0.02,
         bird_diameter=0.025,
         stem_nodes=13,
@@ -335,6 +345,7 @@ class YCatapult:
             return YLaunch(result, model, rig, model.rest_state(), None)
         result.pull_force = float(np.linalg.norm(held.reactions[model.node_dofs[rig.pouch]]))
         result.stored_energy = model.elastic_energy(held.state)
+        result.warnings.extend(self._strain_warnings(model, rig, held.state))
         result.solver = {"static_iterations": held.newton_iterations}
         launch = self._release(model, rig, held.state, result)
         result.wall_time = time.perf_counter() - started
@@ -399,6 +410,7 @@ class YCatapult:
             end=tips[1],
             tension_only=cable,
             bending=not cable,
+            stretch_law=p.string_law,
         )
         pouch = string.nodes[p.string_nodes // 2]
         net.add_mass(pouch, p.bird_mass)
@@ -441,6 +453,23 @@ class YCatapult:
         sep = out.state_events[0][0]
         self._fill_release(model, rig, held, sep, result)
         return YLaunch(result, model, rig, held, sep, out.states)
+
+    def _strain_warnings(self, model: Model, rig: Rig, state: RodState) -> list[str]:
+        """Flag a hold whose band stretch lies outside the validity of its stretching law."""
+        edges = model.rod_edges[rig.string.index]
+        x = state.q[model.node_dofs]
+        e = x[model.edge_nodes[edges, 1]] - x[model.edge_nodes[edges, 0]]
+        stretch = float(np.max(np.linalg.norm(e, axis=1) / model.rest_length[edges]))
+        law, limit = self.params.string_law, HOOKEAN_STRETCH_LIMIT
+        if law == "neo_hookean":
+            limit = NEO_HOOKEAN_STRETCH_LIMIT
+        if stretch <= limit:
+            return []
+        advice = "use string_law='neo_hookean'" if law == "hookean" else "pull less"
+        return [
+            f"the band is stretched to {stretch:.2f} times its rest length, beyond the "
+            f"{law} law's range (up to {limit}): {advice}"
+        ]
 
     def _separation_event(self, model: Model, pouch: int) -> Event:
         dofs = model.node_dofs[pouch]
