@@ -109,6 +109,8 @@ from physics.validation import (
 MAX_ANGLE_DEG = 80.0
 MAX_YAW_DEG = 60.0
 STRING_MODELS = ("rod", "cable")
+BALANCE_TOLERANCE = 0.01  # energy balance at separation, as a fraction of the stored energy
+MAX_REFINEMENTS = 2
 # Stretch (current / rest length) up to which each band law describes rubber (physics/stretching)
 HOOKEAN_STRETCH_LIMIT = 1.2
 NEO_HOOKEAN_STRETCH_LIMIT = 4.0
@@ -332,7 +334,40 @@ class YCatapult:
         return self.simulate(pull, angle, yaw).result
 
     def simulate(self, pull: float, angle: float, yaw: float = 0.0) -> YLaunch:
-        """As :meth:`launch`, keeping the model and states."""
+        """As :meth:`launch`, keeping the model and states.
+
+        With an energy-conserving scheme, a launch whose energy balance misses by more than
+        ``BALANCE_TOLERANCE`` of the stored energy is an unresolved time step: it is rerun with
+        the step divided by 4, up to ``MAX_REFINEMENTS`` times, and reported as failed (with the
+        advice to reduce dt) if that does not help.
+        """
+        launch = self._simulate_once(pull, angle, yaw)
+        dt = self.params.dt
+        for _ in range(MAX_REFINEMENTS):
+            if not self._unbalanced(launch.result):
+                break
+            dt /= 4.0
+            launch = YCatapult(self.params.with_values(dt=dt))._simulate_once(pull, angle, yaw)
+            launch.result.warnings.append(
+                f"time step refined to {dt:.3g} s to close the energy balance within "
+                f"{100 * BALANCE_TOLERANCE:g} %"
+            )
+        if self._unbalanced(launch.result):
+            error = launch.result.energy["balance_error"] / launch.result.stored_energy
+            launch.result.status = "failed"
+            launch.result.message = (
+                f"energy balance off by {100 * error:.3g} % of the stored energy at dt = "
+                f"{dt:.3g} s: the time step does not resolve the release; reduce dt"
+            )
+        launch.result.solver["dt"] = dt
+        return launch
+
+    def _unbalanced(self, result: LaunchResult) -> bool:
+        if result.status != "ok" or self.params.scheme == "implicit_euler":
+            return False  # implicit Euler dissipates by design
+        return abs(result.energy["balance_error"]) > BALANCE_TOLERANCE * result.stored_energy
+
+    def _simulate_once(self, pull: float, angle: float, yaw: float) -> YLaunch:
         started = time.perf_counter()
         target = self.pull_target(pull, angle, yaw)
         model, rig = self.build()
@@ -341,6 +376,11 @@ class YCatapult:
             held = self._hold(model, rig, target)
         except SolverError as exc:
             result.status, result.message = "failed", f"pull: {exc}"
+            if self.params.string_model == "cable":
+                result.message += (
+                    "; a slack tension-only string has no stiffness: use a stiffer frame, more "
+                    "prestretch or string_model='rod'"
+                )
             result.wall_time = time.perf_counter() - started
             return YLaunch(result, model, rig, model.rest_state(), None)
         result.pull_force = float(np.linalg.norm(held.reactions[model.node_dofs[rig.pouch]]))
