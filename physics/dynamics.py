@@ -32,6 +32,8 @@ from physics.newton import DEFAULT_NEWTON, NewtonOptions, NewtonResult, newton_s
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_int_at_least, check_positive
 
+_EPS = float(np.finfo(float).eps)
+
 
 class StepFailure(Exception):
     """One time step did not converge (handled by :func:`integrate`, which cuts the step)."""
@@ -57,6 +59,7 @@ class TimeStepper(ABC):
         self.model = model
         self.options = options
         self._jacobian = model.new_jacobian()
+        self._mass_norm = float(np.linalg.norm(model.mass))
 
     def step(
         self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
@@ -76,12 +79,10 @@ class TimeStepper(ABC):
                 jacobian=jacobian,
             )
 
-        inertia = float(np.linalg.norm(c * model.mass * (y0 - y_tilde)))
+        inertia = c * float(np.linalg.norm(model.mass * (y0 - y_tilde)))
         # The inertial term c M (y - y_tilde) carries its own round-off, ~ eps c M |y|.
-        eps = np.finfo(float).eps
-        inertia_floor = (
-            2.0 * eps * c * float(np.linalg.norm(model.mass * (np.abs(y0) + np.abs(y_tilde))))
-        )
+        size = float(np.abs(y0).max()) + float(np.abs(y_tilde).max())
+        inertia_floor = 2.0 * _EPS * c * self._mass_norm * size
         result = newton_solve(
             evaluate,
             y0,
@@ -116,15 +117,9 @@ class TimeStepper(ABC):
         return c, y_tilde
 
     def _new_state(self, old: RodState, q, v, a, ev: Evaluation, dt: float) -> RodState:
+        # every evaluation allocates its own frame arrays, so the state can own them
         return RodState(
-            time=old.time + dt,
-            q=q,
-            v=v,
-            a=a,
-            tangents=ev.tangents.copy(),
-            directors=ev.directors.copy(),
-            ref_twist=ev.ref_twist.copy(),
-            edge_angles=ev.edge_angles.copy(),
+            old.time + dt, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a
         )
 
 
@@ -376,7 +371,7 @@ def integrate(
         good += 1
         if h < dt and good >= 2:
             h, good = min(2 * h, dt), 0
-        hit = _locate_events(model, events, current, new, g_prev, out)
+        hit = _locate_events(model, events, current, new, g_prev, out) if events else None
         if hit is not None:
             index, current = hit
             out.store(current)

@@ -100,7 +100,7 @@ def newton_solve(
             return NewtonResult(y, ev, it, r_norm, False, str(exc))
         if not np.isfinite(float(dy.sum()) + d_lam):
             return NewtonResult(y, ev, it, r_norm, False, "non-finite Newton correction")
-        slope = float(ev.residual @ dy) if control is None else 0.0
+        slope = None  # directional derivative of the potential, computed if needed
         lam0 = control.multiplier if control is not None else 0.0
         alpha = 1.0
         for _ in range(options.max_backtracks + 1):
@@ -112,8 +112,11 @@ def newton_solve(
             if np.isfinite(n_trial) and np.isfinite(ev_trial.potential):
                 if control is not None:
                     break  # full bordered steps; continuation keeps them small
-                armijo = slope < 0 and ev_trial.potential <= ev.potential + 1e-4 * alpha * slope
-                if armijo or n_trial <= (1.0 - 1e-4 * alpha) * r_norm:
+                if n_trial <= (1.0 - 1e-4 * alpha) * r_norm:
+                    break
+                if slope is None:
+                    slope = float(ev.residual @ dy)
+                if slope < 0 and ev_trial.potential <= ev.potential + 1e-4 * alpha * slope:
                     break
             alpha *= 0.5
         else:
