@@ -113,6 +113,8 @@ def check_finite_array(
             raise ValueError(
                 f"{field} must have shape {_format_shape(shape)}, got shape {arr.shape}"
             )
+    if arr.ndim == 0 and not np.isfinite(arr):
+        raise ValueError(f"{field} must be finite (no NaN or inf), got {float(arr)!r}")
     bad = np.argwhere(~np.isfinite(arr))
     if bad.size:
         index = tuple(int(i) for i in bad[0])

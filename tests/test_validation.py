@@ -88,3 +88,10 @@ def test_solvers_reject_bad_loads_steps_and_states():
         integrate(model, state, 1.0, 0.01)
     with pytest.raises(ValueError, match="scheme"):
         integrate(model, model.rest_state(), 1.0, 0.01, scheme="rk4")
+
+
+def test_a_scalar_nan_is_not_finite():
+    from physics.validation import check_finite_array
+
+    with pytest.raises(ValueError, match="target"):
+        check_finite_array("target", np.float64("nan"))
