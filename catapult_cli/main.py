@@ -5,6 +5,10 @@
     catapult launch --scene y [--preset NAME] --pull M --angle DEG [--yaw DEG] [--set KEY=VALUE ...]
                     [--json] [--plot FILE] [--animate FILE.gif]
     catapult study beam [--out DIR] [--quick]
+    catapult sweep --scene y|beam [--preset NAME] --param NAME=VALUES [--param ...]
+                   [--set KEY=VALUE] [--pull M] [--angle DEG] [--yaw DEG] [--spec FILE.json]
+                   --out FILE.csv [--workers N | --scheduler ADDR] [--no-progress]
+    catapult sweep --resume FILE.csv [--workers N | --scheduler ADDR]
 
 ``demo`` runs the engine on a built-in default: the seed paper's steel beam (1 m, 3 cm x 3.5 mm)
 clamped upright, its tip pulled back by a static solve with displacement stepping, then released;
@@ -13,6 +17,10 @@ it prints a summary and writes a plot of the beam's shapes, the tip's path and t
 ``launch --scene y`` runs the Y catapult (``physics.scenes.ycatapult``): ``--angle`` is the pull
 angle above the horizontal and ``--yaw`` turns the pull towards +y (degrees); ``--set`` values are
 SI (angles in rad); the preset ``default`` is the scene's default (``paper``).
+
+``sweep`` launches once per point of the product of the ``--param`` lists (``a,b,c`` or
+``start:stop:num[:log]``) and appends a row per launch to ``--out`` (``catapult_cli.sweep``);
+``--resume FILE`` continues an interrupted sweep from ``FILE.spec.json``.
 """
 
 from __future__ import annotations
@@ -21,12 +29,17 @@ import argparse
 import math
 import sys
 import time
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from physics import Model, Rectangle, RodNetwork, integrate, solve_static
 from physics.materials import SEED_STEEL
 from physics.validation import check_int_at_least, check_positive, check_range
+
+if TYPE_CHECKING:
+    from catapult_cli.sweep import SweepSpec
 
 
 def build_upright_beam(n_nodes: int) -> tuple[Model, int]:
@@ -359,6 +372,59 @@ def run_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_sweep_command(args: argparse.Namespace) -> int:
+    from catapult_cli.sweep import run_sweep, summary_lines
+
+    spec, out = _sweep_spec(args)
+    if args.scheduler and args.workers is not None:
+        raise ValueError("--workers is for the local pool; the --scheduler's cluster sets its own")
+    try:
+        if args.scheduler:
+            from distributed import Client
+
+            with Client(args.scheduler) as client:
+                summary = run_sweep(spec, out, client=client, progress=not args.no_progress)
+        else:
+            summary = run_sweep(spec, out, workers=args.workers, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"interrupted: resume with `catapult sweep --resume {out}`", file=sys.stderr)
+        return 130
+    except RuntimeError as exc:
+        print(f"catapult: {exc}", file=sys.stderr)
+        return 1
+    for line in summary_lines(summary):
+        print(line)
+    return 0
+
+
+def _sweep_spec(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
+    """The spec and output file of ``catapult sweep``: from ``--resume``'s saved spec, or from
+    ``--spec`` and the other options (which take precedence)."""
+    from catapult_cli.sweep import SweepSpec, load_spec, parse_param, spec_path
+
+    actions = {
+        k: getattr(args, k) for k in ("pull", "angle", "yaw") if getattr(args, k) is not None
+    }
+    if args.resume:
+        given = [args.spec, args.scene, args.preset, args.out, args.param, args.set, actions]
+        if any(given):
+            raise ValueError("--resume takes only --workers, --scheduler and --no-progress")
+        saved = spec_path(Path(args.resume))
+        if not saved.exists():
+            raise ValueError(f"no saved spec {saved} beside {args.resume}")
+        return load_spec(saved), Path(args.resume)
+    if not args.out:
+        raise ValueError("--out is required (or --resume FILE)")
+    data = load_spec(Path(args.spec)).to_dict() if args.spec else {}
+    data.update({k: getattr(args, k) for k in ("scene", "preset") if getattr(args, k)})
+    if "scene" not in data:
+        raise ValueError("--scene is required (or --spec FILE with a scene)")
+    for key, given in (("overrides", args.set), ("vary", args.param)):
+        data[key] = data.get(key, {}) | dict(map(parse_param, given))
+    data["actions"] = data.get("actions", {}) | actions
+    return SweepSpec.from_dict(data), Path(args.out)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="catapult", description="Elastic catapult simulator")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -401,6 +467,32 @@ def main(argv: list[str] | None = None) -> int:
     study.add_argument("--out", default="docs/figures", help="output folder")
     study.add_argument("--quick", action="store_true", help="coarse grids (seconds)")
     study.set_defaults(run=run_study)
+    sweep = sub.add_parser("sweep", help="launch over a grid of parameters into a CSV file")
+    sweep.add_argument("--scene", help="scene name (y, beam)")
+    sweep.add_argument("--preset", help="parameter preset (default: the scene's default)")
+    sweep.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUES",
+        help="vary a parameter or action (pull m, angle deg, yaw deg): a,b,c or "
+        "start:stop:num[:log] (repeatable; the grid is the product)",
+    )
+    sweep.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="fix a scene parameter"
+    )
+    sweep.add_argument("--pull", type=float, help="fixed pull (m)")
+    sweep.add_argument(
+        "--angle", type=float, help="fixed clamp angle (beam) or pull angle (y), deg"
+    )
+    sweep.add_argument("--yaw", type=float, help="y: fixed yaw (deg)")
+    sweep.add_argument("--spec", help="a JSON spec (scene, preset, overrides, actions, vary)")
+    sweep.add_argument("--out", help="output CSV (the spec is saved as OUT.spec.json)")
+    sweep.add_argument("--resume", metavar="FILE", help="continue the sweep writing FILE")
+    sweep.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    sweep.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler, e.g. tcp://host:8786")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    sweep.set_defaults(run=run_sweep_command)
     args = parser.parse_args(argv)
     try:
         return args.run(args)

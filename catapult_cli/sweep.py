@@ -1,0 +1,539 @@
+"""Parameter sweeps: one launch per point of a grid, written row by row to a CSV file.
+
+A sweep (:class:`SweepSpec`) names a scene (``"y"`` or ``"beam"``), a preset, fixed overrides of
+scene parameters and actions, and the names to vary, each with a list of values or a range
+``"start:stop:num"`` (``numpy.linspace``) or ``"start:stop:num:log"`` (``numpy.geomspace``); the
+grid is the product of the lists, the last name varying fastest. A name is any field of the
+scene's parameters (``YParams``, ``BeamParams``; SI units, angles in rad) or an action: ``pull``
+(m), ``angle`` (deg: the Y catapult's pull angle, the beam's clamp angle) and, for the Y catapult,
+``yaw`` (deg). Unset actions default to the Y catapult's Table I action (0.3 m at 45 degrees, yaw
+0) and, for the beam, the beam studies' 0.2 m pull on an upright clamp.
+
+:func:`run_sweep` checks every point before it launches any (a bad name, with the valid ones, or
+a value out of range raises ValueError), saves the resolved spec beside the output as
+``FILE.spec.json`` and writes one CSV row per launch: the inputs (every action, then the varied
+parameters), then every :class:`~physics.launch.LaunchResult` field but the trajectory, vectors
+as ``_x``, ``_y``, ``_z`` columns, dicts and lists as JSON, and ``wall_time`` (s) measured
+around the launch. A launch that fails keeps its row: the scene's status ("failed",
+"no_release") and message, or status "error" with the exception. Rows are appended and flushed
+one by one by the parent process only, so a sweep stopped at any moment (Ctrl-C, SIGKILL, a lost
+worker) resumes from its file: rows are keyed by their input cells, finished points are skipped,
+and a half-written last line is dropped. Cells hold one line each (newlines in messages become
+spaces); floats are written with ``repr``, which reads back exactly.
+
+Launches run on a local process pool (every core by default) or, given a
+``dask.distributed.Client``, on its cluster, whose workers must be able to import this package.
+Both run the same function on the same inputs, so their rows are identical but for wall time.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import closing
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from types import UnionType
+from typing import TYPE_CHECKING, Any, NamedTuple, get_args, get_type_hints
+
+import numpy as np
+
+from physics.launch import LaunchResult
+from physics.scenes import beam, ycatapult
+from physics.validation import check_int_at_least, check_range
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+VECTOR_FIELDS = ("landing_point", "release_position", "release_velocity")
+RESULT_COLUMNS = tuple(
+    column
+    for f in fields(LaunchResult)
+    if f.name != "trajectory"
+    for column in ([f"{f.name}_{axis}" for axis in "xyz"] if f.name in VECTOR_FIELDS else [f.name])
+)
+FAILED_STATUSES = ("failed", "error")
+PARENT_POLL_S = 0.5  # how often a pool worker checks that the sweep process is alive
+PROGRESS_EVERY_S = 0.2  # shortest interval between redraws of the progress line
+
+
+class _Scene(NamedTuple):
+    """What the sweep needs to know of a scene."""
+
+    cls: type
+    params: type
+    presets: dict
+    default_preset: str
+    actions: dict[str, float]  # default pull (m), angle (deg), yaw (deg)
+
+
+SCENES: dict[str, _Scene] = {
+    "y": _Scene(
+        ycatapult.YCatapult,
+        ycatapult.YParams,
+        ycatapult.PRESETS,
+        ycatapult.DEFAULT_PRESET,
+        {
+            "pull": ycatapult.PAPER_ACTION["pull"],
+            "angle": math.degrees(ycatapult.PAPER_ACTION["angle"]),
+            "yaw": 0.0,
+        },
+    ),
+    "beam": _Scene(
+        beam.BeamCatapult, beam.BeamParams, beam.PRESETS, "default", {"pull": 0.2, "angle": 0.0}
+    ),
+}
+
+
+@dataclass
+class SweepSpec:
+    """A sweep: ``scene`` ("y", "beam"); ``preset`` ("default" is the scene's default);
+    ``overrides`` of scene parameters (SI); fixed ``actions`` (pull m, angle and yaw deg); and
+    ``vary``, name -> list of values or a range string ``"start:stop:num[:log]"``."""
+
+    scene: str
+    preset: str = "default"
+    overrides: dict[str, Any] = field(default_factory=dict)
+    actions: dict[str, float] = field(default_factory=dict)
+    vary: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """Plain types, for JSON."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> SweepSpec:
+        """From :meth:`to_dict`'s layout (a JSON spec file); unknown keys are rejected."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown spec key(s) {sorted(unknown)}; valid: {sorted(known)}")
+        return cls(**data)
+
+
+class Point(NamedTuple):
+    """One launch of a sweep."""
+
+    inputs: dict[str, str]  # input column -> cell
+    params: Any  # YParams or BeamParams
+    actions: dict[str, float]  # pull (m), angle (deg), yaw (deg)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A checked sweep: its resolved spec (overrides typed, every range expanded), the CSV
+    columns and the grid points."""
+
+    spec: SweepSpec
+    input_columns: tuple[str, ...]
+    points: list[Point]
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """Every CSV column: the inputs, then ``RESULT_COLUMNS``."""
+        return self.input_columns + RESULT_COLUMNS
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """What :func:`run_sweep` did: rows computed now, rows found in the file and skipped, the
+    computed rows whose status is "failed" or "error", and the wall time (s)."""
+
+    out: Path
+    total: int
+    computed: int
+    skipped: int
+    failures: int
+    wall_time: float
+
+    @property
+    def launches_per_second(self) -> float:
+        return self.computed / self.wall_time if self.wall_time > 0.0 else 0.0
+
+
+# ----------------------------------------------------------------------------- values and grid
+def parse_param(text: str) -> tuple[str, str]:
+    """``NAME=VALUES`` (``a,b,c`` or ``start:stop:num[:log]``) to ``(NAME, VALUES)``."""
+    name, sep, values = text.partition("=")
+    if not sep or not name.strip() or not values.strip():
+        raise ValueError(f"expected NAME=VALUES, got {text!r}")
+    return name.strip(), values.strip()
+
+
+def expand_values(name: str, kind: type, values: Any) -> list:
+    """A list of values, a comma-separated string or a range string, as a list of ``kind``."""
+    if isinstance(values, str):
+        raw = _range(name, values) if ":" in values else [v.strip() for v in values.split(",")]
+    elif isinstance(values, list | tuple):
+        raw = list(values)
+    else:
+        raise ValueError(f"{name}: values must be a list or a string, got {values!r}")
+    out = [coerce(name, kind, v) for v in raw]
+    if not out:
+        raise ValueError(f"{name}: no values")
+    if len({_cell(v) for v in out}) < len(out):
+        raise ValueError(f"{name}: repeated values in {out}")
+    return out
+
+
+def _range(name: str, text: str) -> list[float]:
+    """``start:stop:num[:log]``: ``num`` points from start to stop, both included."""
+    parts = text.split(":")
+    if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] != "log"):
+        raise ValueError(f"{name}: a range is start:stop:num or start:stop:num:log, got {text!r}")
+    start, stop = (coerce(name, float, p) for p in parts[:2])
+    num = check_int_at_least(f"{name} range count", coerce(name, int, parts[2]), 1)
+    if len(parts) == 3:
+        return np.linspace(start, stop, num).tolist()
+    if start <= 0.0 or stop <= 0.0:
+        raise ValueError(f"{name}: a log range needs positive ends, got {text!r}")
+    return np.geomspace(start, stop, num).tolist()
+
+
+def coerce(name: str, kind: type, value: Any) -> Any:
+    """``value`` (or its text) as a ``kind`` (float, int, bool or str); ValueError if it is not
+    one. Integers may come as floats within 1e-9 of an integer (from a range)."""
+    if isinstance(value, str) and kind is not str:
+        value = _parse(name, kind, value.strip())
+    if kind is bool and isinstance(value, bool):
+        return value
+    if kind is int and isinstance(value, int | float) and not isinstance(value, bool):
+        if math.isfinite(value) and abs(value - round(value)) <= 1e-9 * max(1.0, abs(value)):
+            return int(round(value))
+    if kind is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if kind is str and isinstance(value, str):
+        return value
+    raise ValueError(f"{name} takes {kind.__name__} values, got {value!r}")
+
+
+def _parse(name: str, kind: type, text: str) -> Any:
+    if kind is bool:
+        if text.lower() not in ("true", "false"):
+            raise ValueError(f"{name} takes true or false, got {text!r}")
+        return text.lower() == "true"
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{name} takes {kind.__name__} values, got {text!r}") from None
+
+
+def plan_sweep(spec: SweepSpec) -> Plan:
+    """Check a sweep and list its points, without launching anything.
+
+    Raises ValueError for an unknown scene, preset or name (listing the valid names), a value of
+    the wrong type, or a point whose parameters or action the scene rejects.
+    """
+    info = _scene(spec.scene)
+    kinds = _kinds(info)
+    parameters = [f.name for f in fields(info.params)]
+    unknown = [
+        *sorted(set(spec.vary) - set(kinds)),
+        *sorted(set(spec.overrides) - set(parameters)),
+        *sorted(set(spec.actions) - set(info.actions)),
+    ]
+    if unknown:
+        raise ValueError(
+            f"unknown {spec.scene} sweep name(s) {unknown}; valid: actions {list(info.actions)} "
+            f"(pull in m, angles in deg) and parameters {parameters}"
+        )
+    both = sorted(set(spec.vary) & (set(spec.overrides) | set(spec.actions)))
+    if both:
+        raise ValueError(f"{both} cannot be both fixed (overrides, actions) and varied")
+    resolved = SweepSpec(
+        scene=spec.scene,
+        preset=spec.preset,
+        overrides={k: coerce(k, kinds[k], v) for k, v in spec.overrides.items()},
+        actions={k: coerce(k, float, v) for k, v in spec.actions.items()},
+        vary={k: expand_values(k, kinds[k], v) for k, v in spec.vary.items()},
+    )
+    base = _preset(info, spec.preset).with_values(**resolved.overrides)
+    varied_params = [k for k in resolved.vary if k not in info.actions]
+    columns = (*info.actions, *varied_params)
+    points = [
+        _point(info, base, resolved, dict(zip(resolved.vary, combo, strict=True)), columns)
+        for combo in itertools.product(*resolved.vary.values())
+    ]
+    return Plan(resolved, columns, points)
+
+
+def _point(info: _Scene, base: Any, spec: SweepSpec, values: dict, columns: tuple) -> Point:
+    """Build and check one grid point."""
+    actions = info.actions | spec.actions | {k: v for k, v in values.items() if k in info.actions}
+    changes = {k: v for k, v in values.items() if k not in info.actions}
+    try:
+        params = base.with_values(**changes)
+        _check_action(info, params, actions)
+    except ValueError as exc:
+        where = ", ".join(f"{k}={v!r}" for k, v in values.items())
+        raise ValueError(f"at {where}: {exc}") from None
+    inputs = actions | changes
+    return Point({c: _cell(inputs[c]) for c in columns}, params, actions)
+
+
+def _check_action(info: _Scene, params: Any, actions: dict[str, float]) -> None:
+    """The checks the scene makes of its action when it launches, with angles in degrees."""
+    if info.cls is ycatapult.YCatapult:
+        check_range("angle (deg)", actions["angle"], 0.0, ycatapult.MAX_ANGLE_DEG)
+        limit = ycatapult.MAX_YAW_DEG
+        check_range("yaw (deg)", actions["yaw"], -limit, limit)
+        ycatapult.YCatapult(params).pull_target(actions["pull"], *_radians(actions))
+    else:  # as BeamCatapult.simulate checks them
+        check_range("angle (deg)", actions["angle"], 0.0, beam.MAX_CLAMP_ANGLE_DEG)
+        check_range("pull", actions["pull"], 0.0, 0.8 * params.length)
+
+
+def _radians(actions: dict[str, float]) -> list[float]:
+    """The angle (and yaw) of an action in rad, in the scene's ``launch`` order."""
+    return [math.radians(actions[k]) for k in ("angle", "yaw") if k in actions]
+
+
+def _scene(name: str) -> _Scene:
+    if name not in SCENES:
+        raise ValueError(f"scene must be one of {sorted(SCENES)}, got {name!r}")
+    return SCENES[name]
+
+
+def _preset(info: _Scene, name: str) -> Any:
+    key = info.default_preset if name == "default" else name
+    if key not in info.presets:
+        raise ValueError(
+            f"preset must be one of {sorted({'default', *info.presets})}, got {name!r}"
+        )
+    return info.presets[key]
+
+
+def _kinds(info: _Scene) -> dict[str, type]:
+    """Name -> float, int, bool or str, for the actions and every parameter field."""
+    hints = get_type_hints(info.params)
+    kinds = dict.fromkeys(info.actions, float)
+    for name, hint in hints.items():
+        if isinstance(hint, UnionType):  # ``float | None``
+            hint = next(a for a in get_args(hint) if a is not type(None))
+        kinds[name] = hint
+    return kinds
+
+
+# ----------------------------------------------------------------------------- one launch
+def evaluate(scene: str, params: Any, actions: dict[str, float]) -> dict[str, str]:
+    """Launch once (pull m, angle and yaw deg) and return the result cells; an exception is a
+    row with status "error" and the exception as its message."""
+    info = SCENES[scene]
+    started = time.perf_counter()
+    try:
+        result = info.cls(params).launch(actions["pull"], *_radians(actions))
+    except Exception as exc:
+        result = LaunchResult(scene=scene, status="error", message=f"{type(exc).__name__}: {exc}")
+    result.wall_time = time.perf_counter() - started
+    return result_cells(result)
+
+
+def result_cells(result: LaunchResult) -> dict[str, str]:
+    """A launch result as cells of ``RESULT_COLUMNS``."""
+    cells = {}
+    for name, value in result.to_dict().items():
+        if name in VECTOR_FIELDS:
+            xyz = value if value is not None else [None] * 3
+            cells.update({f"{name}_{a}": _cell(v) for a, v in zip("xyz", xyz, strict=True)})
+        else:
+            cells[name] = _cell(value)
+    return cells
+
+
+def _cell(value: Any) -> str:
+    """One CSV cell on one line: "" for None, repr for floats, JSON for lists and dicts."""
+    if value is None:
+        return ""
+    if isinstance(value, list | dict):
+        return json.dumps(value, separators=(",", ":"))
+    if isinstance(value, float):
+        return repr(value)
+    return " ".join(str(value).splitlines())
+
+
+# ----------------------------------------------------------------------------- the file
+def spec_path(out: Path) -> Path:
+    """Where the spec of the sweep writing ``out`` is saved: ``out`` + ``.spec.json``."""
+    return Path(f"{out}.spec.json")
+
+
+def load_spec(path: Path) -> SweepSpec:
+    """A spec from a JSON file (a saved ``FILE.spec.json`` or one written by hand)."""
+    return SweepSpec.from_dict(json.loads(Path(path).read_text()))
+
+
+def _claim(out: Path, plan: Plan) -> set[tuple[str, ...]]:
+    """Tie ``out`` to this sweep (save or check its spec and header) and return the keys of the
+    rows already in it, after dropping a half-written last line."""
+    saved = spec_path(out)
+    spec = plan.spec.to_dict()
+    if saved.exists() and json.loads(saved.read_text()) != spec:
+        raise ValueError(f"{out} belongs to another sweep (see {saved}); choose another output")
+    data = out.read_bytes() if out.exists() else b""
+    end = data.rfind(b"\n") + 1  # a last line without its newline was cut short
+    rows = csv.reader(data[:end].decode("utf-8").splitlines())
+    header = next(rows, None)
+    if header is not None and tuple(header) != plan.columns:
+        raise ValueError(f"{out} has other columns than this sweep; choose another output")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not saved.exists():
+        tmp = saved.with_suffix(".tmp")
+        tmp.write_text(json.dumps(spec, indent=2) + "\n")
+        tmp.replace(saved)
+    if header is None:
+        with out.open("w", newline="", encoding="utf-8") as f:
+            csv.writer(f, lineterminator="\n").writerow(plan.columns)
+        return set()
+    if end < len(data):
+        with out.open("r+b") as f:
+            f.truncate(end)
+    n = len(plan.input_columns)
+    return {tuple(row[:n]) for row in rows}
+
+
+# ----------------------------------------------------------------------------- running
+def run_sweep(
+    spec: SweepSpec,
+    out: Path,
+    *,
+    workers: int | None = None,
+    client: Client | None = None,
+    progress: bool = True,
+) -> SweepSummary:
+    """Run (or resume) a sweep into the CSV file ``out``.
+
+    Launches run on ``workers`` local processes (default: every core) or, given a
+    ``dask.distributed.Client``, on its cluster. Every point is checked first (ValueError, see
+    :func:`plan_sweep`); points already in ``out`` are skipped. If the sweep stops early (Ctrl-C
+    raises KeyboardInterrupt, a lost worker RuntimeError), the rows so far are kept and a rerun
+    resumes it.
+    """
+    started = time.perf_counter()
+    out = Path(out)
+    if client is not None and workers is not None:
+        raise ValueError("workers applies to the local process pool; the cluster sets its own")
+    n_workers = check_int_at_least(
+        "workers", (os.cpu_count() or 1) if workers is None else workers, 1
+    )
+    plan = plan_sweep(spec)
+    done = _claim(out, plan)
+    todo = [p for p in plan.points if tuple(p.inputs.values()) not in done]
+    failures = 0
+    bar = _Progress(len(todo), enabled=progress and bool(todo))
+    tasks = [(plan.spec.scene, p.params, p.actions) for p in todo]
+    inputs = [p.inputs for p in todo]
+    rows = _dask_rows(client, tasks) if client is not None else _local_rows(n_workers, tasks)
+    with out.open("a", newline="", encoding="utf-8") as f, closing(rows), bar:
+        writer = csv.writer(f, lineterminator="\n")
+        try:
+            for index, cells in rows:
+                writer.writerow([*inputs[index].values(), *cells.values()])
+                f.flush()
+                failures += cells["status"] in FAILED_STATUSES
+                bar.update(failures)
+        except Exception as exc:
+            raise RuntimeError(
+                f"sweep stopped after {bar.count} of {len(todo)} launches ({exc!r}); the rows "
+                f"are in {out}: run it again or `catapult sweep --resume {out}` to resume"
+            ) from exc
+    return SweepSummary(
+        out=out,
+        total=len(plan.points),
+        computed=len(todo),
+        skipped=len(plan.points) - len(todo),
+        failures=failures,
+        wall_time=time.perf_counter() - started,
+    )
+
+
+def _local_rows(workers: int, tasks: list[tuple]) -> Iterator[tuple[int, dict[str, str]]]:
+    """(task index, result cells) as launches finish on a local process pool."""
+    if not tasks:
+        return
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(tasks)),
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_init_worker,
+        initargs=(os.getpid(),),
+    )
+    try:
+        futures = {pool.submit(evaluate, *task): k for k, task in enumerate(tasks)}
+        for future in as_completed(futures):
+            yield futures.pop(future), future.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _dask_rows(client: Client, tasks: list[tuple]) -> Iterator[tuple[int, dict[str, str]]]:
+    """(task index, result cells) as launches finish on a Dask cluster."""
+    from distributed import as_completed as dask_completed
+
+    futures = {client.submit(evaluate, *task, pure=False): k for k, task in enumerate(tasks)}
+    try:
+        for future in dask_completed(futures):
+            yield futures.pop(future), future.result()
+    finally:
+        client.cancel(list(futures))
+
+
+def _init_worker(parent: int) -> None:
+    """Leave Ctrl-C to the sweep process, and exit when it dies (e.g. killed by SIGKILL)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+
+
+def _exit_with_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
+
+
+class _Progress:
+    """A one-line progress bar on stderr: rows done, failures, launches/s, time left."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.enabled, self.stream = total, enabled, sys.stderr
+        self.count, self.failures = 0, 0
+        self.started = self.drawn = time.perf_counter()
+
+    def __enter__(self) -> _Progress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.enabled:
+            self._draw()
+            self.stream.write("\n")
+
+    def update(self, failures: int) -> None:
+        self.count, self.failures = self.count + 1, failures
+        if self.enabled and time.perf_counter() - self.drawn >= PROGRESS_EVERY_S:
+            self._draw()
+
+    def _draw(self) -> None:
+        self.drawn = time.perf_counter()
+        rate = self.count / max(self.drawn - self.started, 1e-9)
+        left = (self.total - self.count) / rate if rate > 0.0 else math.inf
+        filled = round(20 * self.count / self.total)
+        self.stream.write(
+            f"\rsweep [{'#' * filled}{'.' * (20 - filled)}] {self.count}/{self.total}, "
+            f"{self.failures} failed, {rate:.1f} launches/s, {left:.0f} s left "
+        )
+        self.stream.flush()
+
+
+def summary_lines(summary: SweepSummary) -> Iterable[str]:
+    """The summary as ``key: value`` lines."""
+    yield f"rows: {summary.total} ({summary.computed} computed, {summary.skipped} skipped)"
+    yield f"failures: {summary.failures}"
+    yield f"wall time: {summary.wall_time:.2f} s ({summary.launches_per_second:.1f} launches/s)"
+    yield f"written to: {summary.out}"
