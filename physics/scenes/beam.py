@@ -39,6 +39,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from physics.bending import planar_curvature
 from physics.dynamics import STEPPERS, Event, integrate
 from physics.errors import SolverError
 from physics.flight import Drag, fly
@@ -342,8 +343,6 @@ class BeamCatapult:
             return []
         x = model.positions(state, include_ghosts=True)[:, [0, 2]]
         kappa = np.zeros(model.n_stencils)
-        from physics.bending import planar_curvature
-
         planar_curvature(x, model.st_nodes, kappa)
         bending = np.abs(kappa) / model.voronoi * 0.5 * self.params.thickness
         e = (
