@@ -5,6 +5,7 @@
     catapult launch --scene y [--preset NAME] --pull M --angle DEG [--yaw DEG] [--set KEY=VALUE ...]
                     [--json] [--plot FILE] [--animate FILE.gif]
     catapult study beam [--out DIR] [--quick]
+    catapult study paper [--out DIR] [--quick] [--preset paper|realistic]
     catapult sweep --scene y|beam [--preset NAME] --param NAME=VALUES [--param ...]
                    [--set KEY=VALUE] [--pull M] [--angle DEG] [--yaw DEG] [--spec FILE.json]
                    --out FILE.csv [--workers N | --scheduler ADDR] [--no-progress]
@@ -362,11 +363,18 @@ def _animate_y_launch(launch, filename: str, fps: int = 15) -> None:
 
 
 def run_study(args: argparse.Namespace) -> int:
-    if args.name != "beam":
-        raise ValueError(f"study must be one of ['beam'], got {args.name!r}")
-    from catapult_cli.beam_study import run_beam_study
+    if args.name == "paper":
+        from catapult_cli.paper_study import run_paper_study
 
-    summary = run_beam_study(args.out, quick=args.quick)
+        summary = run_paper_study(args.out, quick=args.quick, preset=args.preset or "paper")
+    elif args.name == "beam":
+        if args.preset is not None:
+            raise ValueError("--preset applies to the paper study only")
+        from catapult_cli.beam_study import run_beam_study
+
+        summary = run_beam_study(args.out, quick=args.quick)
+    else:
+        raise ValueError(f"study must be one of ['beam', 'paper'], got {args.name!r}")
     for key, value in summary.items():
         print(f"{key}: {value}")
     return 0
@@ -463,9 +471,10 @@ def main(argv: list[str] | None = None) -> int:
     launch.add_argument("--animate", metavar="FILE.gif", help="y: write a GIF of the launch")
     launch.set_defaults(run=run_launch)
     study = sub.add_parser("study", help="regenerate a parametric study (CSV + PNG)")
-    study.add_argument("name", help="study name (beam)")
+    study.add_argument("name", help="study name (beam, paper)")
     study.add_argument("--out", default="docs/figures", help="output folder")
     study.add_argument("--quick", action="store_true", help="coarse grids (seconds)")
+    study.add_argument("--preset", help="Y catapult preset of the paper study (paper, realistic)")
     study.set_defaults(run=run_study)
     sweep = sub.add_parser("sweep", help="launch over a grid of parameters into a CSV file")
     sweep.add_argument("--scene", help="scene name (y, beam)")
