@@ -160,22 +160,10 @@ def peak_strain(launch: YLaunch) -> float:
     return float(np.max(lengths / model.rest_length[edges] - 1.0))
 
 
-def numbers(value: object) -> Iterator[float]:
-    """Every float in a nest of dicts and lists."""
-    if isinstance(value, dict):
-        for v in value.values():
-            yield from numbers(v)
-    elif isinstance(value, list):
-        for v in value:
-            yield from numbers(v)
-    elif isinstance(value, float):
-        yield value
-
-
 def defect_of(launch: YLaunch) -> str:
     """Why a finished launch is a defect, or "" if it converged or failed cleanly."""
     r = launch.result
-    if not all(math.isfinite(v) for v in numbers(r.to_dict(trajectory=True))):
+    if not all(math.isfinite(v) for v in r.numbers()):
         return "non-finite number in the result"
     if r.status in ("failed", "no_release"):
         return "" if r.message else f"status {r.status!r} without a message"

@@ -6,6 +6,7 @@ Angles are reported in degrees (a user-facing edge); everything else is SI.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -76,6 +77,22 @@ class LaunchResult:
     @classmethod
     def from_dict(cls, data: dict) -> LaunchResult:
         return cls(**data)
+
+    def numbers(self) -> list[float]:
+        """Every number in the record, the trajectory included (to check that all are finite)."""
+        return list(numbers_in(self.to_dict(trajectory=True)))
+
+
+def numbers_in(value) -> Iterator[float]:
+    """Every int or float (not bool) in a nest of dicts and lists, as floats."""
+    if isinstance(value, dict):
+        for v in value.values():
+            yield from numbers_in(v)
+    elif isinstance(value, list):
+        for v in value:
+            yield from numbers_in(v)
+    elif isinstance(value, int | float) and not isinstance(value, bool):
+        yield float(value)
 
 
 def _plain(value):

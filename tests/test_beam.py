@@ -20,6 +20,7 @@ from references import cantilever_frequencies, elastica_tip_load
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from physics.launch import numbers_in
 from physics.materials import SEED_STEEL
 from physics.scenes.beam import PRESETS, BeamCatapult, BeamParams
 
@@ -413,17 +414,7 @@ def test_result_json_round_trip(reference):
     assert data["status"] == "ok"
     assert data["wall_time"] > 0.0
 
-    def numbers(value):
-        if isinstance(value, dict):
-            for v in value.values():
-                yield from numbers(v)
-        elif isinstance(value, list):
-            for v in value:
-                yield from numbers(v)
-        elif isinstance(value, int | float) and not isinstance(value, bool):
-            yield float(value)
-
-    values = list(numbers(data))
+    values = list(numbers_in(data))
     assert len(values) > 20
     assert all(math.isfinite(v) for v in values)
     assert data["range"] == r.range and data["landing_point"] == r.landing_point

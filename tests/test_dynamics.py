@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg
+from builders import STRIP, L, cantilever
 from references import cantilever_frequencies
 
 from physics import (
@@ -22,15 +23,12 @@ from physics import (
     Loads,
     Model,
     NewtonOptions,
-    Rectangle,
     RodNetwork,
     integrate,
     solve_static,
 )
 from physics.materials import SEED_STEEL
 
-L = 1.0  # m, cantilever length
-STRIP = Rectangle(width=0.03, thickness=0.0035)  # the seed steel strip, thickness along m1
 EI_SOFT = SEED_STEEL.youngs_modulus * STRIP.I1  # N m^2, bending along m1 (the thickness)
 EI_STIFF = SEED_STEEL.youngs_modulus * STRIP.I2  # N m^2, bending along m2 (the width)
 RHO_A = SEED_STEEL.density * STRIP.area  # kg/m
@@ -39,26 +37,6 @@ AMPLITUDE = 1e-5 * L  # m, tip amplitude of the linear-mode tests
 # model's force_floor and Newton stalls just above its tolerance; a residual tolerance relative
 # to the ~10 N elastic forces keeps the fine reference run converging (still ~1e-14 m per step).
 REFERENCE_NEWTON = NewtonOptions(rtol=1e-5)
-
-
-def cantilever(n_nodes, *, planar=True, damping=0.0):
-    """A straight strip along +x from the origin, clamped at its start, no gravity."""
-    net = RodNetwork(planar=planar)
-    if planar:
-        rod = net.add_rod(
-            section=STRIP, material=SEED_STEEL, start=[0.0, 0.0], end=[L, 0.0], n_nodes=n_nodes
-        )
-    else:
-        rod = net.add_rod(
-            section=STRIP,
-            material=SEED_STEEL,
-            start=[0.0, 0.0, 0.0],
-            end=[L, 0.0, 0.0],
-            n_nodes=n_nodes,
-            m1_hint=[0.0, 0.0, 1.0],
-        )
-    net.clamp(rod, end="start")
-    return Model(net, gravity=0.0, damping=damping), rod
 
 
 def rest_modes(model):

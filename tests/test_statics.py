@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from builders import STRIP, L, cantilever
 from references import (
     eb_self_weight_deflection,
     eb_tip_load_deflection,
@@ -34,30 +35,8 @@ from physics import (
 )
 from physics.materials import SEED_STEEL, STEEL
 
-L = 1.0  # m, cantilever length
-STRIP = Rectangle(width=0.03, thickness=0.0035)  # the seed steel strip, thickness along m1
 EI_STRIP = SEED_STEEL.youngs_modulus * STRIP.I1  # N m^2
 TIGHT = NewtonOptions(rtol=1e-12, xtol=1e-12)  # keep Newton error far below discretisation error
-
-
-def cantilever(n_nodes, *, planar=True, gravity=0.0):
-    """A straight strip along +x from the origin, clamped at its start; returns (model, rod)."""
-    net = RodNetwork(planar=planar)
-    if planar:
-        rod = net.add_rod(
-            section=STRIP, material=SEED_STEEL, start=[0.0, 0.0], end=[L, 0.0], n_nodes=n_nodes
-        )
-    else:
-        rod = net.add_rod(
-            section=STRIP,
-            material=SEED_STEEL,
-            start=[0.0, 0.0, 0.0],
-            end=[L, 0.0, 0.0],
-            n_nodes=n_nodes,
-            m1_hint=[0.0, 0.0, 1.0],
-        )
-    net.clamp(rod, end="start")
-    return Model(net, gravity=gravity), rod
 
 
 def down(model, force):

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from catapult_cli.main import main
+from physics.launch import numbers_in
 from physics.scenes.ycatapult import (
     DEFAULT_PRESET,
     PAPER_ACTION,
@@ -71,17 +72,6 @@ def edge_inertias(launch_) -> np.ndarray:
         lengths = np.linalg.norm(np.diff(x0[list(rod.nodes)], axis=0), axis=1)
         inertia[model.rod_edges[rod.index]] = rod.material.density * rod.section.polar * lengths
     return inertia
-
-
-def numbers(value):
-    if isinstance(value, dict):
-        for v in value.values():
-            yield from numbers(v)
-    elif isinstance(value, list):
-        for v in value:
-            yield from numbers(v)
-    elif isinstance(value, float):
-        yield value
 
 
 # ---------------------------------------------------------------------------------- fixtures
@@ -452,7 +442,7 @@ def test_hard_cases_converge_or_fail_cleanly(changes):
     if r.status != "ok":
         assert r.message
     data = r.to_dict(trajectory=True)
-    assert all(math.isfinite(v) for v in numbers(data))
+    assert all(math.isfinite(v) for v in numbers_in(data))
     json.dumps(data, allow_nan=False)
 
 
@@ -473,7 +463,7 @@ def test_result_json_round_trip(garden):
     assert {"frame_stored", "string_stored", "string_kinetic", "balance_error"} <= set(
         data["energy"]
     )
-    assert all(math.isfinite(v) for v in numbers(data))
+    assert all(math.isfinite(v) for v in numbers_in(data))
     again = type(r).from_dict(json.loads(r.to_json(trajectory=True)))
     assert again == r
 
