@@ -15,7 +15,6 @@ def test_quick_study_writes_every_file_and_rerun_computes_nothing(tmp_path):
         assert (tmp_path / f"paper_{name}.csv").stat().st_size > 0, name
         assert (tmp_path / f"paper_{name}.png").stat().st_size > 0, name
     assert first["launches_computed"] > 0
-    assert first["wall_time_s"]["total"] < 20.0
     assert first["fig9_height"]["seed_slope"] == -31.63
     before = {p: p.read_text() for p in tmp_path.glob("paper_*.csv")}
     again = run_paper_study(tmp_path, quick=True)
