@@ -12,7 +12,8 @@ Cases:
 
 ``first_call_s`` is the wall time of the first launch in this process: it includes loading the
 compiled kernels from numba's on-disk cache (or compiling them, the very first time). Timings are
-single-threaded; the machine is shared, so each case reports the median of several repeats.
+single-threaded; the machine is shared, so each case reports the fastest of several repeats (as
+``timeit`` advises: other load only ever adds time) and, as ``ms_per_step_median``, their median.
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def beam2d_n50() -> Model:
 CASES = {"cantilever3d_n51": cantilever3d_n51, "beam2d_n50": beam2d_n50}
 
 
-def run_case(name: str, steps: int = 100, dt: float = 0.01, repeats: int = 5) -> dict:
+def run_case(name: str, steps: int = 100, dt: float = 0.01, repeats: int = 10) -> dict:
     """Time ``steps`` implicit Euler steps of a case; returns one table row."""
     started = time.perf_counter()
     model = CASES[name]()
@@ -71,7 +72,8 @@ def run_case(name: str, steps: int = 100, dt: float = 0.01, repeats: int = 5) ->
     return {
         "case": name,
         "dofs": model.n_dofs,
-        "ms_per_step": round(1e3 * statistics.median(per_step), 4),
+        "ms_per_step": round(1e3 * min(per_step), 4),
+        "ms_per_step_median": round(1e3 * statistics.median(per_step), 4),
         "newton_iters_per_step": round(iters, 3),
         "first_call_s": round(first_call, 3),
     }
@@ -80,17 +82,21 @@ def run_case(name: str, steps: int = 100, dt: float = 0.01, repeats: int = 5) ->
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=10)
     args = parser.parse_args(argv)
     rows = [run_case(name, repeats=args.repeats) for name in CASES]
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
-        print(f"{'case':<18}{'dofs':>6}{'ms/step':>10}{'newton/step':>13}{'first call (s)':>16}")
+        print(
+            f"{'case':<18}{'dofs':>6}{'ms/step':>10}{'(median)':>10}{'newton/step':>13}"
+            f"{'first call (s)':>16}"
+        )
         for r in rows:
             print(
                 f"{r['case']:<18}{r['dofs']:>6}{r['ms_per_step']:>10.3f}"
-                f"{r['newton_iters_per_step']:>13.2f}{r['first_call_s']:>16.2f}"
+                f"{r['ms_per_step_median']:>10.3f}{r['newton_iters_per_step']:>13.2f}"
+                f"{r['first_call_s']:>16.2f}"
             )
     return rows
 

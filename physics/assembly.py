@@ -325,6 +325,7 @@ def assemble_3d(
             gt,
             acc,
             w,
+            want_jac,
         )
         e_bend += eb_k
         e_twist += et_k

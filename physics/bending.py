@@ -167,14 +167,16 @@ def _edge_theta_column(de, df, out, col):
 
 
 @njit(cache=True)
-def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, stiff, kappa_bar, grad, acc, w):
+def _kappa_terms(
+    te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, stiff, kappa_bar, grad, acc, w, want_hess
+):
     """One material curvature ``kappa = kb . (sde + sdf) / 2``: energy, gradient, Hessian.
 
     ``kappa1``: ``sd = m2``, ``q = m1``;  ``kappa2``: ``sd = -m1``, ``q = m2`` (so that
     ``d(sd)/dtheta = -q``). On return ``grad`` holds d(kappa)/d(local DOFs) and
-    ``stiff (kappa - kappa_bar)`` times the second derivatives of kappa has been added to the
-    accumulators ``acc`` (7, 3, 3): edge blocks ee, ef, fe, ff; theta-theta diagonal; the
-    (edge, theta_e) and (edge, theta_f) vectors. ``w`` (8, 3) is scratch space.
+    (if ``want_hess``) ``stiff (kappa - kappa_bar)`` times the second derivatives of kappa has
+    been added to the accumulators ``acc`` (7, 3, 3): edge blocks ee, ef, fe, ff; theta-theta
+    diagonal; the (edge, theta_e) and (edge, theta_f) vectors. ``w`` (8, 3) is scratch space.
     Returns ``kappa - kappa_bar``.
     """
     dt_, a, b, de, df = w[0], w[1], w[2], w[3], w[4]
@@ -192,6 +194,8 @@ def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, stiff, kappa_bar
     grad[9] = -0.5 * dot3(kb, qe)
     grad[10] = -0.5 * dot3(kb, qf)
     dk = kappa - kappa_bar
+    if not want_hess:
+        return dk
     c = stiff * dk
     dee, def_, dfe, dff = acc[0], acc[1], acc[2], acc[3]
     ne2, nf2, nef = ne * ne, nf * nf, ne * nf
@@ -234,14 +238,17 @@ def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, stiff, kappa_bar
 
 
 @njit(cache=True)
-def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc):
-    """Gradient of the twist; adds ``c`` times its Jacobian to the edge-block accumulators."""
+def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc, want_hess):
+    """Gradient of the twist; adds (if ``want_hess``) ``c`` times its Jacobian to the
+    edge-block accumulators."""
     for i in range(3):
         grad[i] = -0.5 / ne * kb[i]
         grad[6 + i] = 0.5 / nf * kb[i]
         grad[3 + i] = -(grad[i] + grad[6 + i])
     grad[9] = -1.0
     grad[10] = 1.0
+    if not want_hess:
+        return
     dee, def_, dfe, dff = acc[0], acc[1], acc[2], acc[3]
     ce, cf, cef = -0.5 * c / (ne * ne), 0.5 * c / (nf * nf), 0.5 * c / (ne * nf)
     _outer_add(dee, ce, kb, te)
@@ -254,6 +261,25 @@ def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc):
     _outer_add(def_, -cef, kb, tt)
     _crossmat_add(dfe, -2.0 * cef / chi, tf)
     _outer_add(dfe, -cef, kb, tt)
+
+
+@njit(cache=True)
+def _stencil_hessian(g1, g2, gt, k1, k2, kt, acc, hess):
+    """The stencil's Hessian: the accumulated second-derivative terms plus the Gauss-Newton
+    terms ``k g g^T`` of both curvatures and the twist."""
+    _assemble_edge_blocks(acc[0], acc[1], acc[2], acc[3], hess)
+    for i in range(9, 11):
+        for j in range(11):
+            hess[i, j] = 0.0
+            hess[j, i] = 0.0
+    hess[9, 9] = acc[4, 0, 0]
+    hess[10, 10] = acc[4, 1, 1]
+    _edge_theta_column(acc[5, 0], acc[5, 1], hess, 9)
+    _edge_theta_column(acc[6, 0], acc[6, 1], hess, 10)
+    for p in range(11):
+        a1, a2, a3 = k1 * g1[p], k2 * g2[p], kt * gt[p]
+        for r in range(11):
+            hess[p, r] += a1 * g1[r] + a2 * g2[r] + a3 * gt[r]
 
 
 @njit(cache=True)
@@ -281,11 +307,13 @@ def bend_twist_stencil(
     gt,
     acc,
     w,
+    want_hess=True,
 ):
     """Energies (bend, twist), gradient (11) and Hessian (11 x 11) of one 3-D stencil.
 
     ``m1e .. m2f`` are the material directors of the stored edges, ``sa``/``sb`` the signs that
     orient them along the stencil, ``tau`` the twist; ``k*`` are EI1/l, EI2/l, GJ/l (N m).
+    Without ``want_hess`` the Hessian is neither computed nor written (a residual alone).
     """
     te, tf, kb, tt = w[8], w[9], w[10], w[11]
     sde, sdf, qe, qf = w[12], w[13], w[14], w[15]
@@ -302,42 +330,38 @@ def bend_twist_stencil(
     for i in range(3):
         kb[i] *= 2.0 / chi
         tt[i] = (te[i] + tf[i]) / chi
-    acc[:, :, :] = 0.0
+    if want_hess:
+        acc[:, :, :] = 0.0
     for i in range(3):
         sde[i] = sa * m2e[i]
         sdf[i] = sb * m2f[i]
         qe[i] = m1e[i]
         qf[i] = m1f[i]
-    d1 = _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, k1, kbar1, g1, acc, w)
+    d1 = _kappa_terms(
+        te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, k1, kbar1, g1, acc, w, want_hess
+    )
     for i in range(3):
         sde[i] = -m1e[i]
         sdf[i] = -m1f[i]
         qe[i] = sa * m2e[i]
         qf[i] = sb * m2f[i]
-    d2 = _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, k2, kbar2, g2, acc, w)
+    d2 = _kappa_terms(
+        te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, k2, kbar2, g2, acc, w, want_hess
+    )
     dtau = tau - tbar
-    _twist_terms(te, tf, ne, nf, chi, kb, tt, kt * dtau, gt, acc)
-    _assemble_edge_blocks(acc[0], acc[1], acc[2], acc[3], hess)
-    for i in range(9, 11):
-        for j in range(11):
-            hess[i, j] = 0.0
-            hess[j, i] = 0.0
-    hess[9, 9] = acc[4, 0, 0]
-    hess[10, 10] = acc[4, 1, 1]
-    _edge_theta_column(acc[5, 0], acc[5, 1], hess, 9)
-    _edge_theta_column(acc[6, 0], acc[6, 1], hess, 10)
+    _twist_terms(te, tf, ne, nf, chi, kb, tt, kt * dtau, gt, acc, want_hess)
     for p in range(11):
         grad[p] = k1 * d1 * g1[p] + k2 * d2 * g2[p] + kt * dtau * gt[p]
-        a1, a2, a3 = k1 * g1[p], k2 * g2[p], kt * gt[p]
-        for r in range(11):
-            hess[p, r] += a1 * g1[r] + a2 * g2[r] + a3 * gt[r]
+    if want_hess:
+        _stencil_hessian(g1, g2, gt, k1, k2, kt, acc, hess)
     # Flipped edges: the local theta is sign * theta, so its row and column change sign.
     if sa != 1.0 or sb != 1.0:
         for col, sg in ((9, sa), (10, sb)):
             grad[col] *= sg
-            for r in range(11):
-                hess[col, r] *= sg
-                hess[r, col] *= sg
+            if want_hess:
+                for r in range(11):
+                    hess[col, r] *= sg
+                    hess[r, col] *= sg
     return 0.5 * (k1 * d1 * d1 + k2 * d2 * d2), 0.5 * kt * dtau * dtau
 
 

@@ -83,13 +83,19 @@ def newton_solve(
     incremental potential satisfies Armijo's condition or the residual norm decreases. With a
     ``control`` the potential is no merit function and the start may have zero residual, so
     full steps are taken (backtracking only away from non-finite values).
+
+    A full step that should converge (small enough, and the residual's quadratic rate predicts
+    it below a tenth of the tolerance) is evaluated without its Jacobian, which is assembled
+    only if the iterations go on: the returned evaluation then has ``jacobian=None``.
     """
     y = y0.copy()
     ev = evaluate(y, jacobian)
     r_norm = _norm(ev.residual)
-    if not np.isfinite(r_norm):
+    if not math.isfinite(r_norm):
         return NewtonResult(y, ev, 0, r_norm, False, "non-finite residual at the initial guess")
     r_tol = max(options.rtol * max(force_scale, r_norm), force_floor)
+    x_tol = options.xtol * length_scale
+    prev_norm = math.inf
     for it in range(1, options.max_iter + 1):
         try:
             dy = jacobian.solve(-ev.residual)
@@ -98,18 +104,20 @@ def newton_solve(
                 dy, d_lam = _border(jacobian, control, y, dy)
         except SingularMatrixError as exc:
             return NewtonResult(y, ev, it, r_norm, False, str(exc))
-        if not np.isfinite(float(dy.sum()) + d_lam):
+        dy_max = float(np.abs(dy).max())
+        if not math.isfinite(dy_max + d_lam):
             return NewtonResult(y, ev, it, r_norm, False, "non-finite Newton correction")
         slope = None  # directional derivative of the potential, computed if needed
         lam0 = control.multiplier if control is not None else 0.0
+        lean = control is None and dy_max <= x_tol and _predicted(r_norm, prev_norm) <= 0.1 * r_tol
         alpha = 1.0
         for _ in range(options.max_backtracks + 1):
-            trial = y + alpha * dy
+            trial = y + dy if alpha == 1.0 else y + alpha * dy
             if control is not None:
                 control.multiplier = lam0 + alpha * d_lam
-            ev_trial = evaluate(trial, jacobian)
+            ev_trial = evaluate(trial, None if lean and alpha == 1.0 else jacobian)
             n_trial = _norm(ev_trial.residual)
-            if np.isfinite(n_trial) and np.isfinite(ev_trial.potential):
+            if math.isfinite(n_trial) and math.isfinite(ev_trial.potential):
                 if control is not None:
                     break  # full bordered steps; continuation keeps them small
                 if n_trial <= (1.0 - 1e-4 * alpha) * r_norm:
@@ -120,12 +128,19 @@ def newton_solve(
                     break
             alpha *= 0.5
         else:
-            if not np.isfinite(n_trial):
+            if not math.isfinite(n_trial):
                 return NewtonResult(y, ev, it, r_norm, False, "residual non-finite along the step")
-        y, ev, r_norm = trial, ev_trial, n_trial
-        if alpha * float(np.max(np.abs(dy))) <= options.xtol * length_scale and r_norm <= r_tol:
+        y, ev, prev_norm, r_norm = trial, ev_trial, r_norm, n_trial
+        if alpha * dy_max <= x_tol and r_norm <= r_tol:
             return NewtonResult(y, ev, it, r_norm, True, "converged")
+        if ev.jacobian is None:
+            ev = evaluate(y, jacobian)
     return NewtonResult(y, ev, options.max_iter, r_norm, False, "maximum iterations reached")
+
+
+def _predicted(r_norm: float, prev_norm: float) -> float:
+    """The next residual norm if convergence is quadratic: the rate squares each iteration."""
+    return r_norm * (r_norm / prev_norm) ** 2
 
 
 def _norm(v: np.ndarray) -> float:
