@@ -42,11 +42,27 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from physics.validation import check_finite_array, check_positive, check_range
+from physics.launch import LaunchResult
+from physics.launch_map import LaunchMap
+from physics.validation import (
+    check_finite_array,
+    check_int_at_least,
+    check_positive,
+    check_range,
+)
 
-__all__ = ["FIDELITIES", "REWARD_TYPES", "CatapultEnv", "Reach", "grid_landings", "pull_bounds"]
+__all__ = [
+    "LAUNCH_MAP",
+    "REWARD_TYPES",
+    "CatapultEnv",
+    "MapLaunch",
+    "Reach",
+    "cached_launch_map",
+    "grid_landings",
+    "pull_bounds",
+]
 
-FIDELITIES = ("full",)
+LAUNCH_MAP = "launch_map"  # the fidelity that interpolates a map of full launches
 REWARD_TYPES = ("distance", "shaped")
 GRID_ANGLES = 4  # pull angles of the reachability grid, at the shortest and the longest pull
 TARGET_LIMIT = 5.0  # largest |normalised target| accepted in options (observation bound)
@@ -98,6 +114,29 @@ def grid_landings(
     return tuple(landings)
 
 
+@functools.cache
+def cached_launch_map(
+    scene_class: type,
+    params: Any,
+    bounds: tuple[tuple[str, tuple[float, float]], ...],
+    points: int,
+    path: str | None,
+) -> LaunchMap:
+    """A :class:`~physics.launch_map.LaunchMap` of full launches of the scene over ``bounds``
+    ((name, (lo, hi)) pairs, SI units), ``points`` nodes per component. With ``path`` (an npz
+    file), the build checkpoints there: a complete map of the same scene, box and grid is read
+    back without launching, a partial one is resumed, and another raises ValueError. Cached
+    in-process, so environments that share the scene and box pay the build once."""
+    return LaunchMap.build(scene_class(params), dict(bounds), points, checkpoint=path)
+
+
+@dataclass
+class MapLaunch:
+    """A launch answered by the launch map: its landing point only (no structure to draw)."""
+
+    result: LaunchResult
+
+
 class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
     """A one-step episode: a target on the ground, one launch, the miss distance.
 
@@ -105,12 +144,16 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
     ranges of the action components (``bounds``, keyed by the scene's ``simulate`` arguments).
     The docstrings of :class:`~catapult_env.ycatapult_env.YCatapultEnv` and
     :class:`~catapult_env.beam_env.BeamCatapultEnv` describe the spaces, rewards and arguments.
+    ``fidelities`` and ``with_fidelity`` name the scene's fidelity levels and apply one to the
+    scene's parameters (``docs/accuracy.md``); ``"launch_map"`` is added to them here.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
     scene_class: ClassVar[type]
     presets: ClassVar[Mapping[str, Any]]
     randomized: ClassVar[tuple[str, ...]]  # scene parameters varied by domain randomisation
+    fidelities: ClassVar[tuple[str, ...]]  # the scene's levels, "full" first
+    with_fidelity: ClassVar[Any]  # (params, level) -> params
 
     def __init__(
         self,
@@ -124,17 +167,26 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         domain_randomization: bool,
         randomization_scale: float,
         fidelity: str,
+        launch_map_points: int,
+        launch_map_file: str | None,
     ) -> None:
         _check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         _check_choice("reward_type", reward_type, REWARD_TYPES)
-        _check_choice("fidelity", fidelity, FIDELITIES)
+        _check_choice("fidelity", fidelity, (*self.fidelities, LAUNCH_MAP))
         if not isinstance(domain_randomization, bool):
             raise ValueError(
                 f"domain_randomization must be True or False, got {domain_randomization!r}"
             )
+        if fidelity == LAUNCH_MAP and domain_randomization:
+            raise ValueError(
+                "fidelity='launch_map' interpolates over the actions of one scene: it cannot "
+                "follow domain_randomization; use another fidelity or domain_randomization=False"
+            )
         self.render_mode = render_mode
         self.reward_type = reward_type
         self.fidelity = fidelity
+        if fidelity != LAUNCH_MAP:
+            params = type(self).with_fidelity(params, fidelity)
         self.params = params
         self.bounds = dict(bounds)
         self.domain_randomization = domain_randomization
@@ -159,6 +211,12 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         high = np.array([TARGET_LIMIT] * n_target + [1.0] * n_params, dtype=np.float32)
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self._scene = self.scene_class(params)
+        self.launch_map: LaunchMap | None = None
+        if fidelity == LAUNCH_MAP:
+            points = check_int_at_least("launch_map_points", launch_map_points, 4)
+            self.launch_map = cached_launch_map(
+                self.scene_class, params, tuple(self.bounds.items()), points, launch_map_file
+            )
         self._factors = np.ones(len(self.randomized))
         self._target: np.ndarray | None = None
         self._launch: Any = None
@@ -272,7 +330,7 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         raw = check_finite_array("action", action, self.action_space.shape)
         clipped = np.clip(raw, -1.0, 1.0).astype(np.float32)
         physical = self.physical_action(clipped)
-        self._launch = self._scene.simulate(**physical)
+        self._launch = self._simulate(physical)
         result = self._launch.result
         miss = None
         if result.status == "ok":
@@ -282,6 +340,21 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode == "human":
             self.render()
         return self._observation(), self._reward(miss), True, False, info
+
+    def _simulate(self, physical: dict[str, float]) -> Any:
+        """The scene's launch, or the launch map's landing point with ``"launch_map"``; where
+        the map's spline leans on a failed launch, the launch counts as failed."""
+        if self.launch_map is None:
+            return self._scene.simulate(**physical)
+        action = np.array([physical[name] for name in self.launch_map.names])
+        x, y = (float(v) for v in self.launch_map.landing(action))
+        result = LaunchResult(
+            scene=self._scene.name, status="ok", range=x, lateral=y, landing_point=[x, y, 0.0]
+        )
+        if not bool(self.launch_map.trusted(action)):
+            result.status = "failed"
+            result.message = "the launch map interpolates a failed launch near this action"
+        return MapLaunch(result)
 
     def physical_action(self, action: np.ndarray) -> dict[str, float]:
         """The affine map of each action component from [-1, 1] onto its physical range
@@ -394,6 +467,7 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         if miss is not None:
             info["landing_point"] = np.array(result.landing_point)
             info["miss_distance"] = miss
+        if miss is not None and result.release_time is not None:
             info["release"] = {
                 "time": float(result.release_time),
                 "position": np.array(result.release_position),
@@ -452,8 +526,9 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         ax.set_title("catapult, side view", fontsize=9)
         ax.axhline(0.0, color="0.5", lw=1)
         ax.set_aspect("equal", adjustable="datalim")
-        if self._launch is None:
-            ax.text(0.5, 0.5, "no launch yet", ha="center", transform=ax.transAxes)
+        if self._launch is None or isinstance(self._launch, MapLaunch):
+            text = "no launch yet" if self._launch is None else "launch map: no structure"
+            ax.text(0.5, 0.5, text, ha="center", transform=ax.transAxes)
             return
         launch = self._launch
         shapes = [(launch.model.rest_state(), "0.7", "rest"), (launch.hold, "tab:blue", "hold")]

@@ -7,7 +7,13 @@ from collections.abc import Mapping
 from typing import Any
 
 from catapult_env import CatapultEnv, pull_bounds
-from physics.scenes.beam import MAX_CLAMP_ANGLE_DEG, PRESETS, BeamCatapult
+from physics.scenes.beam import (
+    FIDELITIES,
+    MAX_CLAMP_ANGLE_DEG,
+    PRESETS,
+    BeamCatapult,
+    with_fidelity,
+)
 from physics.validation import check_range
 
 
@@ -97,6 +103,8 @@ class BeamCatapultEnv(CatapultEnv):
     rejected steps), ``fidelity``, ``status``, ``failed``, ``message``, ``warnings`` (e.g. a
     pull beyond the yield strain) and, with randomisation, ``scene_params``. A failed launch
     has no ``landing_point``, ``miss_distance`` or ``release``.
+    With ``fidelity="launch_map"`` there is no ``release`` either, and ``energies`` and
+    ``solver`` are empty: the map knows only the landing point.
 
     ## Arguments
 
@@ -125,7 +133,28 @@ class BeamCatapultEnv(CatapultEnv):
     * ``domain_randomization``: randomise the bird's mass and the beam's Young's modulus
       (default False).
     * ``randomization_scale``: their relative half-range, default 0.2.
-    * ``fidelity``: the physics used; only ``"full"`` (the full rod simulation) exists.
+    * ``fidelity``: the physics used (``docs/accuracy.md``, measured by
+      ``python -m benchmarks.accuracy --fidelity``: largest landing difference from ``"full"``
+      over 16 actions of the default box, and the CPU-time speed-up). The beam is planar
+      already (two coordinates per node, no twist) in every level.
+
+      | fidelity       | what it drops                                   | error, speed-up |
+      |----------------|-------------------------------------------------|-----------------|
+      | ``full``       | nothing: the preset's rod simulation            | 0               |
+      | ``coarse``     | time resolution: a step 4 times the preset's    | 2.1 cm, x3.4    |
+      | ``adaptive``   | fixed steps: local error 1 um per step          | 1.7 cm, x2.8    |
+      | ``launch_map`` | the simulation: a cubic spline of full launches | 0.08 mm, x1200  |
+
+      ``"launch_map"`` builds, at construction, a map of ``launch_map_points`` squared full
+      launches over the action box (144 launches, about 15 s of CPU time, for the default 12;
+      ``env.launch_map.build_wall_time``), cached in-process per scene and box; with
+      ``launch_map_file`` (an npz path) it is saved there, read back by later environments of
+      the same scene, box and grid, and a build interrupted midway resumes from it. A step
+      then returns the interpolated landing point only: ``info`` has no ``release`` and empty
+      ``energies`` and ``solver``; where the spline leans on a launch that failed, the step
+      counts as a failed launch. It cannot follow ``domain_randomization``.
+    * ``launch_map_points``: nodes per action component of the launch map (>= 4), default 12.
+    * ``launch_map_file``: None (default, in-process only) or an npz file for the launch map.
 
     ## Version History
 
@@ -135,6 +164,8 @@ class BeamCatapultEnv(CatapultEnv):
     scene_class = BeamCatapult
     presets = PRESETS
     randomized = ("bird_mass", "youngs_modulus")
+    fidelities = tuple(FIDELITIES)
+    with_fidelity = staticmethod(with_fidelity)
 
     def __init__(
         self,
@@ -151,6 +182,8 @@ class BeamCatapultEnv(CatapultEnv):
         domain_randomization: bool = False,
         randomization_scale: float = 0.2,
         fidelity: str = "full",
+        launch_map_points: int = 12,
+        launch_map_file: str | None = None,
     ) -> None:
         params = self.scene_params(preset, overrides, drag)
         # The modulus is randomised about the material's value, so it is made explicit.
@@ -170,4 +203,6 @@ class BeamCatapultEnv(CatapultEnv):
             domain_randomization=domain_randomization,
             randomization_scale=randomization_scale,
             fidelity=fidelity,
+            launch_map_points=launch_map_points,
+            launch_map_file=launch_map_file,
         )

@@ -7,7 +7,14 @@ from collections.abc import Mapping
 from typing import Any
 
 from catapult_env import CatapultEnv, pull_bounds
-from physics.scenes.ycatapult import MAX_ANGLE_DEG, MAX_YAW_DEG, PRESETS, YCatapult
+from physics.scenes.ycatapult import (
+    FIDELITIES,
+    MAX_ANGLE_DEG,
+    MAX_YAW_DEG,
+    PRESETS,
+    YCatapult,
+    with_fidelity,
+)
 from physics.validation import check_range
 
 
@@ -111,6 +118,8 @@ class YCatapultEnv(CatapultEnv):
     time step), ``fidelity``, ``status``, ``failed``, ``message``, ``warnings`` and, with
     randomisation, ``scene_params``. A failed launch has no ``landing_point``,
     ``miss_distance`` or ``release``.
+    With ``fidelity="launch_map"`` there is no ``release`` either, and ``energies`` and
+    ``solver`` are empty: the map knows only the landing point.
 
     ## Arguments
 
@@ -143,7 +152,28 @@ class YCatapultEnv(CatapultEnv):
     * ``hit_radius``: m; default None, 2 % of ``hi - lo`` (0.47 m for the default interval).
     * ``domain_randomization``: randomise the bird's mass and the band's modulus (default False).
     * ``randomization_scale``: their relative half-range, default 0.2.
-    * ``fidelity``: the physics used; only ``"full"`` (the full rod simulation) exists.
+    * ``fidelity``: the physics used (``docs/accuracy.md``, measured by
+      ``python -m benchmarks.accuracy --fidelity``: largest landing difference from ``"full"``
+      over 16 actions of the default box, and the CPU-time speed-up):
+
+      | fidelity       | what it drops                          | realistic     | paper        |
+      |----------------|----------------------------------------|---------------|--------------|
+      | ``full``       | nothing: the preset's rod simulation   | 0             | 0            |
+      | ``coarse``     | time resolution: twice the preset's dt | 1.4 mm, x1.3  | 1.7 mm, x1.2 |
+      | ``adaptive``   | fixed steps: 0.1 mm local error a step | 5 mm, x1.6    | 2.5 mm, x1.0 |
+      | ``cable``      | the string's bending and twisting      | (no change)   | 0.21 m, x0.6 |
+      | ``launch_map`` | the simulation: a spline of launches   | 0.5 mm, x300  | 1.1 cm, x225 |
+
+      ``"launch_map"`` builds, at construction, a map of ``launch_map_points`` squared (cubed
+      with yaw) full launches over the action box (144 launches, about 3 s of CPU time, for the
+      default 12; ``env.launch_map.build_wall_time``), cached in-process per scene and box; with
+      ``launch_map_file`` (an npz path) it is saved there, read back by later environments of
+      the same scene, box and grid, and a build interrupted midway resumes from it. A step
+      then returns the interpolated landing point only: ``info`` has no ``release`` and empty
+      ``energies`` and ``solver``; where the spline leans on a launch that failed, the step
+      counts as a failed launch. It cannot follow ``domain_randomization``.
+    * ``launch_map_points``: nodes per action component of the launch map (>= 4), default 12.
+    * ``launch_map_file``: None (default, in-process only) or an npz file for the launch map.
 
     ## Version History
 
@@ -153,6 +183,8 @@ class YCatapultEnv(CatapultEnv):
     scene_class = YCatapult
     presets = PRESETS
     randomized = ("bird_mass", "string_youngs_modulus")
+    fidelities = tuple(FIDELITIES)
+    with_fidelity = staticmethod(with_fidelity)
 
     def __init__(
         self,
@@ -171,6 +203,8 @@ class YCatapultEnv(CatapultEnv):
         domain_randomization: bool = False,
         randomization_scale: float = 0.2,
         fidelity: str = "full",
+        launch_map_points: int = 12,
+        launch_map_file: str | None = None,
     ) -> None:
         if not isinstance(yaw, bool):
             raise ValueError(f"yaw must be True or False, got {yaw!r}")
@@ -194,4 +228,6 @@ class YCatapultEnv(CatapultEnv):
             domain_randomization=domain_randomization,
             randomization_scale=randomization_scale,
             fidelity=fidelity,
+            launch_map_points=launch_map_points,
+            launch_map_file=launch_map_file,
         )

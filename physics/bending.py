@@ -12,9 +12,12 @@ two rest lengths),
   E_b = sum_i EI_i / (2 l) (kappa_i - kappa_bar_i)^2 and E_t = GJ / (2 l) (tau - tau_bar)^2 with the
   twist ``tau = theta_f - theta_e + reference twist``.
 
-The 3-D derivatives are taken with the reference frames parallel transported from the current
-configuration, so the gradient is exact where it is evaluated; the Hessian is the exact Jacobian
-of that gradient (not symmetric in general: the reference twist is a holonomy, not a potential).
+The 3-D gradient is exact where it is evaluated. The Hessian is the derivative of the gradient
+with the reference twist varied by its holonomy (Bergou et al. 2008), not symmetric in general:
+exact at the configuration the frames are transported from (statics), while in a time step the
+transport from the previous step adds a term of relative size about 1e-4 that it leaves out (to
+Newton it adds a linear contraction of about 1e-4 per iteration; ``physics/sensitivity.py``,
+which needs the exact matrix, adds it).
 Local DOF order: ``x0 (3), x1 (3), x2 (3), theta_e, theta_f``.
 """
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
+from physics.banded import BandMatrix
 from physics.errors import ConvergenceError
 from physics.model import Evaluation, Model
 from physics.newton import DEFAULT_NEWTON, NewtonOptions, NewtonResult, newton_solve
@@ -60,6 +61,7 @@ class TimeStepper(ABC):
         self.options = options
         self._jacobian = model.new_jacobian()
         self._mass_norm = float(np.linalg.norm(model.mass))
+        self._last_solve: tuple[Callable, np.ndarray, bool] | None = None
 
     def step(
         self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
@@ -94,11 +96,19 @@ class TimeStepper(ABC):
         )
         if not result.converged:
             raise StepFailure(result)
+        self._last_solve = (evaluate, result.y, result.evaluation.jacobian is not None)
         return self._finish(state, result, dt, dead_load, end_moments), result
 
     @property
-    def last_jacobian(self):
-        """The Jacobian of the last converged step, factorised (for sensitivities)."""
+    def last_jacobian(self) -> BandMatrix:
+        """The Jacobian of the last converged step, assembled at its solution and not
+        factorised (for sensitivities); assembled now if Newton's last evaluation skipped it."""
+        if self._last_solve is None:
+            raise RuntimeError("last_jacobian needs a converged step")
+        evaluate, y, assembled = self._last_solve
+        if not assembled:
+            evaluate(y, self._jacobian)
+            self._last_solve = (evaluate, y, True)
         return self._jacobian
 
     @abstractmethod
@@ -318,6 +328,9 @@ def integrate(
     max_halvings: int = 6,
     options: NewtonOptions = DEFAULT_NEWTON,
     load_scale: Callable[[float], float] | None = None,
+    error_tolerance: float | None = None,
+    max_step: float | None = None,
+    on_step: Callable[[TimeStepper, RodState, RodState, float], None] | None = None,
 ) -> DynamicsResult:
     """March ``state`` to ``t_end`` (s) with time step ``dt`` (s).
 
@@ -327,6 +340,17 @@ def integrate(
     hand letting go over a few milliseconds. If it still fails,
     raises
     :class:`~physics.errors.ConvergenceError` whose ``partial`` is the result so far.
+    ``on_step(stepper, old, new, step)`` is called after every accepted step, before events are
+    located, while ``stepper.last_jacobian`` still holds that step's Jacobian (sensitivities).
+
+    With ``error_tolerance`` (m), the step adapts instead (second-order schemes only; ``dt`` is
+    the first step): after each step the local error of the node positions is estimated as
+    ``h^2 / 12 max |a1 - a0|`` from the accelerations at the two ends of the step (the leading
+    error term ``h^3 q''' / 12`` of both the trapezoidal and the midpoint rule, as in
+    Zienkiewicz and Xie's estimator for Newmark's method). A step whose estimate exceeds the
+    tolerance is redone shorter; each next step is ``0.9 (tol / error)^(1/3)`` times the last
+    (between 0.2 and 2 times), at most ``max_step`` (s, default unbounded). A step driven below
+    ``dt / 2**max_halvings`` raises :class:`~physics.errors.ConvergenceError`.
     """
     check_positive("dt", dt)
     check_int_at_least("store_every", store_every, 1)
@@ -336,6 +360,7 @@ def integrate(
         raise ValueError(f"t_end must be after the start time {state.time}, got {t_end}")
     started = _time.perf_counter()
     stepper = make_stepper(model, scheme, options)
+    control = _StepControl.make(model, stepper, dt, error_tolerance, max_step)
     dead = model.dead_load_vector(loads)
     gravity_only = model.gravity_vector.copy()
     moments = loads.end_moments if loads is not None else {}
@@ -366,11 +391,28 @@ def integrate(
                 ) from None
             continue
         out.n_newton += res.iterations
+        if control is not None:
+            h, accepted = control.next_step(current, new, step)
+            if not accepted:
+                out.n_rejected += 1
+                if h < dt / 2**max_halvings:
+                    out.finish(1, "failed", started)
+                    raise ConvergenceError(
+                        f"local error above error_tolerance = {error_tolerance} m at a step of "
+                        f"{h:.3g} s",
+                        step=k,
+                        time=current.time,
+                        residual=res.residual_norm,
+                        partial=out.result,
+                    )
+                continue
         out.n_steps += 1
         k += 1
         good += 1
-        if h < dt and good >= 2:
+        if control is None and h < dt and good >= 2:
             h, good = min(2 * h, dt), 0
+        if on_step is not None:
+            on_step(stepper, current, new, step)
         hit = _locate_events(model, events, current, new, g_prev, out) if events else None
         if hit is not None:
             index, current = hit
@@ -382,6 +424,40 @@ def integrate(
             out.store(current)
     out.finish(status, message, started)
     return out.result
+
+
+@dataclass
+class _StepControl:
+    """Adaptive step sizes from a local error estimate (see :func:`integrate`)."""
+
+    tolerance: float  # m
+    max_step: float  # s
+    free_nodes: np.ndarray  # node position DOFs that move
+
+    @classmethod
+    def make(cls, model, stepper, dt, tolerance, max_step) -> _StepControl | None:
+        if tolerance is None:
+            if max_step is not None:
+                raise ValueError("max_step needs error_tolerance (adaptive steps)")
+            return None
+        check_positive("error_tolerance", tolerance)
+        if stepper.order < 2:
+            raise ValueError(
+                f"error_tolerance needs a second-order scheme (implicit_midpoint or newmark), "
+                f"got {stepper.name}"
+            )
+        limit = np.inf if max_step is None else check_positive("max_step", max_step)
+        if limit < dt:
+            raise ValueError(f"max_step must be at least the first step dt = {dt} s, got {limit}")
+        dofs = model.node_dofs.ravel()
+        return cls(tolerance, limit, dofs[~model.fixed[dofs]])
+
+    def next_step(self, s0: RodState, s1: RodState, h: float) -> tuple[float, bool]:
+        """The next step (s) after a step of ``h`` from s0 to s1, and whether s1 stands."""
+        jump = np.abs(s1.a[self.free_nodes] - s0.a[self.free_nodes])
+        error = h * h / 12.0 * float(jump.max(initial=0.0))
+        factor = 2.0 if error == 0.0 else 0.9 * (self.tolerance / error) ** (1.0 / 3.0)
+        return min(h * min(2.0, max(0.2, factor)), self.max_step), error <= self.tolerance
 
 
 def _locate_events(model, events, s0, s1, g_prev, out) -> tuple[int, RodState] | None:

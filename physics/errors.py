@@ -28,3 +28,16 @@ class ConvergenceError(SolverError):
         self.time = time
         self.residual = residual
         self.partial = partial
+
+
+class LaunchError(SolverError):
+    """A launch did not complete (the bird never left, or a solve failed), so it has no landing
+    point to differentiate.
+
+    Attributes:
+        result: the launch's :class:`~physics.launch.LaunchResult` (``status``, ``message``).
+    """
+
+    def __init__(self, message: str, result: Any):
+        super().__init__(message)
+        self.result = result

@@ -215,7 +215,7 @@ def test_target_options_are_checked():
 
 
 def test_arguments_are_validated():
-    with pytest.raises(ValueError, match=r"fidelity must be one of \['full'\]"):
+    with pytest.raises(ValueError, match=r"fidelity must be one of \['full', 'coarse'"):
         y_env(fidelity="reduced")
     with pytest.raises(ValueError, match="reward_type"):
         y_env(reward_type="hit")

@@ -30,6 +30,10 @@ Choices the seed leaves open (documented defaults):
 * ``energy["hand_work"]`` is the (negative) work of the hand while it lets go, and
   ``energy["balance_error"]`` what is left of (kinetic + elastic + gravity at separation) minus
   (stored + gravity at the hold + hand work): the integrator's energy error.
+
+The default numerics (implicit midpoint, dt = 0.2 ms, 50 nodes) land within 0.54 mm of an
+8-times refined reference at pull 0.2 m, clamp angle 20 deg (``python -m benchmarks.accuracy``);
+the cheaper fidelity levels (``with_fidelity``) and their errors are in ``docs/accuracy.md``.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ from physics.launch import LaunchResult
 from physics.materials import Material, get_material
 from physics.model import STANDARD_GRAVITY, Model
 from physics.network import RodNetwork
+from physics.newton import DEFAULT_NEWTON, NewtonOptions
 from physics.sections import Rectangle
 from physics.state import Loads, RodState
 from physics.statics import Pull, solve_static
@@ -58,6 +63,8 @@ from physics.validation import (
 )
 
 MAX_CLAMP_ANGLE_DEG = 80.0
+BALANCE_TOLERANCE = 0.01  # energy balance at separation, as a fraction of the stored energy
+SELF_WEIGHT_BUCKLING = 7.837  # q L^3 / EI at which a clamped column buckles under its weight
 
 
 @dataclass(frozen=True)
@@ -78,6 +85,11 @@ class BeamParams:
         max_time: longest release simulated before reporting "no_release" (s).
         pull_increments: load steps of the static pull.
         release_duration: time over which the hand's force falls to zero when it lets go (s).
+        newton_rtol, newton_xtol: Newton tolerances of the pull and of every time step
+            (relative residual and relative correction, ``physics.newton.NewtonOptions``).
+        adaptive_tolerance: None (fixed steps of ``dt``, default) or the local position error
+            (m) per step that adaptive time steps keep to, starting from ``dt``
+            (``physics.dynamics.integrate``'s ``error_tolerance``; second-order schemes).
     """
 
     length: float = 1.0
@@ -99,6 +111,9 @@ class BeamParams:
     max_time: float = 1.0
     pull_increments: int = 10
     release_duration: float = 0.025
+    newton_rtol: float = DEFAULT_NEWTON.rtol
+    newton_xtol: float = DEFAULT_NEWTON.xtol
+    adaptive_tolerance: float | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -110,11 +125,17 @@ class BeamParams:
             "dt",
             "max_time",
             "release_duration",
+            "newton_rtol",
+            "newton_xtol",
         ):
             check_positive(name, getattr(self, name))
         check_positive("gravity", self.gravity)
         for name in ("base_height", "drag_coefficient", "air_density"):
             check_nonnegative(name, getattr(self, name))
+        if self.adaptive_tolerance is not None:
+            check_positive("adaptive_tolerance", self.adaptive_tolerance)
+            if self.scheme == "implicit_euler":
+                raise ValueError("adaptive_tolerance needs scheme implicit_midpoint or newmark")
         for name in ("youngs_modulus", "density"):
             if getattr(self, name) is not None:
                 check_positive(name, getattr(self, name))
@@ -125,6 +146,11 @@ class BeamParams:
             raise ValueError(
                 f"scheme must be implicit_euler, implicit_midpoint or newmark, got {self.scheme!r}"
             )
+
+    @property
+    def newton(self) -> NewtonOptions:
+        """The Newton tolerances as solver options."""
+        return replace(DEFAULT_NEWTON, rtol=self.newton_rtol, xtol=self.newton_xtol)
 
     @property
     def resolved_material(self) -> Material:
@@ -150,6 +176,25 @@ PRESETS: dict[str, BeamParams] = {
     # The seed's own numerics: implicit Euler with dt = 0.01 s.
     "seed": BeamParams(scheme="implicit_euler", dt=0.01),
 }
+
+# Fidelity levels: cheaper models of the same launch. The beam is planar already (two
+# coordinates per node, no twist). Errors and speed-ups against "full": docs/accuracy.md.
+FIDELITIES = ("full", "coarse", "adaptive")
+COARSE_DT_FACTOR = 4.0
+ADAPTIVE_TOLERANCE = 1e-6  # m of local position error per step
+
+
+def with_fidelity(params: BeamParams, level: str) -> BeamParams:
+    """``params`` at a fidelity level: ``"full"`` as given; ``"coarse"`` with a time step
+    ``COARSE_DT_FACTOR`` times longer; ``"adaptive"`` with adaptive time steps from ``dt``
+    keeping a local error of ``ADAPTIVE_TOLERANCE`` (m; the scheme must be second order)."""
+    if level == "full":
+        return params
+    if level == "coarse":
+        return params.with_values(dt=COARSE_DT_FACTOR * params.dt)
+    if level == "adaptive":
+        return params.with_values(adaptive_tolerance=ADAPTIVE_TOLERANCE)
+    raise ValueError(f"fidelity must be one of {list(FIDELITIES)}, got {level!r}")
 
 
 @dataclass
@@ -185,9 +230,14 @@ class BeamCatapult:
         forward = np.array([np.cos(angle), np.sin(angle)])
         result = LaunchResult(scene=self.name, status="ok")
         try:
-            held = solve_static(model, pull=Pull(tip, -forward, pull), increments=p.pull_increments)
+            held = solve_static(
+                model,
+                pull=Pull(tip, -forward, pull),
+                increments=p.pull_increments,
+                options=p.newton,
+            )
         except SolverError as exc:
-            result.status, result.message = "failed", f"pull: {exc}"
+            result.status, result.message = "failed", f"pull: {exc}; {self._pull_advice()}"
             result.wall_time = time.perf_counter() - started
             return BeamLaunch(result, model, model.rest_state(), None, [])
         result.pull_force = held.pull_force
@@ -222,21 +272,57 @@ class BeamCatapult:
         stats = {"steps": 0, "newton_iterations": 0, "rejected_steps": 0}
         path: list[RodState] = []
         separation = self._separation_event(model, tip, prev)
-        out = self._run(model, held, held.time + p.max_time, [separation], stats, path)
         result.solver = stats
-        if out is None or out.status != 1:
-            result.status = "failed" if out is None else "no_release"
+        try:
+            out = self._run(model, held, held.time + p.max_time, [separation], stats, path)
+        except SolverError as exc:
+            result.status, result.message = "failed", f"release: {exc}"
+            return BeamLaunch(result, model, held, None, path)
+        if out.status != 1:
+            result.status = "no_release"
             result.message = (
-                "the release solve failed"
-                if out is None
-                else f"the bird did not leave within {p.max_time} s"
+                f"the bird did not leave within {p.max_time} s: raise max_time, or use a "
+                "lighter bird or a stiffer beam"
             )
             return BeamLaunch(result, model, held, None, path)
         sep = out.state_events[0][0]
         self._fill_release(model, held, sep, tip, prev, result)
         result.energy["hand_work"] = self._hand_work(model, held, path, sep, tip, forward)
         result.energy["balance_error"] -= result.energy["hand_work"]
+        self._check_balance(result)
         return BeamLaunch(result, model, held, sep, path)
+
+    def _check_balance(self, result: LaunchResult) -> None:
+        """Fail a launch of an energy-conserving scheme whose energy balance misses by more than
+        ``BALANCE_TOLERANCE`` of the stored energy: its time step does not resolve the release
+        (the numbers stay in the record). Implicit Euler dissipates by design."""
+        p = self.params
+        if p.scheme == "implicit_euler" or not result.stored_energy:
+            return
+        error = result.energy["balance_error"] / result.stored_energy
+        if abs(error) > BALANCE_TOLERANCE:
+            result.status = "failed"
+            result.message = (
+                f"energy balance off by {100 * error:.3g} % of the stored energy at dt = "
+                f"{p.dt:.3g} s: the time step does not resolve the release; reduce dt"
+            )
+
+    def _pull_advice(self) -> str:
+        """What to change when the static pull fails: a strip too thin to hold itself up
+        (``q L^3 / EI`` above 7.84, where a clamped column buckles under its own weight) folds
+        over; otherwise smaller load steps may get past a hard stretch of the path."""
+        p = self.params
+        material = p.resolved_material
+        section = Rectangle(p.width, p.thickness)
+        weight = material.density * section.area * p.gravity * p.length**3
+        ratio = weight / (material.youngs_modulus * section.I1)
+        if ratio > SELF_WEIGHT_BUCKLING:
+            return (
+                f"the beam cannot hold itself up (q L^3 / EI = {ratio:.3g}, a clamped column "
+                f"buckles under its own weight above {SELF_WEIGHT_BUCKLING}): use a thicker or "
+                "shorter beam"
+            )
+        return "raise pull_increments or pull less"
 
     def _hand_work(self, model, held, path, sep, tip, forward) -> float:
         """Work (J) of the hand's force on the tip while it lets go, as the integrator applies
@@ -259,26 +345,24 @@ class BeamCatapult:
         return max(0.0, 1.0 - (t - t0) / self.params.release_duration)
 
     def _run(self, model, state, t_limit, events, stats, path):
-        """Integrate until a terminal event or ``t_limit``; None if the solve failed."""
+        """Integrate until a terminal event or ``t_limit``; raises
+        :class:`~physics.errors.SolverError` if the solve failed."""
         p = self.params
-        if state.time >= t_limit:
-            return None
-        try:
-            hand, t0 = self._hand
-            out = integrate(
-                model,
-                state,
-                t_limit,
-                p.dt,
-                scheme=p.scheme,
-                events=events,
-                store_every=1,  # the hand's work is integrated over the stored states
-                record_energies=False,
-                loads=hand,
-                load_scale=lambda t: self._hand_scale(t, t0),
-            )
-        except SolverError:
-            return None
+        hand, t0 = self._hand
+        out = integrate(
+            model,
+            state,
+            t_limit,
+            p.dt,
+            scheme=p.scheme,
+            events=events,
+            store_every=1,  # the hand's work is integrated over the stored states
+            record_energies=False,
+            loads=hand,
+            load_scale=lambda t: self._hand_scale(t, t0),
+            options=p.newton,
+            error_tolerance=p.adaptive_tolerance,
+        )
         stats["steps"] += out.n_steps
         stats["newton_iterations"] += out.n_newton
         stats["rejected_steps"] += out.n_rejected

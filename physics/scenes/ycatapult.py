@@ -76,6 +76,9 @@ with the paper):
 Accuracy and speed of the defaults (``python -m benchmarks.launch``): against references with 4
 and 8 times as many edges on every rod and time steps 4 and 8 times shorter, the range is within
 7 mm on both presets, at about 40 ms (paper) and 20-35 ms (realistic) per launch on one core.
+Against 8-times refined references (``python -m benchmarks.accuracy``) the paper action lands
+within 3.4 mm (realistic) and 6.8 mm (paper); the cheaper fidelity levels (``with_fidelity``)
+and their errors are in ``docs/accuracy.md``.
 """
 
 from __future__ import annotations
@@ -96,6 +99,7 @@ from physics.launch import LaunchResult
 from physics.materials import LATEX, WOOD, Material
 from physics.model import STANDARD_GRAVITY, Model
 from physics.network import STRETCH_LAWS, Rod, RodNetwork
+from physics.newton import DEFAULT_NEWTON, NewtonOptions
 from physics.sections import HollowCircle, SolidCircle
 from physics.state import RodState
 from physics.statics import StaticResult, solve_static
@@ -138,6 +142,11 @@ class YParams:
         scheme, dt: time integrator and step (s) of the release.
         max_time: longest release simulated before reporting "no_release" (s).
         pull_increments: load steps of the static pull.
+        newton_rtol, newton_xtol: Newton tolerances of the pull and of every time step
+            (relative residual and relative correction, ``physics.newton.NewtonOptions``).
+        adaptive_tolerance: None (fixed steps of ``dt``, default) or the local position error
+            (m) per step that adaptive time steps keep to, starting from ``dt``
+            (``physics.dynamics.integrate``'s ``error_tolerance``; second-order schemes).
     """
 
     stem_length: float = 0.5
@@ -168,6 +177,9 @@ class YParams:
     dt: float = 5e-3
     max_time: float = 1.0
     pull_increments: int = 5
+    newton_rtol: float = DEFAULT_NEWTON.rtol
+    newton_xtol: float = DEFAULT_NEWTON.xtol
+    adaptive_tolerance: float | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -184,8 +196,14 @@ class YParams:
             "gravity",
             "dt",
             "max_time",
+            "newton_rtol",
+            "newton_xtol",
         ):
             check_positive(name, getattr(self, name))
+        if self.adaptive_tolerance is not None:
+            check_positive("adaptive_tolerance", self.adaptive_tolerance)
+            if self.scheme == "implicit_euler":
+                raise ValueError("adaptive_tolerance needs scheme implicit_midpoint or newmark")
         for name in ("frame_r_in", "drag_coefficient", "air_density"):
             check_nonnegative(name, getattr(self, name))
         check_range("y_angle", self.y_angle, 0.0, math.pi, lo_inclusive=False, hi_inclusive=False)
@@ -230,6 +248,11 @@ class YParams:
     def tip_spacing(self) -> float:
         """Distance between the unloaded arm tips (m)."""
         return 2.0 * self.arm_length * math.sin(0.5 * self.y_angle)
+
+    @property
+    def newton(self) -> NewtonOptions:
+        """The Newton tolerances as solver options."""
+        return replace(DEFAULT_NEWTON, rtol=self.newton_rtol, xtol=self.newton_xtol)
 
     @property
     def frame_material(self) -> Material:
@@ -282,8 +305,31 @@ PRESETS: dict[str, YParams] = {
     ),
 }
 DEFAULT_PRESET = "paper"
+
 # Table I: launch angle 45 degrees, backward displacement 0.3 m (taken as the pull).
 PAPER_ACTION = {"pull": 0.3, "angle": math.radians(45.0)}
+
+# Fidelity levels: cheaper models of the same launch. Errors and speed-ups against "full":
+# docs/accuracy.md. ("cable" leaves a cable string as it is.)
+FIDELITIES = ("full", "coarse", "adaptive", "cable")
+COARSE_DT_FACTOR = 2.0
+ADAPTIVE_TOLERANCE = 1e-4  # m of local position error per step
+
+
+def with_fidelity(params: YParams, level: str) -> YParams:
+    """``params`` at a fidelity level: ``"full"`` as given; ``"coarse"`` with a time step
+    ``COARSE_DT_FACTOR`` times longer; ``"adaptive"`` with adaptive time steps from ``dt``
+    keeping a local error of ``ADAPTIVE_TOLERANCE`` (m; the scheme must be second order);
+    ``"cable"`` with the string as a tension-only cable, without bending or twisting."""
+    if level == "full":
+        return params
+    if level == "coarse":
+        return params.with_values(dt=COARSE_DT_FACTOR * params.dt)
+    if level == "adaptive":
+        return params.with_values(adaptive_tolerance=ADAPTIVE_TOLERANCE)
+    if level == "cable":
+        return params.with_values(string_model="cable")
+    raise ValueError(f"fidelity must be one of {list(FIDELITIES)}, got {level!r}")
 
 
 def launch_direction(angle: float, yaw: float = 0.0) -> np.ndarray:
@@ -461,8 +507,9 @@ class YCatapult:
 
     # ------------------------------------------------------------------ pieces
     def _hold(self, model: Model, rig: Rig, target: np.ndarray) -> StaticResult:
+        p = self.params
         return solve_static(
-            model, prescribed={rig.pouch: target}, increments=self.params.pull_increments
+            model, prescribed={rig.pouch: target}, increments=p.pull_increments, options=p.newton
         )
 
     def _release(self, model: Model, rig: Rig, held: RodState, result: LaunchResult) -> YLaunch:
@@ -479,6 +526,8 @@ class YCatapult:
                 events=[self._separation_event(model, rig.pouch)],
                 store_every=max(1, round(2e-3 / p.dt)),
                 record_energies=False,
+                options=p.newton,
+                error_tolerance=p.adaptive_tolerance,
             )
         except SolverError as exc:
             result.status, result.message = "failed", f"release: {exc}"
@@ -488,7 +537,7 @@ class YCatapult:
         )
         if out.status != 1:
             result.status = "no_release"
-            result.message = f"the bird did not leave within {p.max_time} s"
+            result.message = f"the bird did not leave within {p.max_time} s: raise max_time"
             return YLaunch(result, model, rig, held, None, out.states)
         sep = out.state_events[0][0]
         self._fill_release(model, rig, held, sep, result)

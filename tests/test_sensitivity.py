@@ -1,0 +1,281 @@
+"""Forward sensitivities (physics.sensitivity) against central finite differences.
+
+Every piece is checked against differences of the function it linearises: the holonomy of
+parallel transport (the frames' local geometry), the completed step Jacobian (the residual), the
+hold (the static solve), one step of each scheme (the stepper, with the hidden reference frames
+perturbed consistently), the flight (physics.flight.fly), and the whole launch (the scene) with
+its release time. Finite differences of solver output use tight Newton tolerances (see the
+module docstring of physics.sensitivity).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from physics.dynamics import accelerations, integrate, make_stepper
+from physics.errors import LaunchError
+from physics.flight import Drag, fly
+from physics.frames import parallel_transport
+from physics.newton import NewtonOptions
+from physics.scenes.ycatapult import PRESETS, YCatapult
+from physics.sensitivity import (
+    StepSensitivity,
+    TransportTerm,
+    edge_tangents,
+    hold_sensitivity,
+    landing_jacobian,
+    launch_jacobian,
+    launch_jacobian_fd,
+    launch_sensitivities,
+    relative_difference,
+    transport_holonomy,
+)
+from physics.state import RodState
+
+TIGHT = {"newton_rtol": 1e-11, "newton_xtol": 1e-10}
+REALISTIC = PRESETS["realistic"].with_values(**TIGHT)
+# The paper preset's string bends and twists: the hidden frame terms act on it.
+PAPER = PRESETS["paper"].with_values(stem_nodes=5, arm_nodes=5, string_nodes=11)
+ACTION = np.array([0.25, math.radians(35.0), math.radians(10.0)])
+STEP_OPTIONS = NewtonOptions(rtol=1e-13, xtol=1e-12, max_iter=50)
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def test_transport_holonomy_matches_parallel_transport():
+    """The first-order rotation between the two transport paths, against the transports."""
+    rng = np.random.default_rng(1)
+    t0, t1 = unit(rng.normal(size=3)), unit(rng.normal(size=3))
+    u0 = unit(np.cross(t0, rng.normal(size=3)))
+    d0, d1 = rng.normal(size=3), rng.normal(size=3)
+    d0 -= (d0 @ t0) * t0
+    d1 -= (d1 @ t1) * t1
+
+    def angle(eps: float) -> float:
+        a, b = unit(t0 + eps * d0), unit(t1 + eps * d1)
+        w = parallel_transport(parallel_transport(u0, t0, a), a, b)
+        ref = parallel_transport(parallel_transport(u0, t0, t1), t1, b)
+        return math.atan2(np.cross(ref, w) @ b, ref @ w)
+
+    h = 1e-6
+    fd = (angle(h) - angle(-h)) / (2 * h)
+    exact = transport_holonomy(t0[None], t1[None], d0[None, :, None], d1[None, :, None])
+    assert abs(fd) > 1e-2
+    assert exact[0, 0] == pytest.approx(fd, rel=1e-7)
+
+
+@pytest.fixture(scope="module")
+def moving():
+    """The coarse paper catapult 30 ms after the release: bent, twisted and moving."""
+    scene = YCatapult(PAPER)
+    model, rig, held = scene.hold(*ACTION)
+    model.release(rig.pouch)
+    out = integrate(
+        model,
+        held.state,
+        0.03,
+        PAPER.dt,
+        scheme=PAPER.scheme,
+        options=STEP_OPTIONS,
+        record_energies=False,
+    )
+    state = out.final
+    state.a = accelerations(model, state, model.gravity_vector, {})
+    return model, state
+
+
+def test_completed_jacobian_matches_residual(moving):
+    """Away from its source the assembled Jacobian misses the transport's holonomy; with
+    TransportTerm it is the derivative of the residual."""
+    model, source = moving
+    rng = np.random.default_rng(2)
+    y = source.q + 0.05 * np.where(model.fixed, 0.0, rng.normal(size=model.n_dofs))
+    jac = model.new_jacobian()
+    ev = model.evaluate(y, source, jacobian=jac)
+    assembled = jac.to_dense()
+    TransportTerm(model)(jac, y, source.tangents, ev.tangents, 0.0)
+    d = np.where(model.fixed, 0.0, rng.normal(size=model.n_dofs))
+    h = 1e-6
+    fd = model.evaluate(y + h * d, source).residual - model.evaluate(y - h * d, source).residual
+    fd /= 2 * h
+    scale = np.abs(fd).max()
+    assert np.abs(jac.to_dense() @ d - fd).max() < 1e-6 * scale
+    assert np.abs(assembled @ d - fd).max() > 1e-5 * scale  # the term is not negligible
+
+
+def test_hold_sensitivity_matches_fd():
+    """Held positions against differences of the static solve, for the hand's target moved
+    as the three action components move it (differences of ``pull_target``)."""
+    scene = YCatapult(PAPER.with_values(**TIGHT))
+    model, rig, held = scene.hold(*ACTION)
+    model.release(rig.pouch)
+    h = 1e-5
+    steps = np.eye(3) * h
+    d_target = np.column_stack(
+        [
+            (scene.pull_target(*(ACTION + e)) - scene.pull_target(*(ACTION - e))) / (2 * h)
+            for e in steps
+        ]
+    )
+    dq, _ = hold_sensitivity(model, held.state, rig.pouch, d_target)
+    for j, e in enumerate(steps):
+        hi = scene.hold(*(ACTION + e))[2].state.q[model.node_dofs]
+        lo = scene.hold(*(ACTION - e))[2].state.q[model.node_dofs]
+        fd = (hi - lo) / (2 * h)
+        assert np.abs(dq[model.node_dofs][:, :, j] - fd).max() < 1e-6 * np.abs(fd).max()
+
+
+def canonical_twist(model, state: RodState, reference: RodState) -> np.ndarray:
+    """``state.q`` with its twist angles measured from ``reference``'s directors spatially
+    transported onto ``state``'s tangents (the gauge of the sensitivities)."""
+    q = state.q.copy()
+    for e in range(model.n_edges):
+        t = state.tangents[e]
+        w = parallel_transport(reference.directors[e], reference.tangents[e], t)
+        w = unit(w - (w @ t) * t)
+        u = state.directors[e]
+        q[model.edge_dofs[e]] += math.atan2(np.cross(w, u) @ t, w @ u)
+    return q
+
+
+@pytest.mark.parametrize("damping", [0.0, 20.0])
+@pytest.mark.parametrize("scheme", ["implicit_midpoint", "implicit_euler", "newmark"])
+def test_step_map_matches_fd(moving, scheme, damping):
+    """One step from a perturbed state (positions, twist, rates, accelerations; its reference
+    frames transported onto the perturbed tangents) against the linearised step, with and
+    without mass-proportional damping (1/s)."""
+    model, s0 = moving
+    model = copy.copy(model)
+    model.damping = damping
+    rng = np.random.default_rng(3)
+    dq, dv, da = (
+        np.where(model.fixed, 0.0, rng.normal(size=model.n_dofs))[:, None] * s
+        for s in (1.0, 10.0, 100.0)
+    )
+    stepper = make_stepper(model, scheme, STEP_OPTIONS)
+    dead, dt = model.gravity_vector, PAPER.dt
+    tracker = StepSensitivity(model, dq, dv, da)
+    new, _ = stepper.step(s0, dt, dead, {})
+    tracker(stepper, s0, new, dt)
+
+    def step(eps: float) -> tuple[np.ndarray, np.ndarray]:
+        q = s0.q + eps * dq[:, 0]
+        frames = model.frames_at(q, s0)
+        start = RodState(
+            s0.time,
+            q,
+            s0.v + eps * dv[:, 0],
+            frames.tangents,
+            frames.directors,
+            frames.ref_twist,
+            frames.edge_angles,
+            s0.a + eps * da[:, 0],
+        )
+        end, _ = stepper.step(start, dt, dead, {})
+        return canonical_twist(model, end, new), end.v
+
+    h = 1e-6
+    (qp, vp), (qm, vm) = step(h), step(-h)
+    fd_q, fd_v = (qp - qm) / (2 * h), (vp - vm) / (2 * h)
+    for exact, fd in ((tracker.dq[:, 0], fd_q), (tracker.dv[:, 0], fd_v)):
+        for dofs in (model.node_dofs.ravel(), model.edge_dofs):
+            assert np.abs(exact[dofs] - fd[dofs]).max() < 1e-6 * np.abs(fd[dofs]).max()
+
+
+@pytest.mark.parametrize("drag", [False, True])
+def test_flight_jacobian_matches_fd(drag):
+    params = PRESETS["realistic"].with_values(drag=drag)
+    pos, vel = np.array([-0.2, 0.05, 0.8]), np.array([15.0, 2.0, 12.0])
+    rng = np.random.default_rng(4)
+    d_pos, d_vel = rng.normal(size=(3, 2)), rng.normal(size=(3, 2))
+
+    class Release:
+        release_position, release_velocity = pos.tolist(), vel.tolist()
+
+    exact = landing_jacobian(params, Release, d_pos, d_vel)
+    air = Drag(params.drag_coefficient, params.bird_diameter, params.air_density) if drag else None
+
+    def land(eps: float, j: int) -> np.ndarray:
+        flight = fly(
+            pos + eps * d_pos[:, j],
+            vel + eps * d_vel[:, j],
+            mass=params.bird_mass,
+            drag=air,
+            gravity=params.gravity,
+        )
+        return flight.landing_point[:2]
+
+    h = 1e-5
+    fd = np.column_stack([(land(h, j) - land(-h, j)) / (2 * h) for j in range(2)])
+    assert relative_difference(fd, exact) < 1e-6
+
+
+@pytest.mark.parametrize("action", [(0.3, math.radians(45.0), 0.0), tuple(ACTION)])
+def test_launch_jacobian_matches_fd(action):
+    """The realistic preset (cable band, drag), yawed and not: within 1e-4 relative."""
+    scene = YCatapult(REALISTIC)
+    result, jac = launch_jacobian(scene, *action)
+    assert result.to_dict() | {"wall_time": 0} == scene.launch(*action).to_dict() | {"wall_time": 0}
+    fd_result, fd = launch_jacobian_fd(scene, *action)
+    assert fd_result.range == result.range
+    assert relative_difference(jac, fd) < 1e-4
+    assert abs(jac[0, 0]) > 10.0 and abs(jac[1, 2]) > 1.0  # range grows with the pull...
+
+
+def test_launch_jacobian_matches_fd_with_twisting_string():
+    """The coarse paper preset: a bending, twisting string carries the hidden frame terms."""
+    scene = YCatapult(PAPER.with_values(**TIGHT))
+    _, jac = launch_jacobian(scene, *ACTION)
+    _, fd = launch_jacobian_fd(scene, *ACTION)
+    assert relative_difference(jac, fd) < 1e-5
+
+
+def test_jacobian_is_of_the_refined_run():
+    """A step too long for the energy balance is refined by the scene; the Jacobian is that of
+    the returned (refined) run, so it matches differences of the refined launches."""
+    scene = YCatapult(REALISTIC.with_values(dt=8e-3))
+    result, jac = launch_jacobian(scene, *ACTION)
+    assert result.solver["dt"] == pytest.approx(2e-3)
+    _, fd = launch_jacobian_fd(scene, *ACTION)
+    assert relative_difference(jac, fd) < 1e-4
+
+
+def test_release_time_sensitivity_matches_fd():
+    scene = YCatapult(REALISTIC)
+    sens = launch_sensitivities(scene, *ACTION)
+    h = 1e-5
+    for j in range(3):
+        step = np.zeros(3)
+        step[j] = h
+        hi, lo = scene.launch(*(ACTION + step)), scene.launch(*(ACTION - step))
+        fd_time = (hi.release_time - lo.release_time) / (2 * h)
+        fd_vel = (np.array(hi.release_velocity) - lo.release_velocity) / (2 * h)
+        assert sens.release_time[j] == pytest.approx(fd_time, rel=1e-4, abs=1e-6)
+        assert np.abs(sens.release_velocity[:, j] - fd_vel).max() < 1e-4 * np.abs(fd_vel).max()
+
+
+def test_failed_launch_raises():
+    scene = YCatapult(REALISTIC.with_values(max_time=0.005))  # the bird leaves after ~20 ms
+    with pytest.raises(LaunchError, match="no_release") as info:
+        launch_jacobian(scene, *ACTION)
+    assert info.value.result.status == "no_release"
+    with pytest.raises(LaunchError):
+        launch_jacobian_fd(scene, *ACTION)
+
+
+def test_adaptive_steps_rejected():
+    scene = YCatapult(REALISTIC.with_values(adaptive_tolerance=1e-6))
+    with pytest.raises(ValueError, match="adaptive_tolerance"):
+        launch_jacobian(scene, *ACTION)
+
+
+def test_edge_tangents_match_the_model():
+    model, _, held = YCatapult(PAPER).hold(*ACTION)
+    t = edge_tangents(model, held.state.q)
+    assert np.allclose(t, held.state.tangents, atol=1e-12)
