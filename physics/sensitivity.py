@@ -83,12 +83,12 @@ from scipy.integrate import solve_ivp
 from scipy.linalg.blas import dgbmv
 
 from physics.banded import BandMatrix
-from physics.dynamics import Event, TimeStepper, integrate
+from physics.dynamics import Event, TimeStepper
 from physics.errors import LaunchError, SolverError
 from physics.flight import Drag, vacuum_time_of_flight
 from physics.launch import LaunchResult
 from physics.model import Model
-from physics.scenes.ycatapult import YCatapult, YParams
+from physics.scenes.ycatapult import Rig, YCatapult, YParams
 from physics.state import RodState
 
 __all__ = [
@@ -154,9 +154,8 @@ def launch_sensitivities(
 ) -> LaunchSensitivity:
     """The launch and the sensitivities of its release and landing (see the module docstring).
 
-    The launch is ``scene.simulate``'s (after any time-step refinement); its release is then
-    integrated again with the same step and tolerances, propagating the sensitivities, and must
-    reproduce the returned release state. Raises :class:`~physics.errors.LaunchError` if the
+    The sensitivities ride along ``scene.simulate``'s release (its ``observer``), the run that
+    is returned after any time-step refinement. Raises :class:`~physics.errors.LaunchError` if the
     launch did not complete, ValueError for adaptive time steps (not differentiated).
     """
     p = scene.params
@@ -167,35 +166,23 @@ def launch_sensitivities(
         )
     if p.scheme not in SUPPORTED_SCHEMES:
         raise ValueError(f"scheme must be one of {SUPPORTED_SCHEMES}, got {p.scheme!r}")
-    launch = scene.simulate(pull, angle, yaw)
+    d_target = -np.column_stack(_direction_derivatives(pull, angle, yaw))
+    trackers: list[StepSensitivity] = []
+
+    def track(model: Model, rig: Rig, held: RodState) -> StepSensitivity:
+        dq0, stiffness = hold_sensitivity(model, held, rig.pouch, d_target)
+        da0 = _initial_acceleration(model, stiffness, dq0)
+        trackers.append(StepSensitivity(model, dq0, np.zeros_like(dq0), da0))
+        return trackers[-1]
+
+    launch = scene.simulate(pull, angle, yaw, observer=track)
     result = launch.result
     if result.status != "ok" or launch.release is None:
         raise LaunchError(
             f"the launch did not complete ({result.status}): {result.message}", result
         )
-    model, pouch = launch.model, launch.rig.pouch
-    d_target = -np.column_stack(_direction_derivatives(pull, angle, yaw))
-    dq0, stiffness = hold_sensitivity(model, launch.hold, pouch, d_target)
-    tracker = StepSensitivity(
-        model, dq0, np.zeros_like(dq0), _initial_acceleration(model, stiffness, dq0)
-    )
+    model, pouch, sep, tracker = launch.model, launch.rig.pouch, launch.release, trackers[-1]
     event = scene._separation_event(model, pouch)
-    out = integrate(
-        model,
-        launch.hold,
-        launch.hold.time + p.max_time,
-        result.solver["dt"],
-        scheme=p.scheme,
-        events=[event],
-        record_energies=False,
-        options=p.newton,
-        on_step=tracker,
-    )
-    sep = out.state_events[0][0] if out.status == 1 else None
-    if sep is None or not (
-        np.array_equal(sep.q, launch.release.q) and sep.time == launch.release.time
-    ):
-        raise SolverError("the release rerun for sensitivities did not reproduce the launch")
     d_time, d_state_q, d_state_v = release_sensitivity(model, tracker, sep, pouch, event)
     dofs = model.node_dofs[pouch]
     d_pos, d_vel = d_state_q[dofs], d_state_v[dofs]

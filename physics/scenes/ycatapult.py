@@ -86,6 +86,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from typing import NamedTuple
 
@@ -354,6 +355,10 @@ class Rig(NamedTuple):
     frame: tuple[Rod, ...]
 
 
+# Called when the pouch is let go: (model, rig, held state) -> the release's on_step callback.
+Observer = Callable[[Model, Rig, RodState], Callable | None]
+
+
 @dataclass
 class YLaunch:
     """Everything a launch computed, for plots: the result and the key states."""
@@ -379,21 +384,29 @@ class YCatapult:
         by ``yaw`` (rad) towards +y, and let go."""
         return self.simulate(pull, angle, yaw).result
 
-    def simulate(self, pull: float, angle: float, yaw: float = 0.0) -> YLaunch:
+    def simulate(
+        self, pull: float, angle: float, yaw: float = 0.0, *, observer: Observer | None = None
+    ) -> YLaunch:
         """As :meth:`launch`, keeping the model and states.
 
         With an energy-conserving scheme, a launch whose energy balance misses by more than
         ``BALANCE_TOLERANCE`` of the stored energy is an unresolved time step: it is rerun with
         the step divided by 4, up to ``MAX_REFINEMENTS`` times, and reported as failed (with the
         advice to reduce dt) if that does not help.
+
+        ``observer(model, rig, held)``, if given, is called when the pouch is let go (the model
+        released, ``held`` the hold's state) and returns the ``on_step`` callback of the
+        release's :func:`~physics.dynamics.integrate` (e.g. forward sensitivities); a refined
+        rerun calls it again, so its last call belongs to the returned launch.
         """
-        launch = self._simulate_once(pull, angle, yaw)
+        launch = self._simulate_once(pull, angle, yaw, observer)
         dt = self.params.dt
         for _ in range(MAX_REFINEMENTS):
             if not self._unbalanced(launch.result):
                 break
             dt /= 4.0
-            launch = YCatapult(self.params.with_values(dt=dt))._simulate_once(pull, angle, yaw)
+            finer = YCatapult(self.params.with_values(dt=dt))
+            launch = finer._simulate_once(pull, angle, yaw, observer)
             launch.result.warnings.append(
                 f"time step refined to {dt:.3g} s to close the energy balance within "
                 f"{100 * BALANCE_TOLERANCE:g} %"
@@ -413,7 +426,9 @@ class YCatapult:
             return False  # implicit Euler dissipates by design
         return abs(result.energy["balance_error"]) > BALANCE_TOLERANCE * result.stored_energy
 
-    def _simulate_once(self, pull: float, angle: float, yaw: float) -> YLaunch:
+    def _simulate_once(
+        self, pull: float, angle: float, yaw: float, observer: Observer | None = None
+    ) -> YLaunch:
         started = time.perf_counter()
         target = self.pull_target(pull, angle, yaw)
         model, rig = self.build()
@@ -433,7 +448,7 @@ class YCatapult:
         result.stored_energy = model.elastic_energy(held.state)
         result.warnings.extend(self._strain_warnings(model, rig, held.state))
         result.solver = {"static_iterations": held.newton_iterations}
-        launch = self._release(model, rig, held.state, result)
+        launch = self._release(model, rig, held.state, result, observer)
         result.wall_time = time.perf_counter() - started
         return launch
 
@@ -512,10 +527,18 @@ class YCatapult:
             model, prescribed={rig.pouch: target}, increments=p.pull_increments, options=p.newton
         )
 
-    def _release(self, model: Model, rig: Rig, held: RodState, result: LaunchResult) -> YLaunch:
+    def _release(
+        self,
+        model: Model,
+        rig: Rig,
+        held: RodState,
+        result: LaunchResult,
+        observer: Observer | None = None,
+    ) -> YLaunch:
         """Let go of the pouch and follow the structure until the bird separates."""
         p = self.params
         model.release(rig.pouch)
+        on_step = observer(model, rig, held) if observer is not None else None
         try:
             out = integrate(
                 model,
@@ -528,6 +551,7 @@ class YCatapult:
                 record_energies=False,
                 options=p.newton,
                 error_tolerance=p.adaptive_tolerance,
+                on_step=on_step,
             )
         except SolverError as exc:
             result.status, result.message = "failed", f"release: {exc}"
