@@ -1,32 +1,56 @@
-"""Stability grid: the Y catapult's hard cases converge, or fail with a typed status.
+"""Stability on hard cases: every launch of the Y catapult and of the beam converges, or fails
+with a typed status whose message says what to change.
 
-    python -m benchmarks.stability            # the full grid, as a table
-    python -m benchmarks.stability --quick    # only the grid's corners (under 30 s)
-    python -m benchmarks.stability --json     # the same rows as JSON
+    python -m benchmarks.stability                      # the full grid, as a table
+    python -m benchmarks.stability --quick              # each family's extreme values (CI)
+    python -m benchmarks.stability --out rows.jsonl     # keep rows; a rerun resumes from them
+    python -m benchmarks.stability --markdown table.md  # also write the table as markdown
+    python -m benchmarks.stability --json               # the rows as JSON
 
-The seed reports its Y catapult diverging on these cases; every one must end cleanly here. Around
-each preset of ``physics.scenes.ycatapult`` (``"paper"`` and ``"realistic"``, each with the string
-as a bending ``"rod"`` and as a tension-only ``"cable"``), one parameter at a time is varied, with
-the preset's numerics (node counts, time step, ``max_time``) and the paper's action (pull 0.3 m at
-45 degrees, yaw 0) unless the pull itself is varied:
+Around each preset (Y: ``"paper"`` and ``"realistic"``, each with the string as a bending
+``"rod"`` and as a tension-only ``"cable"``; beam: ``"default"``) one parameter at a time is
+varied, with the preset's numerics and a fixed action (Y: the paper's pull 0.3 m at 45 degrees;
+beam: pull 0.2 m with the beam leaning back 20 degrees) unless the pull itself is varied.
+
+Y families:
 
 * ``y_angle``: the angle between the arms, 20 to 150 degrees;
-* ``string_E``: the string's Young's modulus times 1e-2 to 1e2, and ``frame_E``: the frame's times
-  1e-2 to 1e2: the string-to-frame stiffness ratio over four orders of magnitude, by either modulus;
+* ``string_E``, ``frame_E``: the string's or the frame's Young's modulus times 1e-2 to 1e2: the
+  string-to-frame stiffness ratio over four orders of magnitude, by either modulus;
 * ``bird_mass``: 1 g to 2 kg;
 * ``pull``: fractions of the *rated pull* (m), the pull that would bring the string to the latex's
   rated stretch (``LATEX.yield_strain``) on a rigid frame: each half of the string then runs
   straight from its tip to the pouch, ``sqrt(s^2 + d^2) = (1 + yield_strain) s / (1 + prestretch)``
-  with ``s`` half the tip spacing. It is capped at the longest pull the scene accepts (the
-  catapult height, or just short of the ground). A flexible frame gives way, so every row reports
-  the string's peak strain actually reached at the hold.
+  with ``s`` half the tip spacing, capped at the longest pull the scene accepts (the catapult
+  height, or just short of the ground). A flexible frame gives way, so every row reports the
+  string's peak strain actually reached at the hold;
+* ``dt``: time steps of 1 ms to 20 ms, with each of the three integrators;
+* ``prestretch``: near-slack strings, tied on with a strain of 1e-4 to 1e-1 (the presets: 1e-2).
+
+Beam families (the seed's 1 m steel strip, L / thickness = 286 by default):
+
+* ``dt``: 1 ms to 20 ms, with each integrator (implicit Euler at 10 ms is the seed's numerics);
+* ``thickness``: the 1 m strip made thinner, L / thickness 500 to 5000. Below about 0.8 mm the
+  strip cannot carry its own weight as a column (``q L^3 / EI`` above 7.84): the pull folds it;
+* ``slenderness``: L / thickness 500 to 5000 on a similar problem: with the thickness ``r``
+  times the default's, gravity times ``r^2`` and the bird's mass times ``r`` keep the ratios of
+  weight to bending stiffness (``q L^3 / EI``, ``m g L^2 / EI``), and the time step, the hand's
+  release and ``max_time`` times ``1 / r`` follow the slower bending modes: the same motion, on an
+  ever stiffer ratio of axial to bending stiffness ``EA L^2 / EI = 12 (L / h)^2``;
+* ``bird_mass``: 1 g to 2 kg; ``pull``: 0.1 m to the scene's limit 0.8 m.
 
 A case *converges* if its status is ``"ok"``, every number of its result is finite and the energy
-balance at separation is within 1 % of the stored energy (the presets integrate with the
-energy-conserving implicit midpoint rule). It *fails cleanly* with status ``"failed"`` or
-``"no_release"`` and a message. Anything else is a *defect*: a non-finite number, an exception
-escaping the scene, a failure without a message, an energy error beyond 1 %, or a launch still
-running after ``--time-limit`` seconds of wall time (interrupted, so the grid always finishes).
+balance at separation (``energy["balance_error"]`` / stored energy) lies within its integrator's
+bound (:data:`BALANCE_BOUNDS`): the implicit midpoint rule (symplectic) and Newmark's average
+acceleration (exact energy conservation on linear systems) conserve energy up to an error that
+shrinks as ``(omega dt)^2`` and does not drift: within 1 %, the scenes' own tolerance; implicit
+Euler dissipates, so its balance may lose any share of the energy but never gain more than
+1e-3 (interpolating the separation inside a step and the Newton tolerance). A case *fails
+cleanly* with status ``"failed"`` or ``"no_release"`` and a message that names a remedy (one of
+:data:`ADVICE`). Anything else is a *defect*: a non-finite number, an exception escaping the
+scene, a failure without a remedy, an energy balance outside its bound, or a launch still running
+after ``--time-limit`` seconds of wall time (interrupted by an alarm signal between two Python
+operations, every compiled kernel call lasting milliseconds, so the grid always finishes).
 The exit code is 1 if any case is a defect. Timings are single-threaded, on a shared machine.
 """
 
@@ -42,13 +66,18 @@ from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
+from physics.dynamics import STEPPERS  # noqa: E402
+from physics.launch import LaunchResult  # noqa: E402
 from physics.materials import LATEX  # noqa: E402
+from physics.scenes import beam as beam_scene  # noqa: E402
 from physics.scenes.ycatapult import (  # noqa: E402
+    BALANCE_TOLERANCE,
     PAPER_ACTION,
     PRESETS,
     STRING_MODELS,
@@ -59,28 +88,58 @@ from physics.scenes.ycatapult import (  # noqa: E402
 
 ANGLE = PAPER_ACTION["angle"]
 PULL = PAPER_ACTION["pull"]
-BALANCE_TOLERANCE = 0.01  # |balance error| / stored energy
+BEAM_PULL = 0.2  # m
+BEAM_ANGLE = math.radians(20.0)
+SCHEMES = tuple(STEPPERS)
+# (lowest, highest) energy balance error / stored energy that each integrator may leave
+BALANCE_BOUNDS: dict[str, tuple[float, float]] = {
+    "implicit_midpoint": (-BALANCE_TOLERANCE, BALANCE_TOLERANCE),
+    "newmark": (-BALANCE_TOLERANCE, BALANCE_TOLERANCE),
+    "implicit_euler": (-1.0, 1e-3),
+}
+# A failure's message must name at least one remedy
+ADVICE = ("try ", "use ", "reduce", "raise", "increase", "pull less", "lighter", "stiffer")
 TIME_LIMIT = 60.0  # s of wall time per case
+DT_VALUES = (1e-3, 5e-3, 1e-2, 2e-2)  # s
 FAMILIES: dict[str, tuple[float, ...]] = {
     "y_angle": (20.0, 30.0, 45.0, 60.0, 80.0, 110.0, 130.0, 150.0),  # deg
     "string_E": (1e-2, 1e-1, 1.0, 1e1, 1e2),  # factor on the preset's string modulus
     "frame_E": (1e-2, 1e-1, 1e1, 1e2),  # factor on the preset's frame modulus
     "bird_mass": (0.001, 0.01, 0.1, 0.5, 1.0, 2.0),  # kg
     "pull": (0.1, 0.25, 0.5, 0.75, 1.0),  # fraction of the rated pull
+    "dt": DT_VALUES,
+    "prestretch": (1e-4, 1e-3, 1e-2, 1e-1),  # string strain when tied on
+}
+BEAM_FAMILIES: dict[str, tuple[float, ...]] = {
+    "dt": DT_VALUES,
+    "thickness": (500.0, 1000.0, 2000.0, 5000.0),  # L / thickness, L = 1 m
+    "slenderness": (500.0, 1000.0, 2000.0, 5000.0),  # L / thickness, on the similar problem
+    "bird_mass": (0.001, 0.01, 0.1, 0.5, 1.0, 2.0),  # kg
+    "pull": (0.1, 0.2, 0.4, 0.6, 0.8),  # m
 }
 
 
 @dataclass(frozen=True)
 class Case:
-    """One launch of the grid: ``value`` of ``family`` (unit in :data:`FAMILIES`) around a preset
-    with a string model; ``params`` and ``pull`` (m) are what is launched, at :data:`ANGLE`."""
+    """One launch of the grid: ``value`` of ``family`` (unit in :data:`FAMILIES` or
+    :data:`BEAM_FAMILIES`) around a preset of a scene; ``params``, ``pull`` (m) and ``angle``
+    (rad) are what is launched. ``string_model`` is "-" for the beam."""
 
     family: str
     preset: str
     string_model: str
     value: float
-    params: YParams
+    params: YParams | beam_scene.BeamParams
     pull: float
+    angle: float = ANGLE
+    scene: str = "y"
+
+    @property
+    def key(self) -> str:
+        """Identifies the case among the rows of a resumed run."""
+        return "/".join(
+            (self.scene, self.family, self.preset, self.string_model, self.params.scheme)
+        ) + f"/{self.value:g}"
 
 
 class CaseTimeout(BaseException):
@@ -102,8 +161,11 @@ def rated_pull(params: YParams, angle: float = ANGLE) -> float:
     return min(math.sqrt(rated_half**2 - half**2), longest_pull(params, angle))
 
 
-def make_case(family: str, preset: str, string_model: str, value: float) -> Case:
-    """The case ``value`` of ``family`` around ``preset`` with ``string_model``."""
+def make_case(
+    family: str, preset: str, string_model: str, value: float, scheme: str | None = None
+) -> Case:
+    """The Y case ``value`` of ``family`` around ``preset`` with ``string_model`` (and, for the
+    ``dt`` family, the integrator ``scheme``)."""
     base = PRESETS[preset].with_values(string_model=string_model)
     pull = PULL
     if family == "y_angle":
@@ -116,21 +178,64 @@ def make_case(family: str, preset: str, string_model: str, value: float) -> Case
         params = base.with_values(bird_mass=value)
     elif family == "pull":
         params, pull = base, value * rated_pull(base)
+    elif family == "dt":
+        params = base.with_values(dt=value, scheme=scheme or base.scheme)
+    elif family == "prestretch":
+        params = base.with_values(prestretch=value)
     else:
         raise ValueError(f"family must be one of {sorted(FAMILIES)}, got {family!r}")
     return Case(family, preset, string_model, value, params, pull)
 
 
+def make_beam_case(family: str, value: float, scheme: str | None = None) -> Case:
+    """The beam case ``value`` of ``family`` around the default beam (and, for the ``dt``
+    family, the integrator ``scheme``)."""
+    base = beam_scene.PRESETS["default"]
+    pull = BEAM_PULL
+    if family == "dt":
+        params = base.with_values(dt=value, scheme=scheme or base.scheme)
+    elif family == "thickness":
+        params = base.with_values(thickness=base.length / value)
+    elif family == "slenderness":
+        ratio = base.length / value / base.thickness  # thinner by this factor
+        params = base.with_values(
+            thickness=ratio * base.thickness,
+            gravity=ratio**2 * base.gravity,
+            bird_mass=ratio * base.bird_mass,
+            dt=base.dt / ratio,
+            release_duration=base.release_duration / ratio,
+            max_time=base.max_time / ratio,
+        )
+    elif family == "bird_mass":
+        params = base.with_values(bird_mass=value)
+    elif family == "pull":
+        params, pull = base, value
+    else:
+        raise ValueError(f"family must be one of {sorted(BEAM_FAMILIES)}, got {family!r}")
+    return Case(family, "default", "-", value, params, pull, BEAM_ANGLE, "beam")
+
+
+def _extremes(values: tuple[float, ...], quick: bool) -> tuple[float, ...]:
+    return (values[0], values[-1]) if quick else values
+
+
 def grid(quick: bool = False) -> list[Case]:
-    """Every case of the full grid; ``quick``: only its corners, each family's smallest and
-    largest value."""
-    return [
-        make_case(family, preset, model, value)
+    """Every case of the full grid, Y then beam; ``quick``: each family's extreme values."""
+    y_cases = [
+        make_case(family, preset, model, value, scheme)
         for preset in PRESETS
         for model in STRING_MODELS
         for family, values in FAMILIES.items()
-        for value in ((values[0], values[-1]) if quick else values)
+        for scheme in (SCHEMES if family == "dt" else (None,))
+        for value in _extremes(values, quick)
     ]
+    beam_cases = [
+        make_beam_case(family, value, scheme)
+        for family, values in BEAM_FAMILIES.items()
+        for scheme in (SCHEMES if family == "dt" else (None,))
+        for value in _extremes(values, quick)
+    ]
+    return y_cases + beam_cases
 
 
 # ---------------------------------------------------------------------------------- one case
@@ -160,27 +265,45 @@ def peak_strain(launch: YLaunch) -> float:
     return float(np.max(lengths / model.rest_length[edges] - 1.0))
 
 
-def defect_of(launch: YLaunch) -> str:
-    """Why a finished launch is a defect, or "" if it converged or failed cleanly."""
-    r = launch.result
-    if not all(math.isfinite(v) for v in r.numbers()):
+def defect_of(result: LaunchResult, scheme: str) -> str:
+    """Why a finished launch (a :class:`~physics.launch.LaunchResult` integrated with
+    ``scheme``) is a defect, or "" if it converged or failed cleanly."""
+    if not all(math.isfinite(v) for v in result.numbers()):
         return "non-finite number in the result"
-    if r.status in ("failed", "no_release"):
-        return "" if r.message else f"status {r.status!r} without a message"
-    if r.status != "ok":
-        return f"unknown status {r.status!r}"
-    balance = abs(r.energy["balance_error"]) / r.stored_energy
-    if balance > BALANCE_TOLERANCE:
-        return f"energy balance error {balance:.2%} of the stored energy"
+    if result.status in ("failed", "no_release"):
+        if not result.message:
+            return f"status {result.status!r} without a message"
+        if not any(word in result.message for word in ADVICE):
+            return f"status {result.status!r} without a remedy: {result.message}"
+        return ""
+    if result.status != "ok":
+        return f"unknown status {result.status!r}"
+    low, high = BALANCE_BOUNDS[scheme]
+    balance = result.energy["balance_error"] / result.stored_energy
+    if not low <= balance <= high:
+        return f"energy balance error {balance:.2%} outside [{low:.2%}, {high:.2%}] for {scheme}"
     return ""
+
+
+def _launch(case: Case) -> tuple[LaunchResult, float | None]:
+    """Launch a case: its result and the peak string strain at the hold (None for the beam or
+    a failed pull)."""
+    if case.scene == "beam":
+        return beam_scene.BeamCatapult(case.params).launch(case.pull, case.angle), None
+    launch = YCatapult(case.params).simulate(case.pull, case.angle)
+    held = launch.result.stored_energy is not None
+    return launch.result, peak_strain(launch) if held else None
 
 
 def run_case(case: Case, seconds: float = TIME_LIMIT) -> dict:
     """Launch one case within ``seconds`` (s) of wall time; returns one table row."""
     row = {
+        "key": case.key,
+        "scene": case.scene,
         "case": case.family,
         "preset": case.preset,
         "string_model": case.string_model,
+        "scheme": case.params.scheme,
         "value": case.value,
         "pull_m": round(case.pull, 4),
         "status": "defect",
@@ -193,33 +316,49 @@ def run_case(case: Case, seconds: float = TIME_LIMIT) -> dict:
     started = time.perf_counter()
     try:
         with time_limit(seconds):
-            launch = YCatapult(case.params).simulate(case.pull, ANGLE)
+            result, strain = _launch(case)
     except (Exception, CaseTimeout) as exc:
         row["message"] = f"{type(exc).__name__}: {exc}"
     else:
-        row.update(describe(launch))
+        row.update(describe(result, case.params.scheme), strain=strain)
     row["wall_s"] = round(time.perf_counter() - started, 3)
     return row
 
 
-def describe(launch: YLaunch) -> dict:
-    """Status, range (m), balance error / stored energy, peak strain and message of a launch."""
-    r = launch.result
-    defect = defect_of(launch)
-    held = r.stored_energy is not None
-    balance = r.energy.get("balance_error")
+def describe(result: LaunchResult, scheme: str) -> dict:
+    """Status, range (m), balance error / stored energy and message of a launch."""
+    defect = defect_of(result, scheme)
+    balance = result.energy.get("balance_error")
     return {
-        "status": "defect" if defect else r.status,
-        "range_m": r.range,
-        "balance": balance / r.stored_energy if balance is not None else None,
-        "strain": peak_strain(launch) if held else None,
-        "message": defect or r.message or "; ".join(r.warnings),
+        "status": "defect" if defect else result.status,
+        "range_m": result.range,
+        "balance": balance / result.stored_energy if balance is not None else None,
+        "message": defect or result.message or "; ".join(result.warnings),
     }
 
 
-def run_grid(quick: bool = False, seconds: float = TIME_LIMIT) -> list[dict]:
-    """Rows of every case of the (quick) grid, each bounded by ``seconds`` (s) of wall time."""
-    return [run_case(case, seconds) for case in grid(quick)]
+def run_grid(
+    quick: bool = False, seconds: float = TIME_LIMIT, out: Path | None = None
+) -> list[dict]:
+    """Rows of every case of the (quick) grid, each bounded by ``seconds`` (s) of wall time.
+
+    With ``out`` (a JSON-lines file), each row is appended as soon as it is computed and the rows
+    already there are reused, so an interrupted run resumes where it stopped."""
+    done = {}
+    if out is not None and out.exists():
+        for line in out.read_text().splitlines():
+            if line.strip():
+                row = json.loads(line)
+                done[row["key"]] = row
+    rows = []
+    for case in grid(quick):
+        if case.key not in done:
+            done[case.key] = run_case(case, seconds)
+            if out is not None:
+                with out.open("a") as stream:
+                    stream.write(json.dumps(done[case.key]) + "\n")
+        rows.append(done[case.key])
+    return rows
 
 
 # ---------------------------------------------------------------------------------- report
@@ -234,6 +373,36 @@ def summary(rows: list[dict]) -> str:
     )
 
 
+def family_summary(rows: list[dict]) -> list[dict]:
+    """Per scene and family: counts by status, the largest |balance| of the converged cases of
+    the second-order schemes, the lowest and highest balance of implicit Euler's, and the longest
+    wall time (s)."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for row in rows:
+        groups.setdefault((row["scene"], row["case"]), []).append(row)
+    out = []
+    for (scene, family), members in groups.items():
+        counts = Counter(r["status"] for r in members)
+        ok = [r for r in members if r["status"] == "ok"]
+        balances = [abs(r["balance"]) for r in ok if r["scheme"] != "implicit_euler"]
+        euler = [r["balance"] for r in ok if r["scheme"] == "implicit_euler"]
+        out.append(
+            {
+                "scene": scene,
+                "case": family,
+                "cases": len(members),
+                "ok": counts["ok"],
+                "failed": counts["failed"],
+                "no_release": counts["no_release"],
+                "defect": counts["defect"],
+                "max_balance": max(balances, default=None),
+                "euler_balance": (min(euler), max(euler)) if euler else None,
+                "max_wall_s": max(r["wall_s"] for r in members),
+            }
+        )
+    return out
+
+
 def _number(value: float | None, spec: str) -> str:
     """``value`` formatted by ``spec``, or a dash as wide."""
     width = int(spec.split(".")[0])
@@ -243,33 +412,76 @@ def _number(value: float | None, spec: str) -> str:
 def print_table(rows: list[dict]) -> None:
     """The rows as an aligned table, then the summary line."""
     print(
-        f"{'case':<10}{'preset':<10}{'string':<7}{'value':>9}{'pull (m)':>9}  {'status':<11}"
-        f"{'range (m)':>10}{'dE/E':>10}{'strain':>8}{'wall (s)':>9}  message"
+        f"{'scene':<6}{'case':<12}{'preset':<10}{'string':<7}{'scheme':<18}{'value':>9}"
+        f"{'pull (m)':>9}  {'status':<11}{'range (m)':>10}{'dE/E':>10}{'strain':>8}"
+        f"{'wall (s)':>9}  message"
     )
     for r in rows:
         print(
-            f"{r['case']:<10}{r['preset']:<10}{r['string_model']:<7}{r['value']:>9.3g}"
-            f"{r['pull_m']:>9.3f}  {r['status']:<11}{_number(r['range_m'], '10.3f')}"
-            f"{_number(r['balance'], '10.1e')}{_number(r['strain'], '8.3f')}"
-            f"{r['wall_s']:>9.2f}  {r['message']}"
+            f"{r['scene']:<6}{r['case']:<12}{r['preset']:<10}{r['string_model']:<7}"
+            f"{r['scheme']:<18}{r['value']:>9.3g}{r['pull_m']:>9.3f}  {r['status']:<11}"
+            f"{_number(r['range_m'], '10.3f')}{_number(r['balance'], '10.1e')}"
+            f"{_number(r['strain'], '8.3f')}{r['wall_s']:>9.2f}  {r['message']}"
         )
     print(summary(rows))
+
+
+def _cell(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def markdown(rows: list[dict]) -> str:
+    """The per-family summary and every row, as markdown tables."""
+    lines = [
+        "| scene | case | cases | ok | failed | no_release | defects "
+        "| max abs dE/E, midpoint and Newmark (ok) | dE/E, implicit Euler (ok) | max wall (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in family_summary(rows):
+        euler = s["euler_balance"]
+        euler_cell = "-" if euler is None else f"{euler[0]:.1e} to {euler[1]:.1e}"
+        lines.append(
+            f"| {s['scene']} | {s['case']} | {s['cases']} | {s['ok']} | {s['failed']} "
+            f"| {s['no_release']} | {s['defect']} | {_cell(s['max_balance'], '.1e')} "
+            f"| {euler_cell} | {s['max_wall_s']:.2f} |"
+        )
+    lines += [
+        "",
+        summary(rows),
+        "",
+        "| scene | case | preset | string | scheme | value | pull (m) | status | range (m) "
+        "| dE/E | strain | wall (s) | message |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        message = r["message"].replace("|", "/")
+        lines.append(
+            f"| {r['scene']} | {r['case']} | {r['preset']} | {r['string_model']} "
+            f"| {r['scheme']} | {r['value']:.3g} | {r['pull_m']:.3f} | {r['status']} "
+            f"| {_cell(r['range_m'], '.3f')} | {_cell(r['balance'], '.1e')} "
+            f"| {_cell(r['strain'], '.3f')} | {r['wall_s']:.2f} | {message} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the grid and print it; returns the exit code (1 if any case is a defect)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="only the corners of the grid")
+    parser.add_argument("--quick", action="store_true", help="each family's extreme values")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
     parser.add_argument(
         "--time-limit", type=float, default=TIME_LIMIT, help="wall-time limit per case (s)"
     )
+    parser.add_argument("--out", type=Path, help="JSON-lines file of rows; a rerun resumes")
+    parser.add_argument("--markdown", type=Path, help="write the tables as markdown here")
     args = parser.parse_args(argv)
-    rows = run_grid(args.quick, args.time_limit)
+    rows = run_grid(args.quick, args.time_limit, args.out)
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
         print_table(rows)
+    if args.markdown is not None:
+        args.markdown.write_text(markdown(rows))
     return int(any(row["status"] == "defect" for row in rows))
 
 
