@@ -25,6 +25,9 @@ from physics.validation import check_finite_array, check_positive
 
 __all__ = ["AimProblem", "Found", "InverseSolver", "Launcher", "Solution", "miss_distance"]
 
+# Columns of physics.sensitivity.launch_jacobian's Jacobian.
+JACOBIAN_COMPONENTS = ("pull", "angle", "yaw")
+
 
 def miss_distance(landing: np.ndarray, target: np.ndarray) -> float:
     """Horizontal distance (m) from a landing point (x, y) to a target (x,) or (x, y)."""
@@ -149,6 +152,8 @@ class Launcher:
         self.problem = problem
         self.simulations = 0
         self._landings: dict[tuple[float, ...], np.ndarray | None] = {}
+        self._jacobians: dict[tuple[float, ...], np.ndarray | None] = {}
+        self.failures: list[LaunchResult] = []  # launches with derivatives that did not complete
 
     def launch(self, action: Mapping[str, float]) -> LaunchResult:
         """One full simulation of an action (physical units, inside the bounds)."""
@@ -164,6 +169,32 @@ class Launcher:
         if key not in self._landings:
             self.launch(action)
         return self._landings[key]
+
+    def jacobian(self, action: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray] | None:
+        """Landing point (x, y) in m of an action and its Jacobian (2, n), d(x, y)/d(action)
+        over the problem's components in order, from one simulation with forward
+        sensitivities (``physics.sensitivity.launch_jacobian``, charged as one simulation);
+        None if the launch did not complete."""
+        from physics.errors import LaunchError
+        from physics.sensitivity import launch_jacobian
+
+        key = tuple(self.problem.to_vector(action))
+        if key not in self._jacobians:
+            self.simulations += 1
+            args = {"yaw": 0.0, **{k: action[k] for k in self.problem.names}}
+            columns = [JACOBIAN_COMPONENTS.index(k) for k in self.problem.names]
+            try:
+                result, jac = launch_jacobian(
+                    self.problem.scene, args["pull"], args["angle"], args["yaw"]
+                )
+            except LaunchError as exc:
+                self._landings[key], self._jacobians[key] = None, None
+                self.failures.append(exc.result)
+            else:
+                self._landings[key] = _landing(result)
+                self._jacobians[key] = np.asarray(jac, float)[:, columns]
+        jac = self._jacobians[key]
+        return None if jac is None else (self._landings[key], jac)
 
 
 def _landing(result: LaunchResult) -> np.ndarray | None:
