@@ -328,7 +328,7 @@ class LaunchMap:
         return launch_map
 
 
-# ---------------------------------------------------------------------------------- helpers
+# ---------------------------------------------------------------------------------- internals
 @dataclass
 class _Partial:
     """A grid being launched: what is done so far, for checkpoints."""
