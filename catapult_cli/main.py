@@ -10,6 +10,10 @@
                    [--set KEY=VALUE] [--pull M] [--angle DEG] [--yaw DEG] [--spec FILE.json]
                    --out FILE.csv [--workers N | --scheduler ADDR] [--no-progress]
     catapult sweep --resume FILE.csv [--workers N | --scheduler ADDR]
+    catapult train --algo ppo|sac|td3 --out DIR [--timesteps N] [--seed S] [--resume]
+                   [--env-id ID] [--env-kwargs KEY=VALUE ...] [--max-minutes M]
+    catapult evaluate --out DIR [--methods NAME[,NAME ...]] [--targets N] [--seed S]
+                      [--env-id ID] [--env-kwargs KEY=VALUE ...] [--no-progress]
 
 ``demo`` runs the engine on a built-in default: the seed paper's steel beam (1 m, 3 cm x 3.5 mm)
 clamped upright, its tip pulled back by a static solve with displacement stepping, then released;
@@ -433,6 +437,102 @@ def _sweep_spec(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
     return SweepSpec.from_dict(data), Path(args.out)
 
 
+def run_train(args: argparse.Namespace) -> int:
+    """Train an SB3 policy (``agents.rl.train``) and print where it went and what it cost."""
+    from agents.rl import TrainConfig, parse_env_kwargs, train
+
+    config = TrainConfig(
+        algo=args.algo,
+        out=Path(args.out),
+        timesteps=args.timesteps,
+        env_id=args.env_id,
+        env_kwargs=parse_env_kwargs(args.env_kwargs),
+        seed=args.seed,
+        resume=args.resume,
+        eval_freq=args.eval_freq,
+        n_eval_targets=args.eval_targets,
+        checkpoint_freq=args.checkpoint_freq,
+        max_wall_s=None if args.max_minutes is None else 60.0 * args.max_minutes,
+        hyperparams=args.hyperparams,
+        progress_bar=not args.no_progress,
+    )
+    result = train(config)
+    print(f"model: {result.model_path}")
+    print(f"{result.timesteps} env steps (simulations), {result.wall_time:.0f} s training")
+    if result.last_eval:
+        print(
+            f"last evaluation: median miss {result.last_eval['median_miss']:.3f} m, "
+            f"hit rate {result.last_eval['hit_rate']:.2f}"
+        )
+    return 0
+
+
+def _add_train_parser(sub) -> None:
+    train = sub.add_parser("train", help="train an SB3 policy (PPO, SAC, TD3) on an env")
+    train.add_argument("--algo", required=True, choices=["ppo", "sac", "td3"])
+    train.add_argument("--timesteps", type=int, help="env steps (default: the YAML n_timesteps)")
+    train.add_argument("--out", required=True, help="run directory")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    train.add_argument("--env-id", default="YCatapult-v0", help="Gymnasium id")
+    train.add_argument(
+        "--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="env arguments (YAML)"
+    )
+    train.add_argument("--hyperparams", help="YAML file (default agents/hyperparams/ALGO.yml)")
+    train.add_argument("--eval-freq", type=int, default=1000, help="env steps between evals")
+    train.add_argument("--eval-targets", type=int, default=50, help="targets per evaluation")
+    train.add_argument("--checkpoint-freq", type=int, default=5000, help="env steps")
+    train.add_argument("--max-minutes", type=float, help="stop after this much training time")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.set_defaults(run=run_train)
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    """Every method on one held-out set of targets (``agents.evaluate``), resumably."""
+    import gymnasium as gym
+
+    import catapult_env  # noqa: F401  (registers the env ids)
+    from agents.base import AimProblem
+    from agents.evaluate import held_out_targets, make_method, report
+    from agents.rl import parse_env_kwargs
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    problem = AimProblem.from_env(gym.make(args.env_id, **parse_env_kwargs(args.env_kwargs)))
+    specs = [m for group in args.methods for m in group.split(",") if m]
+    methods = [make_method(spec, problem, out) for spec in specs]
+    targets = held_out_targets(problem, check_int_at_least("targets", args.targets, 1), args.seed)
+
+    def progress(name: str, done: int, total: int) -> None:
+        print(f"\r{name}: {done}/{total}", end="" if done < total else "\n", file=sys.stderr)
+
+    _, text = report(problem, methods, targets, out, None if args.no_progress else progress)
+    print(text, end="")
+    print(f"wrote {out / 'table.md'}, {out / 'comparison.png'}; rows in {out / 'results.jsonl'}")
+    return 0
+
+
+def _add_evaluate_parser(sub) -> None:
+    from agents.evaluate import DEFAULT_METHODS, HELD_OUT_SEED, METHOD_NAMES
+
+    evaluate = sub.add_parser("evaluate", help="compare aiming methods on held-out targets")
+    evaluate.add_argument("--out", required=True, help="directory of results (resumable)")
+    evaluate.add_argument(
+        "--methods",
+        nargs="+",
+        default=[",".join(DEFAULT_METHODS)],
+        help=f"comma- or space-separated: {', '.join(METHOD_NAMES)}; policies as KIND:MODEL.zip",
+    )
+    evaluate.add_argument("--targets", type=int, default=200, help="held-out targets")
+    evaluate.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="of the target set")
+    evaluate.add_argument("--env-id", default="YCatapult-v0", help="Gymnasium id")
+    evaluate.add_argument(
+        "--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="env arguments (YAML)"
+    )
+    evaluate.add_argument("--no-progress", action="store_true", help="no progress on stderr")
+    evaluate.set_defaults(run=run_evaluate)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="catapult", description="Elastic catapult simulator")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -502,6 +602,8 @@ def main(argv: list[str] | None = None) -> int:
     sweep.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler, e.g. tcp://host:8786")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     sweep.set_defaults(run=run_sweep_command)
+    _add_train_parser(sub)
+    _add_evaluate_parser(sub)
     args = parser.parse_args(argv)
     try:
         return args.run(args)

@@ -1,0 +1,19 @@
+# SAC hyperparameters in the rl-zoo3 layout (keyed by env id; ``python -m rl_zoo3.train --algo sac
+# --env YCatapult-v0 --gym-packages catapult_env --conf-file agents/hyperparams/sac.yml``).
+# One-step episodes: every transition is terminal, so gamma never enters the targets. The
+# entropy target is below SB3's default (-2, one nat per action component): a wide policy
+# averages the critic over a curved valley of zero miss, which biases its mean (docs/rl.md).
+YCatapult-v0:
+  n_timesteps: !!float 3e4
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 30000
+  batch_size: 128
+  learning_starts: 300
+  train_freq: 1
+  gradient_steps: 2
+  gamma: 0.0
+  ent_coef: 'auto'
+  target_entropy: -6.0
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: false

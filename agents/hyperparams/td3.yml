@@ -1,0 +1,21 @@
+# TD3 hyperparameters in the rl-zoo3 layout (keyed by env id; ``python -m rl_zoo3.train --algo td3
+# --env YCatapult-v0 --gym-packages catapult_env --conf-file agents/hyperparams/td3.yml``).
+# One-step episodes: every transition is terminal, so gamma never enters the targets. The
+# target policy noise is small because the miss is a sharp V in the action: smoothing the
+# critic over a wide band blurs where its minimum lies.
+YCatapult-v0:
+  n_timesteps: !!float 3e4
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 30000
+  batch_size: 128
+  learning_starts: 300
+  train_freq: 1
+  gradient_steps: 2
+  gamma: 0.0
+  noise_type: 'normal'
+  noise_std: 0.1
+  target_policy_noise: 0.05
+  target_noise_clip: 0.1
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: false
