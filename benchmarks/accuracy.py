@@ -4,6 +4,7 @@
     python -m benchmarks.accuracy --quick            # fewer points, cheaper references (own CSV)
     python -m benchmarks.accuracy --out docs/figures # where the CSV and plots go (the default)
     python -m benchmarks.accuracy --fidelity         # the fidelity levels against "full"
+    python -m benchmarks.accuracy --front            # the defaults' numerics over many actions
 
 Cases (one launch each, yaw 0): the beam's ``"default"`` preset (pull 0.2 m, clamp angle 20 deg)
 and the Y catapult's ``"realistic"`` and ``"paper"`` presets (the paper's action, pull 0.3 m at
@@ -37,6 +38,17 @@ largest and the median distance between its landing point and the full model's, 
 two, after a warm-up launch). The launch map is built from ``MAP_POINTS`` x ``MAP_POINTS`` full
 launches over the box (its build cost is reported) and evaluated at the same grid (whose actions
 lie between the map's nodes). Rows go to ``accuracy_fidelity.csv``.
+
+``--front`` asks whether the defaults are on the Pareto front over many actions rather than one:
+on the default scenes (the beam's ``"default"``, the Y's ``"realistic"`` and ``"paper"`` with
+their own strings) it launches ``FRONT_ACTIONS`` actions of a scrambled Sobol' sequence (seed 0)
+over the environment's default action box (pull and angle). Each action gets its own references
+(the recipe above, refined ``FRONT_REFERENCE`` times; the finest is the reference). The
+candidates are the preset's scheme with the time step scaled by ``FRONT_DT`` and the edges by
+``FRONT_NODES``. Per candidate: the largest and the median landing error over the actions, the
+mean CPU time per launch, and whether it is on the front of (largest error, CPU time) and of
+(median error, CPU time). Rows go to ``accuracy_front_runs.csv`` (resumable as above), the plot
+to ``accuracy_front.png``.
 """
 
 from __future__ import annotations
@@ -159,15 +171,7 @@ def plan(case: Case, quick: bool) -> list[Run]:
     tolerances = QUICK["adaptive"] if quick else ADAPTIVE_TOLERANCES
     refs = QUICK["reference"] if quick else REFERENCE_FACTORS
     p0 = case.params
-    ratio = case.reference_dt_ratio
-    runs = [
-        Run(
-            case,
-            "reference",
-            case.scaled(f, scheme="implicit_midpoint", dt=p0.dt / (ratio * f), **TIGHT_NEWTON),
-        )
-        for f in refs
-    ]
+    runs = reference_runs(case, refs)
     runs.append(Run(case, "default", p0))
     for scheme in SCHEMES:
         runs += [Run(case, "grid", case.scaled(1.0, scheme=scheme, dt=p0.dt * f)) for f in dts]
@@ -180,6 +184,21 @@ def plan(case: Case, quick: bool) -> list[Run]:
     if case.scene is beam.BeamCatapult:
         runs.append(Run(case, "seed", p0.with_values(**SEED_NUMERICS)))
     return [r for r in runs if not (r.kind == "grid" and r.params == p0)]
+
+
+def reference_runs(case: Case, factors: Iterable[int]) -> list[Run]:
+    """The case's references: implicit midpoint, edges and step refined by each factor (the step
+    ``reference_dt_ratio`` times more), tight Newton tolerances."""
+    p0 = case.params
+    ratio = case.reference_dt_ratio
+    return [
+        Run(
+            case,
+            "reference",
+            case.scaled(f, scheme="implicit_midpoint", dt=p0.dt / (ratio * f), **TIGHT_NEWTON),
+        )
+        for f in factors
+    ]
 
 
 def measure(run: Run, repeats: int) -> dict:
@@ -275,15 +294,18 @@ def errors(rows: list[dict], reference: dict) -> list[Point]:
         for r in rows
         if r["status"] == "ok"
     ]
-    for p in points:
-        p.on_front = not any(
-            q.cpu <= p.cpu
-            and q.landing_error < p.landing_error
-            or q.cpu < p.cpu
-            and q.landing_error <= p.landing_error
-            for q in points
-        )
+    front = pareto([(p.cpu, p.landing_error) for p in points])
+    for p, on in zip(points, front, strict=True):
+        p.on_front = on
     return points
+
+
+def pareto(points: list[tuple[float, float]]) -> list[bool]:
+    """Which (cost, error) points no other point dominates (no worse in both, better in one)."""
+    return [
+        not any((c <= cost and e < error) or (c < cost and e <= error) for c, e in points)
+        for cost, error in points
+    ]
 
 
 def references(rows: list[dict]) -> tuple[dict, float]:
@@ -430,14 +452,11 @@ def fidelity_rows(out: Path) -> list[dict]:
     """Every fidelity level against "full" (see the module docstring); writes the CSV."""
     import numpy as np
 
-    from catapult_env.beam_env import BeamCatapultEnv
-    from catapult_env.ycatapult_env import YCatapultEnv
     from physics.launch_map import LaunchMap
 
     rows = []
     for scene_name, preset in FIDELITY_SCENES:
-        env_class = BeamCatapultEnv if scene_name == "beam" else YCatapultEnv
-        env = env_class(preset=preset, target_range=(0.0, 1.0))
+        env = _env(scene_name, preset)
         bounds = env.bounds
         centres = (np.arange(FIDELITY_GRID) + 0.5) / FIDELITY_GRID
         grid = [
@@ -475,6 +494,15 @@ def fidelity_rows(out: Path) -> list[dict]:
         writer.writeheader()
         writer.writerows(rows)
     return rows
+
+
+def _env(scene_name: str, preset: str):
+    """The scene's environment at the preset, with its default action box."""
+    from catapult_env.beam_env import BeamCatapultEnv
+    from catapult_env.ycatapult_env import YCatapultEnv
+
+    env_class = BeamCatapultEnv if scene_name == "beam" else YCatapultEnv
+    return env_class(preset=preset, target_range=(0.0, 1.0))  # a given range skips the reach grid
 
 
 def _within(bounds: tuple[float, float], fractions):
@@ -518,6 +546,199 @@ def _fidelity_row(scene, preset, level, grid, full, runs, full_cpu, build, n_bui
     }
 
 
+FRONT_ACTIONS = 8
+FRONT_DT = (4.0, 2.0, 1.0, 0.5)
+FRONT_NODES = (0.5, 1.0, 2.0)
+# The beam's and the paper preset's 8x references still move by 1.6 mm and 3.3 mm at their
+# worst actions (the 4x to 8x change), as much as the candidates' differences: one more level.
+FRONT_REFERENCE = {"beam": (8, 16), "y_realistic_cable": (4, 8), "y_paper_rod": (8, 16)}
+
+
+@dataclass
+class Candidate:
+    """One setting of the numerics over the actions: its errors (m) and mean CPU time (s)."""
+
+    dt: float
+    nodes: str
+    default: bool
+    max_error: float
+    median_error: float
+    cpu: float
+    failed: int
+    on_max_front: bool = False
+    on_median_front: bool = False
+
+
+def front_actions(bounds: dict[str, tuple[float, float]], n: int) -> list[dict[str, float]]:
+    """``n`` actions (pull m, angle rad) of a scrambled Sobol' sequence (seed 0) over the box."""
+    from scipy.stats import qmc
+
+    unit = qmc.Sobol(d=2, scramble=True, seed=0).random(n)
+    lows, highs = zip(bounds["pull"], bounds["angle"], strict=True)
+    return [{"pull": float(p), "angle": float(a)} for p, a in qmc.scale(unit, lows, highs)]
+
+
+def front_plan(case: Case, dt_factors, node_factors, reference_factors) -> list[Run]:
+    """The references and the candidates (the preset's scheme) of one action's case."""
+    p0 = case.params
+    runs = reference_runs(case, reference_factors)
+    for nf in node_factors:
+        for df in dt_factors:
+            if (nf, df) == (1.0, 1.0):
+                runs.append(Run(case, "default", p0))
+            else:
+                runs.append(Run(case, "grid", case.scaled(nf, dt=p0.dt * df)))
+    return runs
+
+
+def front_case(
+    scene_name: str,
+    preset: str,
+    out: Path,
+    n_actions: int = FRONT_ACTIONS,
+    dt_factors: Iterable[float] = FRONT_DT,
+    node_factors: Iterable[float] = FRONT_NODES,
+    reference_factors: Iterable[int] | None = None,
+    repeats: int = 2,
+) -> tuple[str, list[Candidate], list[float]]:
+    """The candidates of a default scene over its actions (launching the runs not yet in
+    ``accuracy_front_runs.csv``), and each action's reference change (m). The references are
+    refined ``reference_factors`` times (None: the scene's ``FRONT_REFERENCE``)."""
+    if n_actions < 1:
+        raise ValueError(f"n_actions must be at least 1, got {n_actions}")
+    env = _env(scene_name, preset)
+    own = "beam" if scene_name == "beam" else f"y_{preset}_{env.params.string_model}"
+    base = next(c for c in cases() if c.name == own)
+    refs = tuple(FRONT_REFERENCE[own] if reference_factors is None else reference_factors)
+    by_candidate: dict[tuple[str, str, bool], list[float | None]] = {}
+    cpus: dict[tuple[str, str, bool], list[float]] = {}
+    changes = []
+    for action in front_actions(env.bounds, n_actions):
+        name = f"{base.name} pull {action['pull']:.4f} angle {math.degrees(action['angle']):.2f}"
+        case = Case(name, base.scene, base.params, action, base.node_fields)
+        runs = front_plan(case, tuple(dt_factors), tuple(node_factors), refs)
+        done = run_all(runs, out / "accuracy_front_runs.csv", repeats)
+        rows = [done[r.key] for r in runs]
+        try:
+            reference, change = references(rows)
+        except RuntimeError:
+            print(f"  {name}: no reference completed, action left out", flush=True)
+            continue
+        changes.append(change)
+        measured = [r for r in rows if r["kind"] != "reference"]
+        lands = {id(p.row): p for p in errors(measured, reference)}  # the completed launches
+        for row in measured:
+            key = (row["dt_s"], row["nodes"], row["kind"] == "default")
+            point = lands.get(id(row))
+            by_candidate.setdefault(key, []).append(point.landing_error if point else None)
+            cpus.setdefault(key, []).append(float(row["cpu_s"]))
+    candidates = [_candidate(key, by_candidate[key], cpus[key]) for key in by_candidate]
+    for attr in ("max", "median"):
+        marks = pareto([(c.cpu, getattr(c, f"{attr}_error")) for c in candidates])
+        for c, on in zip(candidates, marks, strict=True):
+            setattr(c, f"on_{attr}_front", on and c.failed == 0)
+    return base.name, candidates, changes
+
+
+def _candidate(key: tuple[str, str, bool], lands: list, cpus: list[float]) -> Candidate:
+    """A failed launch counts as an infinite error."""
+    import statistics
+
+    values = [math.inf if e is None else e for e in lands]
+    return Candidate(
+        dt=float(key[0]),
+        nodes=key[1],
+        default=key[2],
+        max_error=max(values),
+        median_error=statistics.median(values),
+        cpu=statistics.fmean(cpus),
+        failed=sum(e is None for e in lands),
+    )
+
+
+def front_report(name: str, candidates: list[Candidate], changes: list[float]) -> str:
+    """Print a default scene's candidate table; a summary line about its default."""
+    print(
+        f"\n{name}: {len(changes)} actions, reference change from the previous refinement "
+        f"{max(changes):.1e} m at most, median {sorted(changes)[len(changes) // 2]:.1e} m"
+    )
+    print(
+        f"  {'dt (s)':<10}{'nodes':<11}{'max err (m)':>12}{'median (m)':>12}{'cpu (s)':>10}"
+        f"{'failed':>8}  front (max, median)"
+    )
+    for c in sorted(candidates, key=lambda c: c.cpu):
+        marks = f"{'*' if c.on_max_front else ' '} {'*' if c.on_median_front else ' '}"
+        print(
+            f"  {c.dt:<10g}{c.nodes:<11}{c.max_error:>12.2e}{c.median_error:>12.2e}"
+            f"{c.cpu:>10.4f}{c.failed:>8}  {marks}{'  default' if c.default else ''}"
+        )
+    default = next(c for c in candidates if c.default)
+    parts = [
+        f"{name}: default max {default.max_error:.2e} m, median {default.median_error:.2e}"
+        f" m, {default.cpu:.3f} s"
+    ]
+    for attr in ("max", "median"):
+        parts.append(f"{'on' if getattr(default, f'on_{attr}_front') else 'off'} the {attr} front")
+        better = [
+            c
+            for c in candidates
+            if getattr(c, f"on_{attr}_front")
+            and getattr(c, f"{attr}_error") <= getattr(default, f"{attr}_error")
+            and c.cpu < default.cpu
+        ]
+        if better:
+            best = min(better, key=lambda c: c.cpu)
+            parts.append(
+                f"(dt {best.dt:g} nodes {best.nodes} as good on the {attr} at "
+                f"{best.cpu / default.cpu:.2f} of the CPU)"
+            )
+    return ", ".join(parts)
+
+
+def front_plot(results: list[tuple[str, list[Candidate], list[float]]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
+
+    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 4.0), squeeze=False)
+    for ax, (name, candidates, changes) in zip(axes[0], results, strict=True):
+        for nodes in sorted({c.nodes for c in candidates}, key=lambda n: int(n.split("/")[0])):
+            chosen = sorted((c for c in candidates if c.nodes == nodes), key=lambda c: -c.dt)
+            cpu = [c.cpu for c in chosen]
+            line = ax.plot(cpu, [c.max_error for c in chosen], "o-", label=f"{nodes} max")[0]
+            ax.plot(
+                cpu,
+                [c.median_error for c in chosen],
+                "o:",
+                fillstyle="none",
+                color=line.get_color(),
+                label=f"{nodes} median",
+            )
+        default = next(c for c in candidates if c.default)
+        for error in (default.max_error, default.median_error):
+            ax.plot(default.cpu, error, "k*", ms=13)
+        ax.axhline(0.01, color="0.5", ls="--", lw=1)
+        ax.axhline(max(changes), color="tab:red", ls=":", lw=1)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())  # the minor labels overlap
+        ax.set_title(f"{name}, {len(changes)} actions", fontsize=9)
+        ax.set_xlabel("mean CPU time per launch (s)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=6, title="nodes; dt shorter to the right", title_fontsize=6)
+    axes[0][0].set_ylabel("landing error over the actions (m)")
+    fig.suptitle(
+        "defaults (stars) against dt x 4, 2, 1, 1/2 and edges x 1/2, 1, 2; "
+        "grey: 1 cm, red: the largest reference change",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer points, cheaper reference")
@@ -525,9 +746,21 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=2, help="timed launches of cheap runs")
     parser.add_argument("--case", action="append", help="only these cases (repeatable)")
     parser.add_argument("--fidelity", action="store_true", help="the fidelity levels instead")
+    parser.add_argument("--front", action="store_true", help="the defaults over many actions")
+    parser.add_argument("--actions", type=int, default=FRONT_ACTIONS, help="actions of --front")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.front:
+        results = [
+            front_case(scene, preset, out, args.actions, repeats=args.repeats)
+            for scene, preset in FIDELITY_SCENES
+        ]
+        summary = [front_report(*result) for result in results]
+        front_plot(results, out / "accuracy_front.png")
+        print()
+        print("\n".join(summary))
+        return
     if args.fidelity:
         rows = fidelity_rows(out)
         print(
