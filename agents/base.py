@@ -174,8 +174,9 @@ class Launcher:
         """Landing point (x, y) in m of an action and its Jacobian (2, n), d(x, y)/d(action)
         over the problem's components in order, from one simulation with forward
         sensitivities (``physics.sensitivity.launch_jacobian``, charged as one simulation);
-        None if the launch did not complete."""
-        from physics.errors import LaunchError
+        None if the launch did not complete, or completed without a derivative at this action
+        (its landing point is then kept for :meth:`landing`)."""
+        from physics.errors import LaunchError, NotDifferentiableError
         from physics.sensitivity import launch_jacobian
 
         key = tuple(self.problem.to_vector(action))
@@ -190,6 +191,8 @@ class Launcher:
             except LaunchError as exc:
                 self._landings[key], self._jacobians[key] = None, None
                 self.failures.append(exc.result)
+            except NotDifferentiableError as exc:
+                self._landings[key], self._jacobians[key] = _landing(exc.result), None
             else:
                 self._landings[key] = _landing(result)
                 self._jacobians[key] = np.asarray(jac, float)[:, columns]

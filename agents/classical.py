@@ -127,10 +127,8 @@ class Simulated:
             raise _Budget
         self._seen.add(key)
         if self.derivatives == "exact":
-            found = self.launcher.jacobian(action)
-            landing = None if found is None else found[0]
-        else:
-            landing = self.launcher.landing(action)
+            self.launcher.jacobian(action)  # one launch for both; keeps the landing
+        landing = self.launcher.landing(action)
         if landing is None:
             raise _Failed(np.array(x, float))
         if new:

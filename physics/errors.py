@@ -41,3 +41,17 @@ class LaunchError(SolverError):
     def __init__(self, message: str, result: Any):
         super().__init__(message)
         self.result = result
+
+
+class NotDifferentiableError(SolverError):
+    """A launch completed, but its landing point has no derivative at this action (the
+    separation force touches zero without crossing it, or the bird leaves at rest).
+
+    Attributes:
+        result: the completed launch's :class:`~physics.launch.LaunchResult` (its landing point
+            is valid).
+    """
+
+    def __init__(self, message: str, result: Any):
+        super().__init__(message)
+        self.result = result

@@ -84,7 +84,7 @@ from scipy.linalg.blas import dgbmv
 
 from physics.banded import BandMatrix
 from physics.dynamics import Event, TimeStepper
-from physics.errors import LaunchError, SolverError
+from physics.errors import LaunchError, NotDifferentiableError, SolverError
 from physics.flight import Drag, vacuum_time_of_flight
 from physics.launch import LaunchResult
 from physics.model import Model
@@ -143,7 +143,8 @@ def launch_jacobian(
     """The launch ``scene.launch(pull, angle, yaw)`` and the (2, 3) Jacobian of its landing point
     d(range, lateral) / d(pull, angle, yaw) in m/m, m/rad, m/rad, by forward sensitivities.
 
-    Raises :class:`~physics.errors.LaunchError` if the launch did not complete.
+    Raises :class:`~physics.errors.LaunchError` if the launch did not complete and
+    :class:`~physics.errors.NotDifferentiableError` if it completed without a derivative there.
     """
     sens = launch_sensitivities(scene, pull, angle, yaw)
     return sens.result, sens.jacobian
@@ -183,10 +184,13 @@ def launch_sensitivities(
         )
     model, pouch, sep, tracker = launch.model, launch.rig.pouch, launch.release, trackers[-1]
     event = scene._separation_event(model, pouch)
-    d_time, d_state_q, d_state_v = release_sensitivity(model, tracker, sep, pouch, event)
-    dofs = model.node_dofs[pouch]
-    d_pos, d_vel = d_state_q[dofs], d_state_v[dofs]
-    jac = landing_jacobian(p, result, d_pos, d_vel)
+    try:
+        d_time, d_state_q, d_state_v = release_sensitivity(model, tracker, sep, pouch, event)
+        dofs = model.node_dofs[pouch]
+        d_pos, d_vel = d_state_q[dofs], d_state_v[dofs]
+        jac = landing_jacobian(p, result, d_pos, d_vel)
+    except SolverError as exc:
+        raise NotDifferentiableError(f"no derivative at this action: {exc}", result) from exc
     return LaunchSensitivity(result, jac, d_time, d_pos, d_vel)
 
 

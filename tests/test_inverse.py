@@ -115,6 +115,38 @@ def test_launcher_jacobian_matches_central_differences_column_by_column():
         np.testing.assert_allclose(jac[:, j], (ahead - behind) / (2 * step), rtol=1e-5, atol=1e-5)
 
 
+def test_a_launch_without_a_derivative_keeps_its_landing(problem, monkeypatch):
+    import physics.sensitivity as sensitivity
+    from physics.errors import NotDifferentiableError
+
+    action = {"pull": 0.2, "angle": 0.6}
+    completed = problem.scene.launch(**action)
+
+    def kinked(scene, pull, angle, yaw):
+        raise NotDifferentiableError("the separation force touches zero", completed)
+
+    monkeypatch.setattr(sensitivity, "launch_jacobian", kinked)
+    launcher = Launcher(problem)
+    assert launcher.jacobian(action) is None
+    assert launcher.landing(action) == pytest.approx([completed.range, completed.lateral])
+    assert launcher.simulations == 1 and not launcher.failures
+
+
+def test_sensitivities_raise_a_typed_error_where_the_release_has_no_derivative(
+    scene, monkeypatch
+):
+    import physics.sensitivity as sensitivity
+    from physics.errors import NotDifferentiableError, SolverError
+
+    def kinked(*args):
+        raise SolverError("the separation force touches zero without crossing it")
+
+    monkeypatch.setattr(sensitivity, "release_sensitivity", kinked)
+    with pytest.raises(NotDifferentiableError, match="no derivative") as info:
+        sensitivity.launch_jacobian(scene, 0.2, 0.6)
+    assert info.value.result.status == "ok" and info.value.result.range > 0.0
+
+
 def test_seed_energy_method_is_checked_and_stays_approximate(problem):
     solution = SeedEnergySolver().solve(problem, [12.0])
     check_solution(problem, solution, [12.0], None)
