@@ -85,8 +85,9 @@ def newton_solve(
     full steps are taken (backtracking only away from non-finite values).
 
     A full step that should converge (small enough, and the residual's quadratic rate predicts
-    it below a tenth of the tolerance) is evaluated without its Jacobian, which is assembled
-    only if the iterations go on: the returned evaluation then has ``jacobian=None``.
+    it below a tenth of the tolerance; on the first iteration, with no rate yet, a small enough
+    step alone) is evaluated without its Jacobian, which is assembled only if the iterations go
+    on: the returned evaluation then has ``jacobian=None``.
     """
     y = y0.copy()
     ev = evaluate(y, jacobian)
@@ -95,7 +96,7 @@ def newton_solve(
         return NewtonResult(y, ev, 0, r_norm, False, "non-finite residual at the initial guess")
     r_tol = max(options.rtol * max(force_scale, r_norm), force_floor)
     x_tol = options.xtol * length_scale
-    prev_norm = math.inf
+    prev_norm = math.inf  # no rate before the first step: _predicted gives 0
     for it in range(1, options.max_iter + 1):
         try:
             dy = jacobian.solve(-ev.residual)

@@ -183,7 +183,7 @@ def launch_sensitivities(
             f"the launch did not complete ({result.status}): {result.message}", result
         )
     model, pouch, sep, tracker = launch.model, launch.rig.pouch, launch.release, trackers[-1]
-    event = scene._separation_event(model, pouch)
+    event = scene.separation_event(model, pouch)
     try:
         d_time, d_state_q, d_state_v = release_sensitivity(model, tracker, sep, pouch, event)
         dofs = model.node_dofs[pouch]

@@ -546,7 +546,7 @@ class YCatapult:
                 held.time + p.max_time,
                 p.dt,
                 scheme=p.scheme,
-                events=[self._separation_event(model, rig.pouch)],
+                events=[self.separation_event(model, rig.pouch)],
                 store_every=max(1, round(2e-3 / p.dt)),
                 record_energies=False,
                 options=p.newton,
@@ -584,7 +584,9 @@ class YCatapult:
             f"{law} law's range (up to {limit}): {advice}"
         ]
 
-    def _separation_event(self, model: Model, pouch: int) -> Event:
+    def separation_event(self, model: Model, pouch: int) -> Event:
+        """The terminal event of the release: the pouch's push on the bird (N) falls through
+        zero (also what :mod:`physics.sensitivity` differentiates)."""
         dofs = model.node_dofs[pouch]
         share = self.params.bird_mass / model.node_mass[pouch]
         no_load = np.zeros(model.n_dofs)
