@@ -6,7 +6,10 @@ single call with no Python-level loops or temporary arrays. Both evaluate
     r(y) = c M (y - y_tilde) + grad E(y) - f_dead - f_moments(y),
 
 and the potential ``c/2 |y - y_tilde|_M^2 + E(y) - f_dead . y - sum M_k phi_k`` whose
-gradient it is; the rows and columns of fixed DOFs become identity rows.
+gradient it is; the rows and columns of fixed DOFs become identity rows. Each kernel also fills
+``scalars`` = (stretch, bend, twist energy in J, squared norm of the inertial force
+``c M (y - y_tilde)`` in N^2) and ``reactions``, the residual at the fixed DOFs before they are
+constrained (at an equilibrium, the forces the supports exert): the scales of the convergence test.
 """
 
 from __future__ import annotations
@@ -15,7 +18,13 @@ import numpy as np
 from numba import njit
 
 from physics.banded import impose_fixed
-from physics.bending import bend_twist_stencil, planar_bend_stencil
+from physics.bending import (
+    bend_twist_measures,
+    bend_twist_stencil,
+    bend_twist_terms,
+    planar_bend_stencil,
+    planar_curvature_terms,
+)
 from physics.frames import material_frames, reference_twist, transport_frames
 from physics.stretching import stretch_edge
 
@@ -33,6 +42,154 @@ def _scatter(r, ab, offset, want_jac, dofs, g, h):
 
 
 @njit(cache=True)
+def _scatter_block(ab, offset, rows, cols, h):
+    """Add ``h`` to the Jacobian at the DOFs ``rows`` x ``cols``."""
+    for p in range(rows.shape[0]):
+        i = rows[p]
+        for q in range(cols.shape[0]):
+            j = cols[q]
+            ab[offset + i - j, j] += h[p, q]
+
+
+@njit(cache=True)
+def _joints_planar(
+    x, st_nodes, kappa_bar, bend_dofs, joint_ptr, joint_h, joint_h_ptr, r, ab, offset, want_jac
+):
+    """Joint springs of a planar model (``physics/joints.py``): energy ``1/2 dk^T H dk`` of
+    the curvature changes ``dk`` of each joint's stencils; returns their energy (J)."""
+    energy = 0.0
+    work = np.empty((8, 4))
+    for g in range(joint_ptr.shape[0] - 1):
+        s0, n = joint_ptr[g], joint_ptr[g + 1] - joint_ptr[g]
+        h = joint_h[joint_h_ptr[g] : joint_h_ptr[g + 1]].reshape((n, n))
+        grads = np.empty((n, 6))
+        hessians = np.empty((n, 6, 6))
+        dk = np.empty(n)
+        for i in range(n):
+            s = s0 + i
+            kappa = planar_curvature_terms(
+                x[st_nodes[s, 0]],
+                x[st_nodes[s, 1]],
+                x[st_nodes[s, 2]],
+                grads[i],
+                hessians[i],
+                work,
+                want_jac,
+            )
+            dk[i] = kappa - kappa_bar[s]
+        coef = h @ dk
+        energy += 0.5 * (dk @ coef)
+        for i in range(n):
+            g_i = coef[i] * grads[i]
+            h_i = coef[i] * hessians[i]
+            _scatter(r, ab, offset, want_jac, bend_dofs[s0 + i], g_i, h_i)
+        if want_jac:
+            for i in range(n):
+                for j in range(n):
+                    block = h[i, j] * np.outer(grads[i], grads[j])
+                    _scatter_block(ab, offset, bend_dofs[s0 + i], bend_dofs[s0 + j], block)
+    return energy
+
+
+@njit(cache=True)
+def _joints_3d(
+    x,
+    theta,
+    m1,
+    m2,
+    twist,
+    st_nodes,
+    st_edges,
+    st_signs,
+    kappa_bar,
+    twist_bar,
+    bend_dofs,
+    joint_ptr,
+    joint_h,
+    joint_h_ptr,
+    r,
+    ab,
+    offset,
+    want_jac,
+    acc,
+    w,
+):
+    """Joint springs of a 3-D model (``physics/joints.py``): energy ``1/2 dw^T H dw`` of the
+    changes ``dw`` of each joint's stencil measures (kappa1, kappa2, twist); returns it (J)."""
+    energy = 0.0
+    hess = np.empty((11, 11))
+    block = np.empty((11, 11))
+    g = np.empty(11)
+    for grp in range(joint_ptr.shape[0] - 1):
+        s0, n = joint_ptr[grp], joint_ptr[grp + 1] - joint_ptr[grp]
+        h = joint_h[joint_h_ptr[grp] : joint_h_ptr[grp + 1]].reshape((3 * n, 3 * n))
+        dw = np.empty(3 * n)
+        grads = np.empty((3 * n, 11))
+        for i in range(n):
+            s = s0 + i
+            ea, eb = st_edges[s, 0], st_edges[s, 1]
+            k1, k2 = bend_twist_measures(
+                x[st_nodes[s, 0]],
+                x[st_nodes[s, 1]],
+                x[st_nodes[s, 2]],
+                m1[ea],
+                m2[ea],
+                m1[eb],
+                m2[eb],
+                st_signs[s, 0],
+                st_signs[s, 1],
+                w,
+            )
+            tau = st_signs[s, 1] * theta[eb] - st_signs[s, 0] * theta[ea] + twist[s]
+            dw[3 * i] = k1 - kappa_bar[s, 0]
+            dw[3 * i + 1] = k2 - kappa_bar[s, 1]
+            dw[3 * i + 2] = tau - twist_bar[s]
+        coef = h @ dw
+        energy += 0.5 * (dw @ coef)
+        for i in range(n):
+            s = s0 + i
+            ea, eb = st_edges[s, 0], st_edges[s, 1]
+            c1, c2, ct = coef[3 * i], coef[3 * i + 1], coef[3 * i + 2]
+            bend_twist_terms(
+                x[st_nodes[s, 0]],
+                x[st_nodes[s, 1]],
+                x[st_nodes[s, 2]],
+                m1[ea],
+                m2[ea],
+                m1[eb],
+                m2[eb],
+                st_signs[s, 0],
+                st_signs[s, 1],
+                c1,
+                c2,
+                ct,
+                grads[3 * i],
+                grads[3 * i + 1],
+                grads[3 * i + 2],
+                hess,
+                acc,
+                w,
+                want_jac,
+            )
+            for p in range(11):
+                g[p] = c1 * grads[3 * i, p] + c2 * grads[3 * i + 1, p] + ct * grads[3 * i + 2, p]
+            _scatter(r, ab, offset, want_jac, bend_dofs[s], g, hess)
+        if want_jac:
+            for i in range(n):
+                for j in range(n):
+                    block[:, :] = 0.0
+                    for a in range(3):
+                        for b in range(3):
+                            hab = h[3 * i + a, 3 * j + b]
+                            for p in range(11):
+                                gp = hab * grads[3 * i + a, p]
+                                for q in range(11):
+                                    block[p, q] += gp * grads[3 * j + b, q]
+                    _scatter_block(ab, offset, bend_dofs[s0 + i], bend_dofs[s0 + j], block)
+    return energy
+
+
+@njit(cache=True)
 def _stretch_all(
     x,
     edge_nodes,
@@ -45,7 +202,7 @@ def _stretch_all(
     ab,
     offset,
     want_jac,
-    energy,
+    scalars,
 ):
     d = x.shape[1]
     g = np.empty(2 * d)
@@ -64,24 +221,43 @@ def _stretch_all(
         )
         total += en
         _scatter(r, ab, offset, want_jac, stretch_dofs[j], g, h)
-    energy[0] = total
+    scalars[0] = total
 
 
 @njit(cache=True)
-def _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac):
+def stretch_energies(x, edge_nodes, rest_length, axial, tension_only, neo_hookean, out):
+    """Stretching energy (J) of every real edge into ``out``."""
+    d = x.shape[1]
+    g = np.empty(2 * d)
+    h = np.empty((2 * d, 2 * d))
+    for j in range(out.shape[0]):
+        out[j] = stretch_edge(
+            x[edge_nodes[j, 0]], x[edge_nodes[j, 1]], rest_length[j], axial[j],
+            tension_only[j], neo_hookean[j], g, h,
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac, scalars):
     """Add ``c M (y - y_tilde) - f_dead``; return its part of the potential."""
     potential = 0.0
+    inertia_sq = 0.0
     for i in range(y.shape[0]):
         dy = y[i] - y_tilde[i]
-        r[i] += c * mass[i] * dy - dead[i]
+        inertia = c * mass[i] * dy
+        r[i] += inertia - dead[i]
+        inertia_sq += inertia * inertia
         potential += 0.5 * c * mass[i] * dy * dy - dead[i] * y[i]
         if want_jac:
             ab[offset, i] += c * mass[i]
+    scalars[3] = inertia_sq
     return potential
 
 
 @njit(cache=True)
-def _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain):
+def _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain, reactions):
+    for k in range(fixed_dofs.shape[0]):
+        reactions[k] = r[fixed_dofs[k]]
     if want_jac:
         impose_fixed(ab, offset, half_width, fixed_dofs, r)
     elif constrain:
@@ -105,6 +281,9 @@ def assemble_planar(
     bend_k,
     kappa_bar,
     bend_dofs,
+    joint_ptr,
+    joint_h,
+    joint_h_ptr,
     moment_edges,
     moment_values,
     mass,
@@ -120,10 +299,12 @@ def assemble_planar(
     r,
     tangents,
     angles,
-    energy,
+    scalars,
+    reactions,
 ):
-    """Planar model. Fills ``r``, the band ``ab``, tangents, unwrapped edge angles and
-    ``energy`` = (stretch, bend, twist = 0); returns the potential (J).
+    """Planar model. Fills ``r``, the band ``ab``, tangents, unwrapped edge angles, ``scalars``
+    (twist energy 0; the joints' energy counts as bending) and ``reactions``; returns the
+    potential (J).
 
     ``bend_k`` is EI / l per stencil (N m).
     """
@@ -153,13 +334,13 @@ def assemble_planar(
         ab,
         offset,
         want_jac,
-        energy,
+        scalars,
     )
     g = np.empty(6)
     h = np.empty((6, 6))
     work = np.empty((8, 4))
     e_bend = 0.0
-    for k in range(st_nodes.shape[0]):
+    for k in range(joint_ptr[0]):
         e_bend += planar_bend_stencil(
             x[st_nodes[k, 0]],
             x[st_nodes[k, 1]],
@@ -171,14 +352,27 @@ def assemble_planar(
             work,
         )
         _scatter(r, ab, offset, want_jac, bend_dofs[k], g, h)
-    energy[1] = e_bend
-    energy[2] = 0.0
-    potential = energy[0] + e_bend
+    e_bend += _joints_planar(
+        x,
+        st_nodes,
+        kappa_bar,
+        bend_dofs,
+        joint_ptr,
+        joint_h,
+        joint_h_ptr,
+        r,
+        ab,
+        offset,
+        want_jac,
+    )
+    scalars[1] = e_bend
+    scalars[2] = 0.0
+    potential = scalars[0] + e_bend
     potential += _end_moments(
         x, edge_nodes, node_dofs, angles, moment_edges, moment_values, r, ab, offset, want_jac
     )
-    potential += _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac)
-    _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain)
+    potential += _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac, scalars)
+    _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain, reactions)
     return potential
 
 
@@ -216,6 +410,46 @@ def _end_moments(
 
 
 @njit(cache=True)
+def _transport_holonomy(
+    x, edge_nodes, edge_dofs, node_dofs, src_tangents, tangents, ab, offset, half_width
+):
+    """Complete the bend-twist Jacobian with the holonomy of the time-parallel transport.
+
+    The stencils differentiate each reference director as if it were transported from the
+    current tangent ``t``; it is transported from the source tangent ``t_s``, so moving the edge
+    also turns it about ``t`` by ``g . dt`` with ``g = (t x t_s) / (1 + t_s . t)`` (the solid
+    angle of the geodesic triangle ``t_s, t, t + dt``). A turn of the director acts as a twist
+    change, so ``J[:, x] += J[:, theta_e] g^T dt/dx`` with ``dt/dx_b = -dt/dx_a = (I - t t^T)/|e|``
+    (``g`` is normal to ``t``). Zero where the frames are at their source; must run before the
+    inertial diagonal is added to the twist columns.
+    """
+    n = ab.shape[1]
+    g = np.empty(3)
+    for j in range(edge_nodes.shape[0]):
+        a, b = edge_nodes[j, 0], edge_nodes[j, 1]
+        length = 0.0
+        for p in range(3):
+            length += (x[b, p] - x[a, p]) ** 2
+        t, ts = tangents[j], src_tangents[j]
+        scale = 1.0 / ((1.0 + t[0] * ts[0] + t[1] * ts[1] + t[2] * ts[2]) * np.sqrt(length))
+        g[0] = (t[1] * ts[2] - t[2] * ts[1]) * scale
+        g[1] = (t[2] * ts[0] - t[0] * ts[2]) * scale
+        g[2] = (t[0] * ts[1] - t[1] * ts[0]) * scale
+        if g[0] == 0.0 and g[1] == 0.0 and g[2] == 0.0:
+            continue
+        th = edge_dofs[j]
+        for i in range(max(0, th - half_width), min(n, th + half_width + 1)):
+            k = ab[offset + i - th, th]
+            if k == 0.0:
+                continue
+            for p in range(3):
+                for node, sign in ((a, -1.0), (b, 1.0)):
+                    col = node_dofs[node, p]
+                    if abs(i - col) <= half_width:
+                        ab[offset + i - col, col] += sign * k * g[p]
+
+
+@njit(cache=True)
 def assemble_3d(
     y,
     node_dofs,
@@ -237,6 +471,9 @@ def assemble_3d(
     kappa_bar,
     twist_bar,
     bend_dofs,
+    joint_ptr,
+    joint_h,
+    joint_h_ptr,
     mass,
     c,
     y_tilde,
@@ -251,10 +488,12 @@ def assemble_3d(
     tangents,
     directors,
     twist,
-    energy,
+    scalars,
+    reactions,
 ):
-    """3-D model. Fills ``r``, the band ``ab``, the transported frames, the reference twists and
-    ``energy`` = (stretch, bend, twist); returns the potential (J).
+    """3-D model. Fills ``r``, the band ``ab``, the transported frames, the reference twists,
+    ``scalars`` (the joints' energy, which couples bending and twist, counts as bending) and
+    ``reactions``; returns the potential (J).
 
     ``bend_k`` (n, 2) is EI1 / l, EI2 / l and ``twist_k`` GJ / l per stencil (N m).
     """
@@ -286,7 +525,7 @@ def assemble_3d(
         ab,
         offset,
         want_jac,
-        energy,
+        scalars,
     )
     g = np.empty(11)
     h = np.empty((11, 11))
@@ -297,7 +536,7 @@ def assemble_3d(
     w = np.empty((16, 3))
     e_bend = 0.0
     e_twist = 0.0
-    for k in range(st_nodes.shape[0]):
+    for k in range(joint_ptr[0]):
         ea, eb = st_edges[k, 0], st_edges[k, 1]
         sa, sb = st_signs[k, 0], st_signs[k, 1]
         tau = sb * theta[eb] - sa * theta[ea] + twist[k]
@@ -330,9 +569,35 @@ def assemble_3d(
         e_bend += eb_k
         e_twist += et_k
         _scatter(r, ab, offset, want_jac, bend_dofs[k], g, h)
-    energy[1] = e_bend
-    energy[2] = e_twist
-    potential = energy[0] + e_bend + e_twist
-    potential += _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac)
-    _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain)
+    e_bend += _joints_3d(
+        x,
+        theta,
+        m1,
+        m2,
+        twist,
+        st_nodes,
+        st_edges,
+        st_signs,
+        kappa_bar,
+        twist_bar,
+        bend_dofs,
+        joint_ptr,
+        joint_h,
+        joint_h_ptr,
+        r,
+        ab,
+        offset,
+        want_jac,
+        acc,
+        w,
+    )
+    scalars[1] = e_bend
+    scalars[2] = e_twist
+    if want_jac:
+        _transport_holonomy(
+            x, edge_nodes, edge_dofs, node_dofs, src_tangents, tangents, ab, offset, half_width
+        )
+    potential = scalars[0] + e_bend + e_twist
+    potential += _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac, scalars)
+    _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain, reactions)
     return potential

@@ -12,12 +12,11 @@ two rest lengths),
   E_b = sum_i EI_i / (2 l) (kappa_i - kappa_bar_i)^2 and E_t = GJ / (2 l) (tau - tau_bar)^2 with the
   twist ``tau = theta_f - theta_e + reference twist``.
 
-The 3-D gradient is exact where it is evaluated. The Hessian is the derivative of the gradient
-with the reference twist varied by its holonomy (Bergou et al. 2008), not symmetric in general:
-exact at the configuration the frames are transported from (statics), while in a time step the
-transport from the previous step adds a term of relative size about 1e-4 that it leaves out (to
-Newton it adds a linear contraction of about 1e-4 per iteration; ``physics/sensitivity.py``,
-which needs the exact matrix, adds it).
+The 3-D gradient is exact where it is evaluated. The stencil Hessian is the derivative of the
+gradient with the reference twist varied by its holonomy (Bergou et al. 2008), not symmetric in
+general, for directors transported from the current tangents; the assembly
+(``physics/assembly.py``) adds the holonomy of their transport from the step's source, so the
+Jacobian is the exact derivative of the residual everywhere.
 Local DOF order: ``x0 (3), x1 (3), x2 (3), theta_e, theta_f``.
 """
 
@@ -26,15 +25,33 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from physics.frames import cross3, dot3
+from physics.frames import dot3
 
 
 @njit(cache=True)
 def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
     """Planar bending of one stencil: energy (J); fills gradient (6) and Hessian (6 x 6).
 
-    ``k`` is EI / l (N m). With ``c = e x f`` and ``d = |e||f| + e.f``, ``kappa = 2 c / d``.
-    ``work`` (8, 4) is scratch space.
+    ``k`` is EI / l (N m). ``work`` (9, 4) is scratch space.
+    """
+    kappa = planar_curvature_terms(xa, xb, xc, grad, hess, work, True)
+    dk = kappa - kappa_bar
+    c = k * dk
+    for p in range(6):
+        for r in range(6):
+            hess[p, r] = c * hess[p, r] + k * grad[p] * grad[r]
+    for p in range(6):
+        grad[p] *= c
+    return 0.5 * k * dk * dk
+
+
+@njit(cache=True)
+def planar_curvature_terms(xa, xb, xc, gk, hess, work, want_hess):
+    """The curvature ``kappa = 2 tan(phi / 2)`` of a planar stencil, returned; fills ``gk`` (6)
+    with its gradient and, if ``want_hess``, ``hess`` (6 x 6) with its Hessian.
+
+    With ``c = e x f`` and ``d = |e||f| + e.f``, ``kappa = 2 c / d``. ``work`` (9, 4) is
+    scratch space.
     """
     e0, e1 = xb[0] - xa[0], xb[1] - xa[1]
     f0, f1 = xc[0] - xb[0], xc[1] - xb[1]
@@ -43,7 +60,7 @@ def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
     cr = e0 * f1 - e1 * f0
     dd = ne * nf + e0 * f0 + e1 * f1
     kappa = 2.0 * cr / dd
-    gc, gd, gk, g_e = work[0], work[1], work[2], work[3]
+    gc, gd, g_e = work[0], work[1], work[2]
     h_e = work[4:8]
     gc[0], gc[1], gc[2], gc[3] = f1, -f0, -e1, e0
     gd[0], gd[1] = nf / ne * e0 + f0, nf / ne * e1 + f1
@@ -51,8 +68,14 @@ def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
     te = (e0 / ne, e1 / ne)
     tf = (f0 / nf, f1 / nf)
     for p in range(4):
-        gk[p] = 2.0 * (gc[p] / dd - cr * gd[p] / (dd * dd))
-    dk = kappa - kappa_bar
+        g_e[p] = 2.0 * (gc[p] / dd - cr * gd[p] / (dd * dd))
+    # chain rule to the nodes: e = xb - xa, f = xc - xb
+    for p in range(2):
+        gk[p] = -g_e[p]
+        gk[2 + p] = g_e[p] - g_e[2 + p]
+        gk[4 + p] = g_e[2 + p]
+    if not want_hess:
+        return kappa
     inv_d2 = 1.0 / (dd * dd)
     for p in range(4):
         for r in range(4):
@@ -76,14 +99,8 @@ def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
                 - cr * hd * inv_d2
                 + 2.0 * cr * gd[p] * gd[r] * inv_d2 / dd
             )
-            h_e[p, r] = k * (gk[p] * gk[r] + dk * d2k)
-    for p in range(4):
-        g_e[p] = k * dk * gk[p]
-    # chain rule to the nodes: e = xb - xa, f = xc - xb
+            h_e[p, r] = d2k
     for p in range(2):
-        grad[p] = -g_e[p]
-        grad[2 + p] = g_e[p] - g_e[2 + p]
-        grad[4 + p] = g_e[2 + p]
         for r in range(2):
             ee, ef, fe, ff = h_e[p, r], h_e[p, 2 + r], h_e[2 + p, r], h_e[2 + p, 2 + r]
             hess[p, r] = ee
@@ -95,7 +112,7 @@ def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
             hess[4 + p, r] = -fe
             hess[4 + p, 2 + r] = fe - ff
             hess[4 + p, 4 + r] = ff
-    return 0.5 * k * dk * dk
+    return kappa
 
 
 @njit(cache=True)
@@ -170,17 +187,14 @@ def _edge_theta_column(de, df, out, col):
 
 
 @njit(cache=True)
-def _kappa_terms(
-    te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, stiff, kappa_bar, grad, acc, w, want_hess
-):
-    """One material curvature ``kappa = kb . (sde + sdf) / 2``: energy, gradient, Hessian.
+def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, c, grad, acc, w, want_hess):
+    """One material curvature ``kappa = kb . (sde + sdf) / 2``: gradient and second derivatives.
 
     ``kappa1``: ``sd = m2``, ``q = m1``;  ``kappa2``: ``sd = -m1``, ``q = m2`` (so that
     ``d(sd)/dtheta = -q``). On return ``grad`` holds d(kappa)/d(local DOFs) and
-    (if ``want_hess``) ``stiff (kappa - kappa_bar)`` times the second derivatives of kappa has
-    been added to the accumulators ``acc`` (7, 3, 3): edge blocks ee, ef, fe, ff; theta-theta
-    diagonal; the (edge, theta_e) and (edge, theta_f) vectors. ``w`` (8, 3) is scratch space.
-    Returns ``kappa - kappa_bar``.
+    (if ``want_hess``) ``c`` times the second derivatives of kappa has been added to the
+    accumulators ``acc`` (7, 3, 3): edge blocks ee, ef, fe, ff; theta-theta diagonal; the
+    (edge, theta_e) and (edge, theta_f) vectors. ``w`` (8, 3) is scratch space.
     """
     dt_, a, b, de, df = w[0], w[1], w[2], w[3], w[4]
     for i in range(3):
@@ -196,10 +210,8 @@ def _kappa_terms(
         grad[6 + i] = df[i]
     grad[9] = -0.5 * dot3(kb, qe)
     grad[10] = -0.5 * dot3(kb, qf)
-    dk = kappa - kappa_bar
     if not want_hess:
-        return dk
-    c = stiff * dk
+        return
     dee, def_, dfe, dff = acc[0], acc[1], acc[2], acc[3]
     ne2, nf2, nef = ne * ne, nf * nf, ne * nf
     _outer_add(dee, c * 2.0 * kappa / ne2, tt, tt)
@@ -237,7 +249,6 @@ def _kappa_terms(
         for i in range(3):
             acc[5 + col, 0, i] += c * (kq * tt[i] - cross_e[i] / chi) / ne
             acc[5 + col, 1, i] += c * (kq * tt[i] + cross_f[i] / chi) / nf
-    return dk
 
 
 @njit(cache=True)
@@ -267,9 +278,8 @@ def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc, want_hess):
 
 
 @njit(cache=True)
-def _stencil_hessian(g1, g2, gt, k1, k2, kt, acc, hess):
-    """The stencil's Hessian: the accumulated second-derivative terms plus the Gauss-Newton
-    terms ``k g g^T`` of both curvatures and the twist."""
+def _second_derivatives(acc, hess):
+    """The stencil's weighted second-derivative matrix (11 x 11) from its accumulators."""
     _assemble_edge_blocks(acc[0], acc[1], acc[2], acc[3], hess)
     for i in range(9, 11):
         for j in range(11):
@@ -279,10 +289,74 @@ def _stencil_hessian(g1, g2, gt, k1, k2, kt, acc, hess):
     hess[10, 10] = acc[4, 1, 1]
     _edge_theta_column(acc[5, 0], acc[5, 1], hess, 9)
     _edge_theta_column(acc[6, 0], acc[6, 1], hess, 10)
-    for p in range(11):
-        a1, a2, a3 = k1 * g1[p], k2 * g2[p], kt * gt[p]
-        for r in range(11):
-            hess[p, r] += a1 * g1[r] + a2 * g2[r] + a3 * gt[r]
+
+
+@njit(cache=True)
+def _geometry(xa, xb, xc, w):
+    """Unit tangents ``te``, ``tf``, curvature binormal ``kb`` and ``tt = (te + tf) / chi`` of a
+    stencil into ``w[8:12]``; returns ``(|e|, |f|, chi = 1 + te . tf)``."""
+    te, tf, kb, tt = w[8], w[9], w[10], w[11]
+    for i in range(3):
+        te[i] = xb[i] - xa[i]
+        tf[i] = xc[i] - xb[i]
+    ne = np.sqrt(dot3(te, te))
+    nf = np.sqrt(dot3(tf, tf))
+    for i in range(3):
+        te[i] /= ne
+        tf[i] /= nf
+    chi = 1.0 + dot3(te, tf)
+    _cross_into(te, tf, kb)
+    for i in range(3):
+        kb[i] *= 2.0 / chi
+        tt[i] = (te[i] + tf[i]) / chi
+    return ne, nf, chi
+
+
+@njit(cache=True, inline="always")
+def _curvatures(kb, m1e, m2e, m1f, m2f, sa, sb):
+    """Material curvatures ``(kappa1, kappa2)`` from the curvature binormal."""
+    kappa1 = 0.5 * (sa * dot3(kb, m2e) + sb * dot3(kb, m2f))
+    kappa2 = -0.5 * (dot3(kb, m1e) + dot3(kb, m1f))
+    return kappa1, kappa2
+
+
+@njit(cache=True)
+def _derivatives(
+    ne, nf, chi, m1e, m2e, m1f, m2f, sa, sb, c1, c2, ct, g1, g2, gt, hess, acc, w, want_hess
+):
+    """Gradients ``g1, g2, gt`` (11 each) of kappa1, kappa2 and the twist and, if
+    ``want_hess``, ``hess`` = ``c1 d2(kappa1) + c2 d2(kappa2) + ct d2(tau)`` (11 x 11), for the
+    geometry that :func:`_geometry` left in ``w``. Derivatives are with respect to the stored
+    twist angles: a flipped edge's (``sa``/``sb`` = -1) local angle is minus the stored one.
+    """
+    te, tf, kb, tt = w[8], w[9], w[10], w[11]
+    sde, sdf, qe, qf = w[12], w[13], w[14], w[15]
+    if want_hess:
+        acc[:, :, :] = 0.0
+    for i in range(3):
+        sde[i] = sa * m2e[i]
+        sdf[i] = sb * m2f[i]
+        qe[i] = m1e[i]
+        qf[i] = m1f[i]
+    _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, c1, g1, acc, w, want_hess)
+    for i in range(3):
+        sde[i] = -m1e[i]
+        sdf[i] = -m1f[i]
+        qe[i] = sa * m2e[i]
+        qf[i] = sb * m2f[i]
+    _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, c2, g2, acc, w, want_hess)
+    _twist_terms(te, tf, ne, nf, chi, kb, tt, ct, gt, acc, want_hess)
+    if want_hess:
+        _second_derivatives(acc, hess)
+    if sa != 1.0 or sb != 1.0:
+        for col, sg in ((9, sa), (10, sb)):
+            g1[col] *= sg
+            g2[col] *= sg
+            gt[col] *= sg
+            if want_hess:
+                for r in range(11):
+                    hess[col, r] *= sg
+                    hess[r, col] *= sg
 
 
 @njit(cache=True)
@@ -318,66 +392,58 @@ def bend_twist_stencil(
     orient them along the stencil, ``tau`` the twist; ``k*`` are EI1/l, EI2/l, GJ/l (N m).
     Without ``want_hess`` the Hessian is neither computed nor written (a residual alone).
     """
-    te, tf, kb, tt = w[8], w[9], w[10], w[11]
-    sde, sdf, qe, qf = w[12], w[13], w[14], w[15]
-    for i in range(3):
-        te[i] = xb[i] - xa[i]
-        tf[i] = xc[i] - xb[i]
-    ne = np.sqrt(dot3(te, te))
-    nf = np.sqrt(dot3(tf, tf))
-    for i in range(3):
-        te[i] /= ne
-        tf[i] /= nf
-    chi = 1.0 + dot3(te, tf)
-    _cross_into(te, tf, kb)
-    for i in range(3):
-        kb[i] *= 2.0 / chi
-        tt[i] = (te[i] + tf[i]) / chi
-    if want_hess:
-        acc[:, :, :] = 0.0
-    for i in range(3):
-        sde[i] = sa * m2e[i]
-        sdf[i] = sb * m2f[i]
-        qe[i] = m1e[i]
-        qf[i] = m1f[i]
-    d1 = _kappa_terms(
-        te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, k1, kbar1, g1, acc, w, want_hess
+    ne, nf, chi = _geometry(xa, xb, xc, w)
+    kappa1, kappa2 = _curvatures(w[10], m1e, m2e, m1f, m2f, sa, sb)
+    d1, d2, dtau = kappa1 - kbar1, kappa2 - kbar2, tau - tbar
+    c1, c2, ct = k1 * d1, k2 * d2, kt * dtau
+    _derivatives(
+        ne, nf, chi, m1e, m2e, m1f, m2f, sa, sb, c1, c2, ct, g1, g2, gt, hess, acc, w, want_hess
     )
-    for i in range(3):
-        sde[i] = -m1e[i]
-        sdf[i] = -m1f[i]
-        qe[i] = sa * m2e[i]
-        qf[i] = sb * m2f[i]
-    d2 = _kappa_terms(
-        te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, k2, kbar2, g2, acc, w, want_hess
-    )
-    dtau = tau - tbar
-    _twist_terms(te, tf, ne, nf, chi, kb, tt, kt * dtau, gt, acc, want_hess)
     for p in range(11):
-        grad[p] = k1 * d1 * g1[p] + k2 * d2 * g2[p] + kt * dtau * gt[p]
+        grad[p] = c1 * g1[p] + c2 * g2[p] + ct * gt[p]
     if want_hess:
-        _stencil_hessian(g1, g2, gt, k1, k2, kt, acc, hess)
-    # Flipped edges: the local theta is sign * theta, so its row and column change sign.
-    if sa != 1.0 or sb != 1.0:
-        for col, sg in ((9, sa), (10, sb)):
-            grad[col] *= sg
-            if want_hess:
-                for r in range(11):
-                    hess[col, r] *= sg
-                    hess[r, col] *= sg
+        for p in range(11):
+            a1, a2, a3 = k1 * g1[p], k2 * g2[p], kt * gt[p]
+            for r in range(11):
+                hess[p, r] += a1 * g1[r] + a2 * g2[r] + a3 * gt[r]
     return 0.5 * (k1 * d1 * d1 + k2 * d2 * d2), 0.5 * kt * dtau * dtau
+
+
+@njit(cache=True)
+def bend_twist_measures(xa, xb, xc, m1e, m2e, m1f, m2f, sa, sb, w):
+    """The material curvatures ``(kappa1, kappa2)`` of one 3-D stencil (``w``: scratch)."""
+    _geometry(xa, xb, xc, w)
+    return _curvatures(w[10], m1e, m2e, m1f, m2f, sa, sb)
+
+
+@njit(cache=True)
+def bend_twist_terms(
+    xa, xb, xc, m1e, m2e, m1f, m2f, sa, sb, c1, c2, ct, g1, g2, gt, hess, acc, w, want_hess
+):
+    """The gradients of kappa1, kappa2 and the twist of one 3-D stencil and, if ``want_hess``,
+    their second derivatives weighted by ``c1, c2, ct`` (see :func:`_derivatives`)."""
+    ne, nf, chi = _geometry(xa, xb, xc, w)
+    _derivatives(
+        ne, nf, chi, m1e, m2e, m1f, m2f, sa, sb, c1, c2, ct, g1, g2, gt, hess, acc, w, want_hess
+    )
 
 
 @njit(cache=True)
 def material_curvatures(x, st_nodes, st_edges, st_signs, m1, m2, out):
     """Material curvatures (kappa1, kappa2) of every 3-D stencil."""
+    w = np.empty((16, 3))
     for k in range(st_nodes.shape[0]):
         ea = st_edges[k, 0]
         eb = st_edges[k, 1]
-        e = x[st_nodes[k, 1]] - x[st_nodes[k, 0]]
-        f = x[st_nodes[k, 2]] - x[st_nodes[k, 1]]
-        te = e / np.sqrt(dot3(e, e))
-        tf = f / np.sqrt(dot3(f, f))
-        kb = 2.0 * cross3(te, tf) / (1.0 + dot3(te, tf))
-        out[k, 0] = 0.5 * dot3(kb, st_signs[k, 0] * m2[ea] + st_signs[k, 1] * m2[eb])
-        out[k, 1] = -0.5 * dot3(kb, m1[ea] + m1[eb])
+        out[k, 0], out[k, 1] = bend_twist_measures(
+            x[st_nodes[k, 0]],
+            x[st_nodes[k, 1]],
+            x[st_nodes[k, 2]],
+            m1[ea],
+            m2[ea],
+            m1[eb],
+            m2[eb],
+            st_signs[k, 0],
+            st_signs[k, 1],
+            w,
+        )

@@ -33,8 +33,6 @@ from physics.newton import DEFAULT_NEWTON, NewtonOptions, NewtonResult, newton_s
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_int_at_least, check_positive
 
-_EPS = float(np.finfo(float).eps)
-
 
 class StepFailure(Exception):
     """One time step did not converge (handled by :func:`integrate`, which cuts the step)."""
@@ -60,8 +58,7 @@ class TimeStepper(ABC):
         self.model = model
         self.options = options
         self._jacobian = model.new_jacobian()
-        self._mass_norm = float(np.linalg.norm(model.mass))
-        self._last_solve: tuple[Callable, np.ndarray, bool] | None = None
+        self._last_solve: tuple[Callable, np.ndarray] | None = None
 
     def step(
         self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
@@ -81,34 +78,32 @@ class TimeStepper(ABC):
                 jacobian=jacobian,
             )
 
-        inertia = c * float(np.linalg.norm(model.mass * (y0 - y_tilde)))
-        # The inertial term c M (y - y_tilde) carries its own round-off, ~ eps c M |y|.
-        size = float(np.abs(y0).max()) + float(np.abs(y_tilde).max())
-        inertia_floor = 2.0 * _EPS * c * self._mass_norm * size
+        def tolerance(y: np.ndarray, ev: Evaluation) -> float:
+            return model.residual_tolerance(
+                y, ev, self.options.rtol, dead_load, c, y_tilde, end_moments
+            )
+
         result = newton_solve(
             evaluate,
             y0,
             self._jacobian,
-            force_scale=max(float(np.linalg.norm(dead_load)), inertia),
+            tolerance=tolerance,
             length_scale=model.length_scale,
-            force_floor=max(model.force_floor, inertia_floor),
             options=self.options,
         )
         if not result.converged:
             raise StepFailure(result)
-        self._last_solve = (evaluate, result.y, result.evaluation.jacobian is not None)
+        self._last_solve = (evaluate, result.y)
         return self._finish(state, result, dt, dead_load, end_moments), result
 
     @property
     def last_jacobian(self) -> BandMatrix:
         """The Jacobian of the last converged step, assembled at its solution and not
-        factorised (for sensitivities); assembled now if Newton's last evaluation skipped it."""
+        factorised (for sensitivities)."""
         if self._last_solve is None:
             raise RuntimeError("last_jacobian needs a converged step")
-        evaluate, y, assembled = self._last_solve
-        if not assembled:
-            evaluate(y, self._jacobian)
-            self._last_solve = (evaluate, y, True)
+        evaluate, y = self._last_solve
+        evaluate(y, self._jacobian)
         return self._jacobian
 
     @abstractmethod

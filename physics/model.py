@@ -24,6 +24,7 @@ the form shared by statics (``c = 0``) and every implicit time stepper.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -31,8 +32,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from physics import bending, frames
-from physics.assembly import assemble_3d, assemble_planar
+from physics.assembly import assemble_3d, assemble_planar, stretch_energies
 from physics.banded import BandMatrix
+from physics.joints import build_joint_springs
 from physics.network import RodNetwork
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_nonnegative
@@ -47,7 +49,10 @@ class Evaluation(NamedTuple):
 
     ``potential`` is the incremental potential whose gradient the residual is (elastic energy,
     minus the work of the dead loads, plus the inertial term
-    ``c/2 (y - y_tilde)^T M (y - y_tilde)``).
+    ``c/2 (y - y_tilde)^T M (y - y_tilde)``). ``elastic`` holds the stretch, bend and twist
+    energies (J), ``inertia`` the norm of the inertial force ``c M (y - y_tilde)`` (N), and
+    ``reactions`` the residual at the fixed DOFs (``Model.fixed_dofs``) before they were
+    constrained: the forces (N) and torques (N m) the supports exert at an equilibrium.
     """
 
     residual: np.ndarray
@@ -57,14 +62,9 @@ class Evaluation(NamedTuple):
     directors: np.ndarray
     ref_twist: np.ndarray
     edge_angles: np.ndarray
-
-
-def _series_stiffness(k_a: np.ndarray, l_a: float, k_b: np.ndarray, l_b: float) -> np.ndarray:
-    """Stiffness of a spring made of two half-edges in series (each k over half its length)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        compliance = 0.5 * l_a / k_a + 0.5 * l_b / k_b
-        out = 0.5 * (l_a + l_b) / compliance
-    return np.where((k_a > 0) & (k_b > 0), out, 0.0)
+    elastic: np.ndarray = np.zeros(3)
+    inertia: float = 0.0
+    reactions: np.ndarray = np.zeros(0)
 
 
 class Model:
@@ -96,7 +96,6 @@ class Model:
         self._rest_state = self._make_rest_state()
         # size of the structure (m): the diagonal of its rest bounding box
         self.length_scale = float(np.linalg.norm(np.ptp(self.x0, axis=0)))
-        self.force_floor = self._round_off_floor()
 
     # ------------------------------------------------------------------ construction
     @staticmethod
@@ -104,10 +103,11 @@ class Model:
         uses = np.zeros(network.n_nodes, dtype=int)
         for rod in network.rods:
             uses[list(rod.nodes)] += 1
-        for j in network.joints:
+        for k, j in enumerate(network.joints):
             if uses[j] < 2:
                 raise ValueError(
-                    f"joint at node {j} joins {uses[j]} rod(s); a joint must join at least 2 rods"
+                    f"joint {k} (node {j}) joins {uses[j]} rod(s); a joint must join at least "
+                    "2 rods"
                 )
         if not network.rods:
             raise ValueError("the network has no rods")
@@ -235,7 +235,10 @@ class Model:
             k = stiff(int(self.edge_rod[real]))
             if k.any():
                 st.append((n0, n1, n2, ea, eb, 1.0, 1.0, 0.5 * self.rest_length[real], *k))
-        st.extend(self._joint_stencils(network, stiff))
+        self.n_regular = len(st)  # stencils with their own (diagonal) stiffness
+        self.joint_springs = build_joint_springs(self, network, stiff)
+        st.extend((*stencil, 0.0, 0.0, 0.0) for stencil in self.joint_springs.stencils)
+        self._pack_joints()
         arr = np.array(st, dtype=float).reshape(-1, 11)
         self.st_nodes = arr[:, 0:3].astype(np.int64)
         self.st_edges = arr[:, 3:5].astype(np.int64)
@@ -267,30 +270,17 @@ class Model:
                 self.twist_bar,
             )
 
-    def _joint_stencils(self, network: RodNetwork, stiff) -> list[tuple]:
-        """A bend-twist spring for every pair of edges of different rods meeting at a node."""
-        ends: dict[int, list[tuple[int, int, bool]]] = {}  # node -> (rod, edge, edge points in)
-        for rod in network.rods:
-            edges = self.rod_edges[rod.index]
-            ends.setdefault(rod.nodes[0], []).append((rod.index, edges[0], False))
-            ends.setdefault(rod.nodes[-1], []).append((rod.index, edges[-1], True))
-        out = []
-        for node, incident in ends.items():
-            for i in range(len(incident)):
-                for j in range(i + 1, len(incident)):
-                    (ra, ea, a_in), (rb, eb, b_in) = incident[i], incident[j]
-                    if ra == rb:
-                        continue
-                    la, lb = self.rest_length[ea], self.rest_length[eb]
-                    k = _series_stiffness(stiff(ra), la, stiff(rb), lb)
-                    if not k.any():
-                        continue
-                    far_a = self.edge_nodes[ea, 0] if a_in else self.edge_nodes[ea, 1]
-                    far_b = self.edge_nodes[eb, 1] if not b_in else self.edge_nodes[eb, 0]
-                    sa = 1.0 if a_in else -1.0  # stencil edge a runs far_a -> node
-                    sb = 1.0 if not b_in else -1.0  # stencil edge b runs node -> far_b
-                    out.append((far_a, node, far_b, ea, eb, sa, sb, 0.5 * (la + lb), *k))
-        return out
+    def _pack_joints(self) -> None:
+        """The joint springs as flat arrays for the kernels: ``joint_ptr`` holds each joint's
+        first stencil (and the end), ``joint_h`` the stiffness matrices one after another,
+        ``joint_h_ptr`` where each starts."""
+        springs = self.joint_springs
+        self.joint_ptr = self.n_regular + np.concatenate([[0], np.cumsum(springs.sizes)])
+        self.joint_ptr = self.joint_ptr.astype(np.int64)
+        flat = [h.ravel() for h in springs.matrices]
+        self.joint_h = np.concatenate(flat) if flat else np.zeros(0)
+        self.joint_h_ptr = np.concatenate([[0], np.cumsum([len(f) for f in flat])])
+        self.joint_h_ptr = self.joint_h_ptr.astype(np.int64)
 
     def _build_dofs(self) -> None:
         d = self.dim
@@ -301,7 +291,14 @@ class Model:
         bend = natural_node[self.st_nodes].reshape(-1, 3 * d)
         if not self.planar:
             bend = np.hstack([bend, natural_edge[self.st_edges]])
+        joints = [
+            bend[self.joint_ptr[g] : self.joint_ptr[g + 1]].ravel()
+            for g in range(len(self.joint_ptr) - 1)
+        ]
         rows, cols = [], []
+        for dofs in joints:  # a joint's stiffness couples all of its stencils
+            rows.append(np.repeat(dofs, len(dofs)))
+            cols.append(np.tile(dofs, len(dofs)))
         for dofs in (stretch, bend):
             if len(dofs):
                 m = dofs.shape[1]
@@ -358,7 +355,8 @@ class Model:
                 # a string without bending stiffness has no twist stiffness either
                 self._permanent[self.edge_dofs[self.rod_edges[rod.index]]] = True
         self.fixed[:] = self._permanent
-        self._fixed_dofs = np.flatnonzero(self.fixed)
+        self._build_supports(network)
+        self._refresh_fixed()
         self._prescribed: dict[int, np.ndarray] = {}
         self._no_band = np.zeros((2, 2), order="F")
         self._no_moment_edges = np.zeros(0, dtype=np.int64)
@@ -366,6 +364,38 @@ class Model:
         free_mass = self.mass[~self.fixed]
         if np.any(free_mass <= 0.0):
             raise ValueError("every free degree of freedom needs a positive mass or inertia")
+
+    def _build_supports(self, network: RodNetwork) -> None:
+        """Group the node DOFs by support: a clamp's end node with its ghost node, else a node.
+
+        A clamp's reaction is a force on its end node plus a couple between the two nodes (of
+        size moment / edge length, which grows as the mesh is refined); their sum is the
+        clamp's reaction force, the part that measures the loads it carries.
+        """
+        support = np.arange(self.n_nodes)
+        for ghost, clamp in zip(self.ghost_nodes, network.clamps, strict=True):
+            rod = network.rods[clamp.rod]
+            support[ghost] = rod.nodes[0 if clamp.end == "start" else -1]
+        self._dof_support = np.full(self.n_dofs, -1, dtype=np.int64)  # -1: a twist angle
+        self._dof_support[self.node_dofs] = support[:, None] * self.dim + np.arange(self.dim)
+        self._n_supports = self.n_nodes * self.dim
+        self._position_dofs = self.node_dofs.ravel()
+        edge_k = self.axial_stiffness / self.rest_length
+        bend = np.max(np.atleast_2d(self.bend_stiffness.T).T, axis=1, initial=0.0)
+        stencil_k = bend / (self.voronoi * self.rest_edge_length[self.st_edges].min(axis=1) ** 2)
+        # the stiffness (N/m) through which a rounding of the positions becomes a force
+        self._round_off_stiffness = float(np.sqrt(edge_k @ edge_k + stencil_k @ stencil_k))
+        self._mass_norm = float(np.linalg.norm(self.mass))
+
+    def _refresh_fixed(self) -> None:
+        self._fixed_dofs = np.flatnonzero(self.fixed)
+        self._fixed_support = self._dof_support[self._fixed_dofs]
+        self._free_dofs = np.flatnonzero(~self.fixed)
+
+    @property
+    def fixed_dofs(self) -> np.ndarray:
+        """Indices of the DOFs held fixed now (clamps, pins, prescribed nodes), ascending."""
+        return self._fixed_dofs
 
     def _make_rest_state(self) -> RodState:
         q = np.zeros(self.n_dofs)
@@ -393,14 +423,14 @@ class Model:
         state.q[dofs] = p
         state.v[dofs] = 0.0
         self.fixed[dofs] = True
-        self._fixed_dofs = np.flatnonzero(self.fixed)
+        self._refresh_fixed()
         self._prescribed[int(node)] = p
 
     def release(self, node: int) -> None:
         """Let a prescribed node move again (the pull is let go)."""
         dofs = self.node_dofs[self._node(node)]
         self.fixed[dofs] = self._permanent[dofs]
-        self._fixed_dofs = np.flatnonzero(self.fixed)
+        self._refresh_fixed()
         self._prescribed.pop(int(node), None)
 
     def set_point_mass(self, node: int, mass: float) -> None:
@@ -412,6 +442,7 @@ class Model:
         self.node_mass[node] += delta
         dofs = self.node_dofs[node]
         self.mass[dofs] = self.node_mass[node]
+        self._mass_norm = float(np.linalg.norm(self.mass))
         self.gravity_vector[dofs[-1]] = -self.gravity * self.node_mass[node]
 
     @property
@@ -472,7 +503,8 @@ class Model:
         want = jacobian is not None
         ab, off = (jacobian.ab, jacobian.offset) if want else (self._no_band, 0)
         r = np.empty(self.n_dofs)
-        energy = np.empty(3)
+        scalars = np.empty(4)
+        reactions = np.empty(len(self._fixed_dofs))
         common = (
             self.mass,
             float(mass_coefficient),
@@ -505,14 +537,18 @@ class Model:
                 self.bend_k,
                 self.kappa_bar,
                 self.bend_dofs,
+                self.joint_ptr,
+                self.joint_h,
+                self.joint_h_ptr,
                 m_edges,
                 m_values,
                 *common,
                 t,
                 angles,
-                energy,
+                scalars,
+                reactions,
             )
-            ev = Evaluation(r, potential, jacobian, t, _NO_DIRECTORS, _NO_VALUES, angles)
+            frames = (t, _NO_DIRECTORS, _NO_VALUES, angles)
         else:
             if end_moments:
                 raise ValueError("end_moments are in-plane moments: planar models only")
@@ -540,15 +576,19 @@ class Model:
                 self.kappa_bar,
                 self.twist_bar,
                 self.bend_dofs,
+                self.joint_ptr,
+                self.joint_h,
+                self.joint_h_ptr,
                 *common,
                 t,
                 u,
                 twist,
-                energy,
+                scalars,
+                reactions,
             )
-            ev = Evaluation(r, potential, jacobian, t, u, twist, _NO_VALUES)
-        self._last_energy = energy
-        return ev
+            frames = (t, u, twist, _NO_VALUES)
+        inertia = float(np.sqrt(scalars[3]))
+        return Evaluation(r, potential, jacobian, *frames, scalars[:3], inertia, reactions)
 
     def _moment_arrays(self, end_moments: dict[int, float] | None):
         if not end_moments:
@@ -608,7 +648,7 @@ class Model:
 
     def energies(self, state: RodState, loads: Loads | None = None) -> dict[str, float]:
         """Energies by kind (J): stretch, bend, twist, gravity, kinetic and external (-f.x)."""
-        self.evaluate(state.q, state, end_moments=None)
+        elastic = self.evaluate(state.q, state, end_moments=None).elastic
         x = state.q[self.node_dofs]
         external = 0.0
         if loads is not None:
@@ -617,9 +657,9 @@ class Model:
             for edge, moment in loads.end_moments.items():
                 external -= moment * (state.edge_angles[edge] - self._rest_state.edge_angles[edge])
         return {
-            "stretch": float(self._last_energy[0]),
-            "bend": float(self._last_energy[1]),
-            "twist": float(self._last_energy[2]),
+            "stretch": float(elastic[0]),
+            "bend": float(elastic[1]),
+            "twist": float(elastic[2]),
             "gravity": float(self.gravity * self.node_mass @ x[:, -1]),
             "kinetic": float(0.5 * self.mass @ (state.v * state.v)),
             "external": external,
@@ -646,19 +686,108 @@ class Model:
         frames.reference_twist(t, u, self.st_edges, self.st_signs, source.ref_twist, twist)
         return Evaluation(np.zeros(0), 0.0, None, t, u, twist, np.zeros(0))
 
-    def _round_off_floor(self) -> float:
-        """Round-off level of the residual (N).
+    def force_scale(
+        self, ev: Evaluation, dead_load: np.ndarray, end_moments: dict[int, float] | None = None
+    ) -> float:
+        """The force (N) the structure carries at the evaluated configuration: the norm of the
+        dead loads on free DOFs, the inertial force ``c M (y - y_tilde)``, the supports'
+        reaction forces (a clamp's couple left out, see :meth:`_build_supports`) and the end
+        moments over the structure's size, together.
 
-        Edge vectors are differences of positions of size ``X``, so they carry an absolute error
-        ``eps X``; over an edge of length ``l`` that is a strain of ``eps X / l``, felt through the
-        stiffest spring (EA, or EI / l^2 for bending).
+        This is the scale of the residual in the convergence test: at a solution the elastic
+        forces balance exactly these.
+        """
+        loads = dead_load[self._free_dofs]
+        held = self._fixed_support >= 0
+        resultants = np.bincount(
+            self._fixed_support[held], weights=ev.reactions[held], minlength=self._n_supports
+        )
+        moments = sum(m * m for m in (end_moments or {}).values()) / self.length_scale**2
+        return math.sqrt(
+            float(loads @ loads) + ev.inertia**2 + float(resultants @ resultants) + moments
+        )
+
+    def round_off(
+        self, y: np.ndarray, mass_coefficient: float = 0.0, y_tilde: np.ndarray | None = None
+    ) -> float:
+        """Round-off level (N) of the residual at ``y``.
+
+        A coordinate of size ``X`` is stored to ``eps X``; through the stiffest springs (the
+        axial stiffness EA / l of every edge, EI / l^3 of every bend stencil) that is a force
+        of ``eps X`` times the root-sum-square of their stiffnesses. The inertial term
+        ``c M (y - y_tilde)`` carries ``eps c |M| (|y| + |y_tilde|)``.
         """
         eps = np.finfo(float).eps
-        l_min = float(self.rest_length.min())
-        size = float(np.abs(self.x0).max()) + self.length_scale
-        bending = float(np.max(self.bend_stiffness, initial=0.0)) / l_min**2
-        stiffest = max(float(self.axial_stiffness.max()), bending)
-        return 2.0 * eps * np.sqrt(self.n_real_edges) * (size / l_min) * stiffest
+        floor = eps * float(np.abs(y[self._position_dofs]).max()) * self._round_off_stiffness
+        if mass_coefficient:
+            size = float(np.abs(y).max()) + float(np.abs(y_tilde).max())
+            floor += 2.0 * eps * mass_coefficient * self._mass_norm * size
+        return floor
+
+    def residual_tolerance(
+        self,
+        y: np.ndarray,
+        ev: Evaluation,
+        rtol: float,
+        dead_load: np.ndarray,
+        mass_coefficient: float = 0.0,
+        y_tilde: np.ndarray | None = None,
+        end_moments: dict[int, float] | None = None,
+    ) -> tuple[float, float]:
+        """The residual norm (N) within which ``y`` may be converged, ``rtol`` times
+        :meth:`force_scale` or the round-off level if that is larger, and the round-off level
+        (:meth:`round_off`)."""
+        floor = self.round_off(y, mass_coefficient, y_tilde)
+        return max(rtol * self.force_scale(ev, dead_load, end_moments), floor), floor
+
+    def rod_energies(self, state: RodState) -> np.ndarray:
+        """Elastic energy (J) stored in each rod (network order): its edges' stretching, its
+        stencils' bending and twisting, and its half-edges' share of every joint spring
+        (:meth:`physics.joints.JointSprings.rod_shares`). They sum to the elastic energy."""
+        x = state.q[self.node_dofs]
+        out = np.zeros(len(self.network.rods))
+        stretch = np.empty(self.n_real_edges)
+        stretch_energies(
+            x,
+            self.edge_nodes,
+            self.rest_length,
+            self.axial_stiffness,
+            self.tension_only,
+            self.neo_hookean,
+            stretch,
+        )
+        np.add.at(out, self.edge_rod[: self.n_real_edges], stretch)
+        dw = self._stencil_changes(state)
+        regular = dw[: self.n_regular]
+        if self.planar:
+            bend = 0.5 * self.bend_k[: self.n_regular] * regular**2
+        else:
+            bend = 0.5 * np.sum(self.bend_k[: self.n_regular] * regular[:, :2] ** 2, axis=1)
+            bend += 0.5 * self.twist_k[: self.n_regular] * regular[:, 2] ** 2
+        # a regular stencil lies in one rod (a clamp's ghost edge belongs to its rod)
+        np.add.at(out, self.edge_rod[self.st_edges[: self.n_regular, 1]], bend)
+        springs = self.joint_springs
+        for g in range(len(springs.sizes)):
+            changes = dw[self.joint_ptr[g] : self.joint_ptr[g + 1]].ravel()
+            np.add.at(out, springs.rods[g], springs.rod_shares(g, changes))
+        return out
+
+    def _stencil_changes(self, state: RodState) -> np.ndarray:
+        """Each stencil's measures minus their rest values: kappa (planar), or kappa1, kappa2
+        and the twist (rows of 3)."""
+        x = state.q[self.node_dofs]
+        if self.planar:
+            kappa = np.zeros(self.n_stencils)
+            bending.planar_curvature(x, self.st_nodes, kappa)
+            return kappa - self.kappa_bar
+        theta = state.q[self.edge_dofs]
+        m1, m2 = np.empty((self.n_edges, 3)), np.empty((self.n_edges, 3))
+        frames.material_frames(state.tangents, state.directors, theta, m1, m2)
+        kappa = np.zeros((self.n_stencils, 2))
+        bending.material_curvatures(x, self.st_nodes, self.st_edges, self.st_signs, m1, m2, kappa)
+        signs, edges = self.st_signs, self.st_edges
+        tau = signs[:, 1] * theta[edges[:, 1]] - signs[:, 0] * theta[edges[:, 0]] + state.ref_twist
+        return np.column_stack([kappa - self.kappa_bar, tau - self.twist_bar])
 
     def elastic_energy(self, state: RodState) -> float:
         e = self.energies(state)

@@ -1,4 +1,4 @@
-"""Newton-Raphson with a backtracking line search, for statics and implicit time steps."""
+"""Newton-Raphson with full, watched steps, for statics and implicit time steps."""
 
 from __future__ import annotations
 
@@ -17,14 +17,15 @@ class NewtonOptions:
     """Tolerances of the Newton solver.
 
     Attributes:
-        rtol: converged when the residual norm is below ``rtol`` times the reference force...
-        xtol: ...and the last correction is below ``xtol`` times the reference length.
+        rtol: converged when the residual norm is below ``rtol`` times the force the structure
+            carries (loads, reactions, inertia; or below the round-off level)...
+        xtol: ...and the last correction is below ``xtol`` times the structure's size.
         max_iter: iterations before giving up.
-        max_backtracks: step halvings of the line search.
+        max_backtracks: step halvings away from non-finite values.
     """
 
     rtol: float = 1e-6
-    xtol: float = 1e-4
+    xtol: float = 1e-12
     max_iter: int = 30
     max_backtracks: int = 8
 
@@ -69,79 +70,144 @@ def newton_solve(
     y0: np.ndarray,
     jacobian: BandMatrix,
     *,
-    force_scale: float,
+    tolerance: Callable[[np.ndarray, Evaluation], tuple[float, float]],
     length_scale: float,
-    force_floor: float = 0.0,
     options: NewtonOptions = DEFAULT_NEWTON,
     control: LoadControl | None = None,
 ) -> NewtonResult:
-    """Solve ``residual(y) = 0`` from ``y0``.
+    """Solve ``residual(y) = 0`` from ``y0`` by Newton's method with full steps.
 
-    Converged when the correction is below ``xtol * length_scale`` and the residual norm below
-    ``max(rtol * max(force_scale, |r(y0)|), force_floor)``: the residual of a stiff rod cannot
-    drop below the round-off of its axial forces. The line search backtracks until the
-    incremental potential satisfies Armijo's condition or the residual norm decreases. With a
-    ``control`` the potential is no merit function and the start may have zero residual, so
-    full steps are taken (backtracking only away from non-finite values).
+    ``tolerance(y, evaluation)`` gives the residual tolerance and the residual's round-off level
+    (N; see :meth:`physics.model.Model.residual_tolerance`). An iterate ``y`` is converged
+    when its residual norm is within the tolerance and the Newton correction *at* ``y``, the
+    estimate of ``y``'s own error, is at most ``xtol * length_scale`` in every component, or,
+    with the residual at its round-off level, stops contracting (see :func:`_converged`). The
+    correction is the next Newton step, or, after a step evaluated without its Jacobian (see
+    below), the simplified one with the previous Jacobian's factors. ``y`` itself is returned.
+    Neither test involves the starting point, and the correction test sees errors in soft modes
+    that the residual of stiff springs hides below its round-off.
 
-    A full step that should converge (small enough, and the residual's quadratic rate predicts
-    it below a tenth of the tolerance; on the first iteration, with no rate yet, a small enough
-    step alone) is evaluated without its Jacobian, which is assembled only if the iterations go
-    on: the returned evaluation then has ``jacobian=None``.
+    Steps are not damped by a merit function: for rods that are stiff in stretch, a Newton step
+    that turns edges lengthens them to first order, so any merit (energy or residual) rises
+    steeply along it although the next step restores the lengths; a line search on it then
+    creeps. Full steps converge in a few iterations (``docs/engine.md``, "Convergence"). The
+    iteration is watched instead: if the correction grows in two successive iterations the
+    solve stops as diverging, and the caller (load stepping, time-step control) retries with a
+    smaller step. A step is halved only while it leads to non-finite values or a singular
+    Jacobian.
+
+    A step that its quadratic rate predicts to converge is evaluated without its Jacobian, which
+    is assembled only if the iterations go on. The returned evaluation has ``jacobian=None``:
+    its matrix was not assembled, or ``jacobian`` now holds that matrix's LU factors.
     """
     y = y0.copy()
     ev = evaluate(y, jacobian)
     r_norm = _norm(ev.residual)
     if not math.isfinite(r_norm):
         return NewtonResult(y, ev, 0, r_norm, False, "non-finite residual at the initial guess")
-    r_tol = max(options.rtol * max(force_scale, r_norm), force_floor)
+    try:
+        dy, d_lam = _correction(jacobian, control, y, ev.residual, factorise=True)
+    except SingularMatrixError as exc:
+        return NewtonResult(y, ev, 0, r_norm, False, str(exc))
     x_tol = options.xtol * length_scale
-    prev_norm = math.inf  # no rate before the first step: _predicted gives 0
-    for it in range(1, options.max_iter + 1):
-        try:
-            dy = jacobian.solve(-ev.residual)
-            d_lam = 0.0
-            if control is not None:
-                dy, d_lam = _border(jacobian, control, y, dy)
-        except SingularMatrixError as exc:
-            return NewtonResult(y, ev, it, r_norm, False, str(exc))
+    prev_dy, prev_norm, growths = math.inf, math.inf, 0
+    for it in range(options.max_iter + 1):
         dy_max = float(np.abs(dy).max())
         if not math.isfinite(dy_max + d_lam):
             return NewtonResult(y, ev, it, r_norm, False, "non-finite Newton correction")
-        slope = None  # directional derivative of the potential, computed if needed
-        lam0 = control.multiplier if control is not None else 0.0
-        lean = control is None and dy_max <= x_tol and _predicted(r_norm, prev_norm) <= 0.1 * r_tol
-        alpha = 1.0
-        for _ in range(options.max_backtracks + 1):
-            trial = y + dy if alpha == 1.0 else y + alpha * dy
-            if control is not None:
-                control.multiplier = lam0 + alpha * d_lam
-            ev_trial = evaluate(trial, None if lean and alpha == 1.0 else jacobian)
-            n_trial = _norm(ev_trial.residual)
-            if math.isfinite(n_trial) and math.isfinite(ev_trial.potential):
-                if control is not None:
-                    break  # full bordered steps; continuation keeps them small
-                if n_trial <= (1.0 - 1e-4 * alpha) * r_norm:
-                    break
-                if slope is None:
-                    slope = float(ev.residual @ dy)
-                if slope < 0 and ev_trial.potential <= ev.potential + 1e-4 * alpha * slope:
-                    break
-            alpha *= 0.5
-        else:
-            if not math.isfinite(n_trial):
-                return NewtonResult(y, ev, it, r_norm, False, "residual non-finite along the step")
-        y, ev, prev_norm, r_norm = trial, ev_trial, r_norm, n_trial
-        if alpha * dy_max <= x_tol and r_norm <= r_tol:
-            return NewtonResult(y, ev, it, r_norm, True, "converged")
-        if ev.jacobian is None:
+        if _converged(y, ev, r_norm, dy_max, prev_dy, x_tol, tolerance):
+            # the band now holds the factors of that Jacobian, not the matrix
+            return NewtonResult(y, ev._replace(jacobian=None), it, r_norm, True, "converged")
+        if it == options.max_iter:
+            break
+        growths = growths + 1 if dy_max > prev_dy else 0
+        if growths == 2:
+            return NewtonResult(
+                y, ev, it, r_norm, False, "diverging: the correction grew twice in succession"
+            )
+        lean = _predicted(dy_max, prev_dy) <= 0.1 * x_tol and (
+            _predicted(r_norm, prev_norm) <= 0.1 * tolerance(y, ev)[0]
+        )
+        prev_dy, prev_norm = dy_max, r_norm
+        step = _full_step(evaluate, jacobian, control, y, dy, d_lam, lean, options)
+        if isinstance(step, str):
+            return NewtonResult(y, ev, it, r_norm, False, step)
+        y, ev, dy, d_lam, simplified = step
+        r_norm = _norm(ev.residual)
+        if simplified:
+            if _converged(y, ev, r_norm, float(np.abs(dy).max()), prev_dy, x_tol, tolerance):
+                return NewtonResult(y, ev, it + 1, r_norm, True, "converged")
             ev = evaluate(y, jacobian)
+            try:
+                dy, d_lam = _correction(jacobian, control, y, ev.residual, factorise=True)
+            except SingularMatrixError as exc:
+                return NewtonResult(y, ev, it + 1, r_norm, False, str(exc))
     return NewtonResult(y, ev, options.max_iter, r_norm, False, "maximum iterations reached")
 
 
-def _predicted(r_norm: float, prev_norm: float) -> float:
-    """The next residual norm if convergence is quadratic: the rate squares each iteration."""
-    return r_norm * (r_norm / prev_norm) ** 2
+def _full_step(evaluate, jacobian, control, y, dy, d_lam, lean, options):
+    """The Newton step from ``y``: ``(y_new, evaluation, correction at y_new, its multiplier
+    change, whether that correction is the simplified one)``, or a failure message.
+
+    The full step, evaluated without its Jacobian when ``lean`` (the correction at the new
+    point is then the simplified one, with the current factors); it is halved while it leads to
+    a non-finite residual or a singular Jacobian (e.g. a tension-only cable gone slack).
+    """
+    lam0 = control.multiplier if control is not None else 0.0
+    alpha = 1.0
+    for _ in range(options.max_backtracks + 1):
+        trial = y + dy if alpha == 1.0 else y + alpha * dy
+        if control is not None:
+            control.multiplier = lam0 + alpha * d_lam
+        simplified = lean and alpha == 1.0
+        ev = evaluate(trial, None if simplified else jacobian)
+        if math.isfinite(_norm(ev.residual)) and math.isfinite(ev.potential):
+            try:
+                dy_new, d_lam_new = _correction(
+                    jacobian, control, trial, ev.residual, factorise=not simplified
+                )
+                return trial, ev, dy_new, d_lam_new, simplified
+            except SingularMatrixError:
+                pass
+        alpha *= 0.5
+    if control is not None:
+        control.multiplier = lam0
+    return "no point along the Newton step with a finite residual and a regular Jacobian"
+
+
+def _predicted(size: float, previous: float) -> float:
+    """The next size of a quantity that converges quadratically (0 with no previous size)."""
+    return size * (size / previous) ** 2
+
+
+def _converged(y, ev, r_norm, dy_max, prev_dy, x_tol, tolerance) -> bool:
+    """The convergence test of :func:`newton_solve` at ``y`` with correction ``dy_max``.
+
+    Where the residual is at its round-off level and the correction no longer contracts
+    (``dy_max > prev_dy / 2``: Newton's quadratic convergence would have shrunk a true error
+    far more), the correction is round-off too: ``y`` is as accurate as the arithmetic allows.
+    """
+    r_tol, round_off = tolerance(y, ev)
+    if r_norm > r_tol:
+        return False
+    return dy_max <= x_tol or (r_norm <= round_off and 2.0 * dy_max > prev_dy)
+
+
+def _correction(
+    jacobian: BandMatrix,
+    control: LoadControl | None,
+    y: np.ndarray,
+    residual: np.ndarray,
+    *,
+    factorise: bool,
+) -> tuple[np.ndarray, float]:
+    """The Newton correction ``(dy, d_multiplier)`` for ``residual`` at ``y``: with the matrix
+    assembled in ``jacobian`` (factorised now), or with its last factors (``factorise=False``:
+    the simplified correction)."""
+    dy = jacobian.solve(-residual) if factorise else jacobian.resolve(-residual)
+    if control is None:
+        return dy, 0.0
+    return _border(jacobian, control, y, dy)
 
 
 def _norm(v: np.ndarray) -> float:

@@ -34,11 +34,9 @@ counterpart. Each of the three action directions is one column of a sensitivity 
      differs from the gauge's path by the quadrilateral ``t_n, t_n + dt_n, t_{n+1} + dt_{n+1},
      t_{n+1}``: its holonomy ``(dt_n + dt_{n+1}) . (t_{n+1} x t_n) / (1 + t_n . t_{n+1})`` is added
      to ``d theta_{n+1}`` (:func:`transport_holonomy`);
-   * the same holonomy, with ``dt_n = 0``, is missing from the assembled Jacobian itself, which
-     differentiates the directors at ``y`` as if they were transported from ``t_y``, not from
-     ``t_n`` (exact only where ``y`` is the source, as in statics): :class:`TransportTerm` adds
-     ``K_theta g^T dt_y/dy`` to it (without it a step's twist-rate sensitivity on the paper preset
-     is off by about 1e-3 relative).
+   * the same holonomy, with ``dt_n = 0``, is part of the step's Jacobian itself: the
+     directors at ``y`` are transported from ``t_n``, not from ``t_y`` (the assembly adds it,
+     ``physics/assembly.py:_transport_holonomy``).
 
    The cable string's twist angles are fixed and act on nothing, so they carry no sensitivity.
    Zeroing all three terms changes the landing Jacobian at (0.25 m, 35 deg, yaw 10 deg) by 4e-5
@@ -82,7 +80,6 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg.blas import dgbmv
 
-from physics.banded import BandMatrix
 from physics.dynamics import Event, TimeStepper
 from physics.errors import LaunchError, NotDifferentiableError, SolverError
 from physics.flight import Drag, vacuum_time_of_flight
@@ -105,7 +102,6 @@ __all__ = [
     "relative_difference",
     "StepSensitivity",
     "transport_holonomy",
-    "TransportTerm",
 ]
 
 ACTIONS = ("pull", "angle", "yaw")
@@ -287,7 +283,6 @@ class StepSensitivity:
         self.last: tuple | None = None
         self._jac = model.new_jacobian()
         self._free_twist = ~model.fixed[model.edge_dofs]
-        self._transport = TransportTerm(model)
 
     def __call__(self, stepper: TimeStepper, old: RodState, new: RodState, dt: float) -> None:
         model, name = self.model, stepper.name
@@ -300,7 +295,6 @@ class StepSensitivity:
         else:
             y, t_y = new.q, new.tangents
         self._jac.ab[:] = stepper.last_jacobian.ab  # J at the converged y, not yet factorised
-        self._transport(self._jac, y, old.tangents, t_y, c)
         dt_old = tangent_variation(model, old.q, self.dq)
         psi = self.twist_vector(transport_holonomy(old.tangents, t_y, dt_old, 0.0))
         rhs = model.mass[:, None] * (c * self.dq + c_v * self.dv + c_a * self.da)
@@ -321,65 +315,6 @@ class StepSensitivity:
         free = self._free_twist
         out[self.model.edge_dofs[free]] = angles[free]
         return out
-
-
-class TransportTerm:
-    """Completes an assembled (not factorised) step Jacobian with the holonomy of the
-    time-parallel transport of the reference directors from the step's source tangents.
-
-    The assembly differentiates the directors at ``y`` as if they were spatially transported
-    from the current tangents ``t_y``; transported from ``t_src`` they also turn by ``g_e . dt_e``
-    with ``g_e = (t_e x t_src) / (1 + t_src . t_e)`` (:func:`transport_holonomy`), which acts as a
-    twist-angle change: ``J += K[:, theta_e] g_e^T dt_e/dx``. The band positions this touches are
-    fixed by the model, so they are found once.
-    """
-
-    def __init__(self, model: Model) -> None:
-        self.model = model
-        ab_rows, off = 3 * model.half_width + 1, 2 * model.half_width
-        self.edges = np.flatnonzero(~model.fixed[model.edge_dofs])
-        theta = model.edge_dofs[self.edges]
-        rows = [self._stencil_rows(e) for e in self.edges]
-        width = max((len(r) for r in rows), default=0)
-        self.rows = np.array([np.pad(r, (0, width - len(r)), mode="edge") for r in rows])
-        self.rows = self.rows.reshape(len(self.edges), width).astype(np.int64)
-        self.used = np.array([np.arange(width) < len(r) for r in rows]).reshape(self.rows.shape)
-        ends = model.edge_nodes[self.edges]
-        self.cols = np.concatenate([model.node_dofs[ends[:, 0]], model.node_dofs[ends[:, 1]]], 1)
-        # flat (Fortran-order) band indices of K[row, theta_e] and of J[row, node DOF]
-        self.gather = off + self.rows - theta[:, None] + theta[:, None] * ab_rows
-        self.scatter = (
-            off + self.rows[:, None, :] - self.cols[:, :, None] + self.cols[:, :, None] * ab_rows
-        )
-        self.diagonal = self.rows == theta[:, None]
-        self.theta = theta
-
-    def _stencil_rows(self, edge: int) -> np.ndarray:
-        """DOFs of every bend-twist stencil that holds ``edge`` (the nonzero rows of its
-        twist column)."""
-        model = self.model
-        hits = np.flatnonzero(np.any(model.st_edges == edge, axis=1))
-        return np.unique(model.bend_dofs[hits].ravel())
-
-    def __call__(
-        self, jac: BandMatrix, y: np.ndarray, t_src: np.ndarray, t_y: np.ndarray, c: float
-    ) -> None:
-        """Add the term to ``jac`` (assembled at ``y`` with mass coefficient ``c``, 1/s^2)."""
-        model, e = self.model, self.edges
-        if not len(e):
-            return
-        x = y[model.node_dofs]
-        ends = model.edge_nodes[e]
-        length = np.linalg.norm(x[ends[:, 1]] - x[ends[:, 0]], axis=1)
-        g = _cross(t_y[e], t_src[e])
-        g /= ((1.0 + np.sum(t_src[e] * t_y[e], axis=1)) * length)[:, None]
-        coef = np.concatenate([-g, g], axis=1)  # (m, 6): d(angle_e) / d(node DOFs of edge e)
-        coef[model.fixed[self.cols]] = 0.0
-        flat = jac.ab.reshape(-1, order="F")  # a view: the band is Fortran-ordered
-        k_theta = np.where(self.used, flat[self.gather], 0.0)
-        k_theta -= np.where(self.diagonal & self.used, c * model.mass[self.theta][:, None], 0.0)
-        values = coef[:, :, None] * k_theta[:, None, :]
-        flat += np.bincount(self.scatter.ravel(), values.ravel(), minlength=flat.size)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

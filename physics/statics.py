@@ -178,13 +178,17 @@ class _LoadPath:
                 y, current, dead_load=self.dead_load(lam), end_moments=moments, jacobian=jacobian
             )
 
+        def tolerance(y, ev):
+            return model.residual_tolerance(
+                y, ev, options.rtol, self.dead_load(lam), end_moments=moments
+            )
+
         return newton_solve(
             evaluate,
             y0,
             jac,
-            force_scale=float(np.linalg.norm(self.dead_load(lam))),
+            tolerance=tolerance,
             length_scale=model.length_scale,
-            force_floor=model.force_floor,
             options=options,
             control=self.control,
         )

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from physics import Model, Rectangle, RodNetwork
-from physics.materials import SEED_STEEL
+import math
+
+from physics import Model, Rectangle, RodNetwork, SolidCircle
+from physics.materials import SEED_STEEL, STEEL
 
 L = 1.0  # m, cantilever length
 STRIP = Rectangle(width=0.03, thickness=0.0035)  # the seed steel strip, thickness along m1
+JOINT_ROD = SolidCircle(0.005)  # the steel rods of the joint tests
 
 
 def cantilever(n_nodes, *, planar=True, gravity=0.0, damping=0.0):
@@ -19,3 +22,49 @@ def cantilever(n_nodes, *, planar=True, gravity=0.0, damping=0.0):
     )
     net.clamp(rod, end="start")
     return Model(net, gravity=gravity, damping=damping), rod
+
+
+def two_leg(n, turn_deg, length_1=1.0, length_2=1.0, flips=(False, False), planar=False,
+            section=JOINT_ROD):  # fmt: skip
+    """Leg 1 from (-L1, 0) to the joint at the origin, clamped at its far end; leg 2 from the
+    joint to the tip at L2 (cos phi, sin phi), in the x-y plane (x-z coordinates when planar).
+    ``flips`` reverse the direction in which each rod runs. Returns (model, tip node)."""
+    phi = math.radians(turn_deg)
+    net = RodNetwork(planar=planar)
+
+    def point(x, y):
+        return [x, y] if planar else [x, y, 0.0]
+
+    joint = net.add_joint(point(0.0, 0.0))
+    far, tip = point(-length_1, 0.0), point(length_2 * math.cos(phi), length_2 * math.sin(phi))
+    hint = None if planar else [-math.sin(phi), math.cos(phi), 0.0]  # m1 in the frame's plane
+    common = dict(section=section, material=STEEL, n_nodes=n)
+    if flips[0]:
+        leg_1 = net.add_rod(start=joint, end=far, m1_hint=None if planar else [0, 1, 0], **common)
+        net.clamp(leg_1, "end")
+    else:
+        leg_1 = net.add_rod(start=far, end=joint, m1_hint=None if planar else [0, 1, 0], **common)
+        net.clamp(leg_1, "start")
+    if flips[1]:
+        leg_2 = net.add_rod(start=tip, end=joint, m1_hint=hint, **common)
+        tip_node = leg_2.nodes[0]
+    else:
+        leg_2 = net.add_rod(start=joint, end=tip, m1_hint=hint, **common)
+        tip_node = leg_2.nodes[-1]
+    return Model(net, gravity=0.0), tip_node
+
+
+def y_network(n, fork_deg, stem=0.5, arm=0.3):
+    """A Y in the x-z plane: stem clamped at the origin up to the joint, arms at +-fork/2."""
+    half = math.radians(fork_deg) / 2
+    net = RodNetwork()
+    joint = net.add_joint([0.0, 0.0, stem])
+    common = dict(section=JOINT_ROD, material=STEEL, n_nodes=n)
+    stem_rod = net.add_rod(start=[0.0, 0.0, 0.0], end=joint, m1_hint=[1, 0, 0], **common)
+    net.clamp(stem_rod)
+    tips = []
+    for side in (1.0, -1.0):
+        end = [side * arm * math.sin(half), 0.0, stem + arm * math.cos(half)]
+        normal = [math.cos(half), 0.0, -side * math.sin(half)]
+        tips.append(net.add_rod(start=joint, end=end, m1_hint=normal, **common).nodes[-1])
+    return Model(net, gravity=0.0), tips

@@ -24,7 +24,6 @@ from physics.newton import NewtonOptions
 from physics.scenes.ycatapult import PRESETS, YCatapult
 from physics.sensitivity import (
     StepSensitivity,
-    TransportTerm,
     edge_tangents,
     hold_sensitivity,
     landing_jacobian,
@@ -90,23 +89,34 @@ def moving():
     return model, state
 
 
-def test_completed_jacobian_matches_residual(moving):
-    """Away from its source the assembled Jacobian misses the transport's holonomy; with
-    TransportTerm it is the derivative of the residual."""
+def test_jacobian_away_from_its_source_matches_residual(moving):
+    """Away from the configuration its frames are transported from, the assembled Jacobian
+    (with the transport's holonomy) is the derivative of the residual; the holonomy matters."""
     model, source = moving
     rng = np.random.default_rng(2)
     y = source.q + 0.05 * np.where(model.fixed, 0.0, rng.normal(size=model.n_dofs))
     jac = model.new_jacobian()
-    ev = model.evaluate(y, source, jacobian=jac)
-    assembled = jac.to_dense()
-    TransportTerm(model)(jac, y, source.tangents, ev.tangents, 0.0)
+    model.evaluate(y, source, jacobian=jac)
     d = np.where(model.fixed, 0.0, rng.normal(size=model.n_dofs))
     h = 1e-6
     fd = model.evaluate(y + h * d, source).residual - model.evaluate(y - h * d, source).residual
     fd /= 2 * h
     scale = np.abs(fd).max()
     assert np.abs(jac.to_dense() @ d - fd).max() < 1e-6 * scale
-    assert np.abs(assembled @ d - fd).max() > 1e-5 * scale  # the term is not negligible
+    # assembled with the same frames taken as their own source, it lacks the holonomy
+    frames = model.frames_at(y, source)
+    at_y = RodState(
+        source.time,
+        y,
+        source.v,
+        frames.tangents,
+        frames.directors,
+        frames.ref_twist,
+        frames.edge_angles,
+    )
+    plain = model.new_jacobian()
+    model.evaluate(y, at_y, jacobian=plain)
+    assert np.abs(plain.to_dense() @ d - fd).max() > 1e-5 * scale
 
 
 def test_hold_sensitivity_matches_fd():

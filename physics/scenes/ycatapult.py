@@ -83,7 +83,6 @@ and their errors are in ``docs/accuracy.md``.
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from collections.abc import Callable
@@ -663,42 +662,9 @@ class YCatapult:
 
 # ---------------------------------------------------------------------------------- energy split
 def elastic_energy(model: Model, state: RodState, rods: tuple[Rod, ...]) -> float:
-    """Elastic energy (J) stored in ``rods``: their edges' stretching and their stencils' bending
-    and twisting. A spring at a joint between one of ``rods`` and another rod is two half-edge
-    springs in series; each side holds the share of its energy proportional to its compliance.
-    """
-    edge_weight, stencil_weight = _part_weights(model, {r.index for r in rods})
-    part = copy.copy(model)  # same geometry and frames; only the stiffnesses are masked
-    part.axial_stiffness = model.axial_stiffness * edge_weight
-    part.bend_k = model.bend_k * stencil_weight[:, :2]
-    part.twist_k = model.twist_k * stencil_weight[:, 2]
-    return part.elastic_energy(state)
-
-
-def _part_weights(model: Model, rods: set[int]) -> tuple[np.ndarray, np.ndarray]:
-    """Share of every real edge's stretching and every stencil's (bend1, bend2, twist) energy
-    that belongs to ``rods``."""
-    network = model.network
-    edge_weight = np.isin(model.edge_rod[: model.n_real_edges], list(rods)).astype(float)
-    stencil_weight = np.zeros((model.n_stencils, 3))
-    for k, (ea, eb) in enumerate(model.st_edges):
-        ra, rb = int(model.edge_rod[ea]), int(model.edge_rod[eb])
-        if ra == rb:
-            stencil_weight[k] = float(ra in rods)
-            continue
-        compliance = [
-            0.5 * model.rest_edge_length[e] / _rod_stiffness(network.rods[r])
-            for e, r in ((ea, ra), (eb, rb))
-        ]
-        share_a = compliance[0] / (compliance[0] + compliance[1])
-        stencil_weight[k] = share_a * (ra in rods) + (1.0 - share_a) * (rb in rods)
-    return edge_weight, stencil_weight
-
-
-def _rod_stiffness(rod: Rod) -> np.ndarray:
-    """EI1, EI2, GJ of a rod (N m^2)."""
-    m, s = rod.material, rod.section
-    return np.array([m.youngs_modulus * s.I1, m.youngs_modulus * s.I2, m.shear_modulus * s.J])
+    """Elastic energy (J) stored in ``rods``, their half-edges' shares of the joints included
+    (:meth:`physics.model.Model.rod_energies`)."""
+    return float(model.rod_energies(state)[[r.index for r in rods]].sum())
 
 
 def kinetic_energy(model: Model, state: RodState, rods: tuple[Rod, ...]) -> float:
