@@ -61,14 +61,9 @@ Finite differences of the simulator need tight Newton tolerances (``YParams.newt
 map is the exact one plus an error of the order of the tolerance, and that error is only
 piecewise smooth in the action: smooth while every step's iteration count stays the same, with
 a jump where one changes. A difference quotient differentiates the error along with the map, or
-divides a jump by its step. On the paper preset at (0.25 m, 35 deg, yaw 10 deg) central
-differences differ from the sensitivities by 6e-2 at rtol 1e-3, xtol 1e-2 and by 1e-3 at rtol
-1e-4, xtol 1e-3; at rtol 1e-11, xtol 1e-10 by 2e-3, 2e-5 and 3e-6 at the steps 1e-4, 1e-5 and
-1e-6 (truncation, falling as the step squared, then noise) (``python -m benchmarks.sensitivity``).
-The defaults (rtol 1e-6, xtol 1e-4) happen to behave like the tight ones on these launches.
-The sensitivities are the derivatives of the exact step map at the converged states, so they
-need no tight tolerances: at the defaults they differ from tight-tolerance differences by at
-most 5e-6 on the benchmark's actions.
+divides a jump by its step; ``python -m benchmarks.sensitivity`` tabulates how far differences
+at loose tolerances are off (``docs/engine.md``). The sensitivities are the derivatives of the
+exact step map at the converged states, so they need no tight tolerances.
 """
 
 from __future__ import annotations

@@ -284,14 +284,14 @@ def in_plane_tip_response(model, arm):
 
 
 def test_y_joint_out_of_plane_tip_deflection(y_model):
-    """Out-of-plane force F at an arm tip: deflection along y within 2 % of Castigliano
-    (bending of arm and stem, torsion of the stem). Observed about -0.6 % at 26/20 nodes,
-    first order in the edge length (from the joint)."""
+    """Out-of-plane force F at an arm tip: deflection along y within 0.2 % of Castigliano
+    (bending of arm and stem, torsion of the stem) at 26/20 nodes. The joint's second-order
+    convergence against frame theory is checked in ``test_joints.py``."""
     model, arm = y_model
     res = solve_static(model, loads=Loads(forces={arm.nodes[-1]: np.array([0.0, Y_FORCE, 0.0])}))
     deflection = model.positions(res.state)[arm.nodes[-1], 1]
     ref = y_frame_out_of_plane_tip_deflection(Y_STEM, Y_ARM, Y_ANGLE, Y_EI, Y_GJ, Y_FORCE)
-    assert rel(deflection, ref) < 2e-2
+    assert rel(deflection, ref) < 2e-3
 
 
 def test_y_joint_rest_jacobian_is_positive_definite(y_model):
