@@ -40,10 +40,6 @@ Choices the seed leaves open (documented defaults):
   whose string ends are the arm tips; the string is therefore built along the chord and its edges'
   rest lengths are shortened in the model afterwards. Its mass and bending rest lengths stay those
   of the chord (a difference of ``prestretch``, 1 % by default).
-* The string's nodes are cosine-spaced, densest at the tips: where the string meets an arm (at
-  130 degrees in the paper's geometry) the joint spring's error is of the order of the edge length
-  next to it. On the paper preset this brings the stored energy within 2 % of the converged value
-  with 11 string nodes (17 % too high with uniform spacing).
 * The hand lets go instantaneously: the pouch is a heavy node (bird plus string share), so the
   release does not ring unresolved modes the way a point load on a light beam tip does.
 * ``energy["balance_error"]`` is (kinetic + elastic + gravity at separation) minus (stored +
@@ -498,16 +494,12 @@ class YCatapult:
         net.clamp(stem)
         arms = [net.add_rod(**frame_rod, start=j1, end=tip, n_nodes=p.arm_nodes) for tip in tips]
         cable = p.string_model == "cable"
-        # Cosine spacing: short edges at the tips, where the string meets the arms at a large
-        # angle and the joint springs' discretisation error is of the order of the edge length.
-        s = 0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, p.string_nodes))
-        a, b = net.positions[tips[0]], net.positions[tips[1]]
         string = net.add_rod(
             section=SolidCircle(p.string_radius),
             material=p.string_material,
-            points=a + s[:, None] * (b - a),
             start=tips[0],
             end=tips[1],
+            n_nodes=p.string_nodes,
             tension_only=cable,
             bending=not cable,
             stretch_law=p.string_law,
