@@ -7,7 +7,7 @@ Per preset and action (pull m, angle and yaw in degrees), with the preset's defa
 ``launch_ms`` is one launch, ``jacobian_ms`` one :func:`physics.sensitivity.launch_jacobian`
 (the launch and its 2 x 3 landing Jacobian), both at the default Newton tolerances; ``fd_ms`` is
 :func:`~physics.sensitivity.launch_jacobian_fd` (1 + 2 x 3 launches) at the tight tolerances
-finite differences need (rtol 1e-11, xtol 1e-10), ``tight_launch_ms`` one launch at those.
+finite differences need (rtol 1e-11, xtol 1e-13), ``tight_launch_ms`` one launch at those.
 ``rel_diff`` is the largest relative difference (per action column, Euclidean over range and
 lateral) between the finite differences and the sensitivities at the default tolerances,
 ``rel_diff_tight`` with the sensitivities at the tight ones. A second table shows central
@@ -35,7 +35,7 @@ from physics.sensitivity import (  # noqa: E402
     relative_difference,
 )
 
-TIGHT = {"newton_rtol": 1e-11, "newton_xtol": 1e-10}
+TIGHT = {"newton_rtol": 1e-11, "newton_xtol": 1e-13}
 ACTIONS = {
     "realistic": [(0.3, 45.0, 0.0), (0.25, 35.0, 10.0), (0.35, 30.0, -15.0)],
     "paper": [(0.3, 45.0, 0.0), (0.25, 35.0, 10.0)],
@@ -85,7 +85,7 @@ def tolerance_rows(preset: str = "paper", action=(0.25, 35.0, 10.0)) -> list[dic
     params = PRESETS[preset]
     _, exact = launch_jacobian(YCatapult(params.with_values(**TIGHT)), pull, angle, yaw)
     rows = []
-    for rtol, xtol in ((1e-3, 1e-2), (1e-4, 1e-3), (1e-6, 1e-4), (1e-11, 1e-10)):
+    for rtol, xtol in ((1e-3, 1e-6), (1e-4, 1e-8), (1e-6, 1e-12), (1e-11, 1e-13)):
         scene = YCatapult(params.with_values(newton_rtol=rtol, newton_xtol=xtol))
         row = {"preset": preset, "newton_rtol": rtol, "newton_xtol": xtol}
         for step in (1e-4, 1e-5, 1e-6):

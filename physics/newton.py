@@ -31,6 +31,9 @@ class NewtonOptions:
 
 
 DEFAULT_NEWTON = NewtonOptions()
+# A step evaluated without its Jacobian is followed by another with the same factors (a chord
+# step) while the corrections shrink at least this fast; else the Jacobian is assembled again.
+CHORD_CONTRACTION = 0.1
 
 
 @dataclass
@@ -82,8 +85,8 @@ def newton_solve(
     when its residual norm is within the tolerance and the Newton correction *at* ``y``, the
     estimate of ``y``'s own error, is at most ``xtol * length_scale`` in every component, or,
     with the residual at its round-off level, stops contracting (see :func:`_converged`). The
-    correction is the next Newton step, or, after a step evaluated without its Jacobian (see
-    below), the simplified one with the previous Jacobian's factors. ``y`` itself is returned.
+    correction is the next Newton step, or the simplified one (see below). ``y`` itself is
+    returned.
     Neither test involves the starting point, and the correction test sees errors in soft modes
     that the residual of stiff springs hides below its round-off.
 
@@ -96,9 +99,12 @@ def newton_solve(
     smaller step. A step is halved only while it leads to non-finite values or a singular
     Jacobian.
 
-    A step that its quadratic rate predicts to converge is evaluated without its Jacobian, which
-    is assembled only if the iterations go on. The returned evaluation has ``jacobian=None``:
-    its matrix was not assembled, or ``jacobian`` now holds that matrix's LU factors.
+    Once the corrections contract, a step is evaluated without its Jacobian and the next
+    correction is the simplified one, with the factors of the last Jacobian (a back
+    substitution); such chord steps go on while each correction is at most
+    ``CHORD_CONTRACTION`` of the one before, else the Jacobian is assembled again. Near a
+    solution one Jacobian then serves the last two or three iterations. The returned evaluation
+    has ``jacobian=None``: ``jacobian`` holds the LU factors of a Jacobian.
     """
     y = y0.copy()
     ev = evaluate(y, jacobian)
@@ -110,13 +116,13 @@ def newton_solve(
     except SingularMatrixError as exc:
         return NewtonResult(y, ev, 0, r_norm, False, str(exc))
     x_tol = options.xtol * length_scale
-    prev_dy, prev_norm, growths = math.inf, math.inf, 0
+    prev_dy, growths = math.inf, 0
     for it in range(options.max_iter + 1):
         dy_max = float(np.abs(dy).max())
         if not math.isfinite(dy_max + d_lam):
             return NewtonResult(y, ev, it, r_norm, False, "non-finite Newton correction")
         if _converged(y, ev, r_norm, dy_max, prev_dy, x_tol, tolerance):
-            # the band now holds the factors of that Jacobian, not the matrix
+            # the band now holds the factors of a Jacobian, not the matrix
             return NewtonResult(y, ev._replace(jacobian=None), it, r_norm, True, "converged")
         if it == options.max_iter:
             break
@@ -125,19 +131,15 @@ def newton_solve(
             return NewtonResult(
                 y, ev, it, r_norm, False, "diverging: the correction grew twice in succession"
             )
-        lean = _predicted(dy_max, prev_dy) <= 0.1 * x_tol and (
-            _predicted(r_norm, prev_norm) <= 0.1 * tolerance(y, ev)[0]
-        )
-        prev_dy, prev_norm = dy_max, r_norm
+        lean = it == 0 or dy_max <= 0.5 * prev_dy  # contracting: the factors may serve again
+        prev_dy = dy_max
         step = _full_step(evaluate, jacobian, control, y, dy, d_lam, lean, options)
         if isinstance(step, str):
             return NewtonResult(y, ev, it, r_norm, False, step)
         y, ev, dy, d_lam, simplified = step
         r_norm = _norm(ev.residual)
-        if simplified:
-            if _converged(y, ev, r_norm, float(np.abs(dy).max()), prev_dy, x_tol, tolerance):
-                return NewtonResult(y, ev, it + 1, r_norm, True, "converged")
-            ev = evaluate(y, jacobian)
+        if simplified and float(np.abs(dy).max()) > CHORD_CONTRACTION * prev_dy:
+            ev = evaluate(y, jacobian)  # the old factors contract too slowly: Newton again
             try:
                 dy, d_lam = _correction(jacobian, control, y, ev.residual, factorise=True)
             except SingularMatrixError as exc:
@@ -173,11 +175,6 @@ def _full_step(evaluate, jacobian, control, y, dy, d_lam, lean, options):
     if control is not None:
         control.multiplier = lam0
     return "no point along the Newton step with a finite residual and a regular Jacobian"
-
-
-def _predicted(size: float, previous: float) -> float:
-    """The next size of a quantity that converges quadratically (0 with no previous size)."""
-    return size * (size / previous) ** 2
 
 
 def _converged(y, ev, r_norm, dy_max, prev_dy, x_tol, tolerance) -> bool:

@@ -102,7 +102,7 @@ def test_newton_with_forward_sensitivities_needs_fewer_simulations(problem):
 
 def test_launcher_jacobian_matches_central_differences_column_by_column():
     # Tight Newton tolerances make the launch smooth enough to difference (physics/sensitivity).
-    tight = PRESETS["realistic"].with_values(**COARSE, newton_rtol=1e-11, newton_xtol=1e-10)
+    tight = PRESETS["realistic"].with_values(**COARSE, newton_rtol=1e-11, newton_xtol=1e-13)
     problem = AimProblem(YCatapult(tight), YAW_BOUNDS, (0.2, 23.0), 0.45, math.radians(9.0))
     action = {"pull": 0.2, "angle": 0.6, "yaw": 0.1}
     landing, jac = Launcher(problem).jacobian(action)

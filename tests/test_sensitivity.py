@@ -35,7 +35,7 @@ from physics.sensitivity import (
 )
 from physics.state import RodState
 
-TIGHT = {"newton_rtol": 1e-11, "newton_xtol": 1e-10}
+TIGHT = {"newton_rtol": 1e-11, "newton_xtol": 1e-13}
 REALISTIC = PRESETS["realistic"].with_values(**TIGHT)
 # The paper preset's string bends and twists: the hidden frame terms act on it.
 PAPER = PRESETS["paper"].with_values(stem_nodes=5, arm_nodes=5, string_nodes=11)
