@@ -72,11 +72,11 @@ WORKER = HERE / "speed_worker.py"
 CURRENT_TREE = HERE.parent
 THREAD_VARIABLES = ("NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
 WORKER_TIMEOUT_S = 900.0
-ROUNDS = 5
+ROUNDS = 4
 QUICK_ROUNDS = 1
 # Timed repeats per worker process: a second or so of timing per worker.
 REPEATS = {
-    "engine:cantilever3d_n51": 5,
+    "engine:cantilever3d_n51": 8,
     "engine:beam2d_n50": 10,
     "launch:y_realistic": 5,
     "launch:y_paper": 4,
@@ -434,6 +434,10 @@ def _number(value: float | None) -> str:
     return f"{value:.0f}" if abs(value) >= 1000 else f"{value:.4g}"
 
 
+def _gain_text(gain: float | None) -> str:
+    return "-" if gain is None else f"{gain:.2f}"
+
+
 def print_table(rows: list[dict], meta: dict) -> None:
     print(
         f"benchmarks.speed, {meta['date']}, {meta['machine']['cpu']} "
@@ -441,6 +445,7 @@ def print_table(rows: list[dict], meta: dict) -> None:
     )
     for label, tree in meta["trees"].items():
         print(f"  {label:<9}{tree['revision']:<28}{tree['path']}")
+    print(f"  {meta['command']}")
     print(f"  {meta['rounds']} rounds, load average {meta['load_before']} -> {meta['load_after']}")
     print(
         f"{'case':<38}{'unit':>9}{'current':>10}{'(median)':>10}{'baseline':>10}{'(median)':>10}"
@@ -452,7 +457,7 @@ def print_table(rows: list[dict], meta: dict) -> None:
         print(
             f"{r['label']:<38}{r['unit']:>9}{_number(r['current']['best']):>10}"
             f"{_number(r['current']['median']):>10}{_number(base.get('best')):>10}"
-            f"{_number(base.get('median')):>10}{_number(r['gain']):>7}  {results}"
+            f"{_number(base.get('median')):>10}{_gain_text(r['gain']):>7}  {results}"
         )
     print(
         "gain: baseline / current (current / baseline for steps/s), > 1 when the current tree "
@@ -485,6 +490,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     repeats = {c: args.repeats or (1 if args.quick else n) for c, n in REPEATS.items()}
 
     started = time.perf_counter()
+    date = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
     load_before = os.getloadavg()
     with contextlib.ExitStack() as stack:
         trees = [Tree("current", CURRENT_TREE, describe(CURRENT_TREE))]
@@ -498,7 +504,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         found = measure(trees, cases, rounds, repeats, warm=not args.quick)
     rows = rows_of(found, cases)
     meta = {
-        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+        "date": date,
+        "command": " ".join(["python -m benchmarks.speed", *(argv or sys.argv[1:])]),
         "machine": machine(),
         "trees": {t.label: {"revision": t.revision, "path": str(t.path)} for t in trees},
         "rounds": rounds,
