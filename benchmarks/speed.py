@@ -28,15 +28,19 @@ Cases (``--case``, repeatable; the default is all):
   with an empty cache (``NUMBA_CACHE_DIR`` a fresh directory): the compile (not in ``--quick``).
 
 How. Every measurement runs in a fresh worker process (``benchmarks/speed_worker.py``, always the
-current tree's, with one thread for numba, OpenBLAS and OpenMP) whose ``sys.path`` and working
-directory point at the tree it measures. ``--against REV`` checks REV out in a temporary ``git
-worktree`` (removed afterwards), warms its numba cache and then alternates the two trees case by
-case, flipping which goes first every round (AB, BA, AB, ...), so that a noisy shared machine
-loads both alike. Each worker makes one untimed first call, then times several repeats. Other
-load only ever adds time, so each tree's figure is the fastest repeat over all rounds (as
-``timeit`` advises; per action for the launches, then averaged) and the median is reported
-beside it. ``gain`` is how many times better the current tree is: baseline / current for costs
-(ms, s, MB, multiples), current / baseline for steps per second.
+current tree's, relying only on the APIs its docstring lists, with one thread for numba,
+OpenBLAS and OpenMP) whose ``sys.path`` and working directory point at the tree it measures.
+``--against REV`` checks REV out in a temporary ``git worktree`` (removed afterwards, with its
+numba cache), warms both trees' numba caches and then alternates the two trees case by case,
+flipping which goes first every round (AB, BA, AB, ...), so that a noisy shared machine loads
+both alike. Each worker makes one untimed first call, then times several repeats. Other load
+only ever adds time, so each tree's figure is the fastest repeat over all rounds (as ``timeit``
+advises; per action for the launches, then averaged) and the median is reported beside it.
+Times are the worker's CPU time (one thread, so the work of one core): on this 2-core shared
+machine a 30 ms launch is preempted whenever other processes run, which wall time counts and CPU
+time does not; ``--json`` has the wall-time figures too (``wall_best``, ``wall_median``).
+``gain`` is how many times better the current tree is: baseline / current for costs (ms, s, MB,
+multiples), current / baseline for steps per second.
 
 Results. Each case keeps the numbers it computed (final positions of the engine cases, landing
 points, Jacobians, env rewards). ``results`` says whether the two trees agree within
@@ -94,14 +98,14 @@ RELATIVE = {"jacobian"}  # compared relative to the largest entry
 
 
 # ---------------------------------------------------------------------------- the rows
-Statistic = Callable[[list[dict]], tuple[float, float]]
+Statistic = Callable[[list[dict], str], tuple[float, float]]  # (outputs, clock) -> best, median
 
 
-def pooled(outputs: list[dict]) -> dict[str, list[float]]:
-    """Every sample of every worker of one tree, by key."""
+def pooled(outputs: list[dict], clock: str) -> dict[str, list[float]]:
+    """Every sample on ``clock`` of every worker of one tree, by key."""
     out: dict[str, list[float]] = {}
     for o in outputs:
-        for key, values in o["samples"].items():
+        for key, values in o["samples"][clock].items():
             out.setdefault(key, []).extend(values)
     return out
 
@@ -109,8 +113,8 @@ def pooled(outputs: list[dict]) -> dict[str, list[float]]:
 def per_call(scale: float) -> Statistic:
     """Mean over the keys of each key's fastest (and median) sample, times ``scale``."""
 
-    def stat(outputs: list[dict]) -> tuple[float, float]:
-        samples = pooled(outputs).values()
+    def stat(outputs: list[dict], clock: str) -> tuple[float, float]:
+        samples = pooled(outputs, clock).values()
         best = statistics.fmean(min(s) for s in samples)
         median = statistics.fmean(statistics.median(s) for s in samples)
         return scale * best, scale * median
@@ -118,14 +122,14 @@ def per_call(scale: float) -> Statistic:
     return stat
 
 
-def per_second(outputs: list[dict]) -> tuple[float, float]:
-    steps = pooled(outputs)["step"]
+def per_second(outputs: list[dict], clock: str) -> tuple[float, float]:
+    steps = pooled(outputs, clock)["step"]
     return 1.0 / min(steps), 1.0 / statistics.median(steps)
 
 
-def sensitivity_multiple(outputs: list[dict]) -> tuple[float, float]:
+def sensitivity_multiple(outputs: list[dict], clock: str) -> tuple[float, float]:
     """Summed over the actions: launch with sensitivities / plain launch."""
-    samples = pooled(outputs)
+    samples = pooled(outputs, clock)
 
     def total(kind: str, reduce: Callable) -> float:
         return sum(reduce(v) for k, v in samples.items() if k.startswith(kind))
@@ -137,10 +141,10 @@ def sensitivity_multiple(outputs: list[dict]) -> tuple[float, float]:
 
 
 def per_process(field: str) -> Statistic:
-    """The least and the median of one figure of each worker process."""
+    """The least and the median of one figure of each worker process (by clock if timed)."""
 
-    def stat(outputs: list[dict]) -> tuple[float, float]:
-        values = [o[field] for o in outputs]
+    def stat(outputs: list[dict], clock: str) -> tuple[float, float]:
+        values = [o[field][clock] if isinstance(o[field], dict) else o[field] for o in outputs]
         return min(values), statistics.median(values)
 
     return stat
@@ -402,9 +406,18 @@ def rows_of(found: dict[str, dict[str, list[dict]]], cases: list[str]) -> list[d
 
 
 def _figures(row: Row, outputs: list[dict]) -> dict:
-    best, median = row.statistic(outputs)
-    samples = sum(len(v) for v in pooled(outputs).values())
-    return {"best": best, "median": median, "processes": len(outputs), "samples": samples}
+    """The row's figures on CPU time (``best``, ``median``) and on wall time."""
+    best, median = row.statistic(outputs, "cpu")
+    wall_best, wall_median = row.statistic(outputs, "wall")
+    samples = sum(len(v) for v in pooled(outputs, "cpu").values())
+    return {
+        "best": best,
+        "median": median,
+        "wall_best": wall_best,
+        "wall_median": wall_median,
+        "processes": len(outputs),
+        "samples": samples,
+    }
 
 
 def _gain(row: Row, current: float, baseline: float) -> float:
@@ -441,7 +454,7 @@ def _gain_text(gain: float | None) -> str:
 def print_table(rows: list[dict], meta: dict) -> None:
     print(
         f"benchmarks.speed, {meta['date']}, {meta['machine']['cpu']} "
-        f"({meta['machine']['cores']} cores), one thread per process"
+        f"({meta['machine']['cores']} cores), one thread per process, CPU time"
     )
     for label, tree in meta["trees"].items():
         print(f"  {label:<9}{tree['revision']:<28}{tree['path']}")

@@ -37,7 +37,10 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 
-STARTED = time.perf_counter()  # before anything of the tree is imported
+# Every sample is taken on both clocks: the process's CPU time (all of it on one thread here),
+# which other processes' load hardly changes, and wall time.
+CLOCKS = {"cpu": time.process_time, "wall": time.perf_counter}
+STARTED = {name: clock() for name, clock in CLOCKS.items()}  # before the tree is imported
 
 # Engine cases: the cases of benchmarks/engine.py (dt 0.01 s, implicit Euler), 100 steps a run.
 ENGINE_STEPS = 100
@@ -93,10 +96,11 @@ def landing(result) -> list[float] | None:
     return [float(result.range), float(result.lateral)] if result.status == "ok" else None
 
 
-def timed(call: Callable[[], object]) -> tuple[float, object]:
-    started = time.perf_counter()
+def timed(call: Callable[[], object]) -> tuple[dict[str, float], object]:
+    """Seconds of ``call()`` on each clock, and its value."""
+    started = {name: clock() for name, clock in CLOCKS.items()}
     out = call()
-    return time.perf_counter() - started, out
+    return {name: clock() - started[name] for name, clock in CLOCKS.items()}, out
 
 
 def spread(a: Sequence, b: Sequence) -> float:
@@ -111,20 +115,22 @@ def spread(a: Sequence, b: Sequence) -> float:
 
 
 class Record:
-    """What one case measured: samples (s) by key, the first call, the fingerprint."""
+    """What one case measured: samples (s) by clock and key, the first call, the fingerprint."""
 
     def __init__(self) -> None:
-        self.samples: dict[str, list[float]] = {}
-        self.first_call_s: float | None = None
+        self.samples: dict[str, dict[str, list[float]]] = {name: {} for name in CLOCKS}
+        self.first_call_s: dict[str, float] | None = None
         self.fingerprint: dict[str, list] = {}
         self.repeat_spread = 0.0  # how far a repeat's results moved from the first call's
 
     def first(self) -> None:
         if self.first_call_s is None:
-            self.first_call_s = time.perf_counter() - STARTED
+            self.first_call_s = {name: clock() - STARTED[name] for name, clock in CLOCKS.items()}
 
-    def add(self, key: str, seconds: float) -> None:
-        self.samples.setdefault(key, []).append(seconds)
+    def add(self, key: str, seconds: dict[str, float], per: int = 1) -> None:
+        """One sample of ``key``: ``seconds`` on each clock, divided by ``per``."""
+        for name, value in seconds.items():
+            self.samples[name].setdefault(key, []).append(value / per)
 
     def check(self, name: str, value) -> None:
         """Keep the first value of ``name``; later repeats must reproduce it."""
@@ -148,7 +154,7 @@ def engine(name: str, repeats: int, rec: Record) -> None:
     rec.check("final_q", out.states[-1].q.tolist())
     for _ in range(repeats):
         seconds, out = timed(run)
-        rec.add("step", seconds / out.n_steps)
+        rec.add("step", seconds, per=out.n_steps)
         rec.check("final_q", out.states[-1].q.tolist())
 
 
@@ -227,7 +233,7 @@ def env(env_id: str, repeats: int, rec: Record) -> None:
     for _ in range(repeats):
         reseed()
         seconds, rewards = timed(episodes)
-        rec.add("step", seconds / ENV_BLOCK[env_id])
+        rec.add("step", seconds, per=ENV_BLOCK[env_id])
         rec.check("reward", rewards)
     environment.close()
 

@@ -17,11 +17,12 @@ from benchmarks import engine, speed, speed_worker
 
 
 def _output(fingerprint: dict, samples: dict | None = None, repeat_spread: float = 0.0) -> dict:
+    """A worker's output for one case, with the same samples on both clocks."""
     return {
-        "samples": samples or {},
+        "samples": {"cpu": samples or {}, "wall": samples or {}},
         "fingerprint": fingerprint,
         "repeat_spread": repeat_spread,
-        "first_call_s": 1.0,
+        "first_call_s": {"cpu": 1.0, "wall": 1.5},
         "peak_rss_mb": 100.0,
     }
 
@@ -47,6 +48,7 @@ def test_quick_run_against_the_same_tree(capsys):
         figures = row[tree]
         assert figures["processes"] == 1 and figures["samples"] == 1
         assert 0.0 < figures["best"] <= figures["median"] < math.inf
+        assert 0.0 < figures["wall_best"] <= figures["wall_median"] < math.inf
     assert row["gain"] == pytest.approx(row["baseline"]["best"] / row["current"]["best"])
     assert row["results"]["agree"] is True
     assert row["results"]["text"].startswith("same (final_q")
@@ -82,16 +84,18 @@ def test_jacobians_are_compared_relative_to_their_largest_entry():
 def test_statistics_take_the_fastest_repeat_of_every_worker():
     first = _output({}, {"a0": [0.030, 0.020], "a1": [0.050]})
     second = _output({}, {"a0": [0.025], "a1": [0.040, 0.060]})
-    best, median = speed.per_call(1e3)([first, second])
+    best, median = speed.per_call(1e3)([first, second], "cpu")
     assert best == pytest.approx((20.0 + 40.0) / 2)
     assert median == pytest.approx((25.0 + 50.0) / 2)
     steps = _output({}, {"step": [0.5, 0.25, 1.0]})
-    assert speed.per_second([steps]) == pytest.approx((4.0, 2.0))
+    assert speed.per_second([steps], "wall") == pytest.approx((4.0, 2.0))
     sens = _output(
         {},
         {"launch_0": [1.0, 2.0], "jacobian_0": [3.0], "launch_1": [1.0], "jacobian_1": [1.0, 5.0]},
     )
-    assert speed.sensitivity_multiple([sens])[0] == pytest.approx((3.0 + 1.0) / (1.0 + 1.0))
+    assert speed.sensitivity_multiple([sens], "cpu")[0] == pytest.approx((3.0 + 1.0) / (1.0 + 1.0))
+    assert speed.per_process("first_call_s")([first, second], "wall") == (1.5, 1.5)
+    assert speed.per_process("peak_rss_mb")([first, second], "cpu") == (100.0, 100.0)
 
 
 def test_worker_cases_are_the_engine_benchmarks_cases():
