@@ -17,36 +17,42 @@ Cases (``--case``, repeatable; the default is all):
   ``Y_ACTIONS``, ``BEAM_ACTIONS``: the paper's or the accuracy benchmark's action, and three
   others across the environments' action boxes, so that no single action decides).
 * ``env:YCatapult-v0``, ``env:BeamCatapult-v0``: steps per second (a step of these one-step
-  episodes is a reset and a launch) of one environment with its defaults, seeded random actions;
-  the same process gives ``peak RSS`` (``resource.getrusage``, a fresh process that made and
-  stepped one environment) and ``first call`` (imports, make, first step).
+  episodes is a reset and a launch) of one environment in the process, with its defaults and
+  seeded random actions, the same ones in every repeat.
 * ``sensitivity:y_realistic``, ``sensitivity:y_paper``: the time of a launch with forward
   sensitivities (``physics.sensitivity.launch_jacobian``) as a multiple of a plain launch of the
   same action, summed over 2 actions.
-* ``first call, Y launch``: from a fresh process's start (before ``physics`` is imported) to the
-  end of its first launch, with numba's on-disk cache present; ``cold:y_realistic`` the same
-  with an empty cache (``NUMBA_CACHE_DIR`` a fresh directory): the compile (not in ``--quick``).
+* From fresh processes (probes): ``first call``, from the process's start (before ``physics`` is
+  imported) to the end of its first Y launch (with ``launch:y_realistic``) or of its first env
+  step (make included, with ``env:YCatapult-v0``), numba's on-disk cache present; ``peak RSS``
+  (``resource.getrusage``) of a process that made and stepped one environment (with the env
+  cases); ``cold:y_realistic``: the first Y launch with an empty cache (``NUMBA_CACHE_DIR`` a
+  fresh directory), i.e. the compile; once per tree, not in ``--quick``.
 
-How. Every measurement runs in a fresh worker process (``benchmarks/speed_worker.py``, always the
-current tree's, relying only on the APIs its docstring lists, with one thread for numba,
-OpenBLAS and OpenMP) whose ``sys.path`` and working directory point at the tree it measures.
-``--against REV`` checks REV out in a temporary ``git worktree`` (removed afterwards, with its
-numba cache), warms both trees' numba caches and then alternates the two trees case by case,
-flipping which goes first every round (AB, BA, AB, ...), so that a noisy shared machine loads
-both alike. Each worker makes one untimed first call, then times several repeats. Other load
-only ever adds time, so each tree's figure is the fastest repeat over all rounds (as ``timeit``
-advises; per action for the launches, then averaged) and the median is reported beside it.
-Times are the worker's CPU time (one thread, so the work of one core): on this 2-core shared
-machine a 30 ms launch is preempted whenever other processes run, which wall time counts and CPU
-time does not; ``--json`` has the wall-time figures too (``wall_best``, ``wall_median``).
+How. Every measurement runs in fresh worker processes (``benchmarks/speed_worker.py``, always the
+current tree's, relying only on the APIs its docstring lists; one thread for numba, OpenBLAS and
+OpenMP) whose ``sys.path`` and working directory point at the tree they measure. ``--against
+REV`` checks REV out in a temporary ``git worktree`` (removed afterwards, with its numba cache)
+and warms both trees' numba caches. Then every round starts one worker per tree; for each case
+both set it up (untimed first calls), and the parent asks them for one timed repeat at a time,
+alternating the trees and flipping which goes first (AB BA AB ...), so that the two trees'
+repeats are a fraction of a second apart and a noisy shared machine loads both alike; the
+probes alternate the same way. Other load only ever adds time, so each tree's figure is its
+fastest repeat over all rounds (as ``timeit`` advises; per action or env step, then averaged)
+and the median is reported beside it. Times are the worker's CPU time, the work of its one
+thread: on this 2-core shared machine a 30 ms launch is preempted whenever other processes run,
+which wall time counts and CPU time does not (``--json`` has the wall-time figures too).
+
 ``gain`` is how many times better the current tree is: baseline / current for costs (ms, s, MB,
-multiples), current / baseline for steps per second.
+multiples), current / baseline for steps per second, from the two fastest figures; ``paired``
+is the median of the same ratio over the pairs of repeats taken side by side, which does not
+depend on one lucky repeat: where the two differ, the machine was too noisy to tell.
 
-Results. Each case keeps the numbers it computed (final positions of the engine cases, landing
+Results. Each case keeps the numbers it computed (the final state of the engine cases, landing
 points, Jacobians, env rewards). ``results`` says whether the two trees agree within
-``TOLERANCES`` (1e-6: m for positions, landings and distance rewards; relative to the largest
-entry for Jacobians) and whether every repeat of a tree reproduced its first call; otherwise the
-row is flagged.
+``TOLERANCES`` (1e-6: m (and rad) for states, landings and distance rewards; relative to the
+largest entry for Jacobians) and whether every repeat and process of a tree reproduced its
+first result; otherwise the row is flagged.
 """
 
 from __future__ import annotations
@@ -66,7 +72,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from benchmarks.speed_worker import spread
@@ -75,37 +81,41 @@ HERE = Path(__file__).resolve().parent
 WORKER = HERE / "speed_worker.py"
 CURRENT_TREE = HERE.parent
 THREAD_VARIABLES = ("NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
-WORKER_TIMEOUT_S = 900.0
-ROUNDS = 4
+EXIT_TIMEOUT_S = 60.0
+ROUNDS = 5
 QUICK_ROUNDS = 1
-# Timed repeats per worker process: a second or so of timing per worker.
+# Timed repeats per tree and round: about a second of timing each.
 REPEATS = {
-    "engine:cantilever3d_n51": 8,
-    "engine:beam2d_n50": 10,
-    "launch:y_realistic": 5,
-    "launch:y_paper": 4,
+    "engine:cantilever3d_n51": 10,
+    "engine:beam2d_n50": 20,
+    "launch:y_realistic": 6,
+    "launch:y_paper": 5,
     "launch:beam": 2,
-    "env:YCatapult-v0": 3,
-    "env:BeamCatapult-v0": 2,
-    "sensitivity:y_realistic": 3,
-    "sensitivity:y_paper": 3,
+    "env:YCatapult-v0": 4,
+    "env:BeamCatapult-v0": 3,
+    "sensitivity:y_realistic": 4,
+    "sensitivity:y_paper": 4,
 }
-COLD = "cold:y_realistic"  # measured by the first launch of launch:y_realistic, empty cache
+COLD = "cold:y_realistic"
 CASES = (*REPEATS, COLD)
+# Probes: fresh processes that set one case up (first call, peak RSS) and exit.
+PROBES = ("launch:y_realistic", "env:YCatapult-v0", "env:BeamCatapult-v0")
 # Largest difference of the results between trees (and between repeats of a tree).
 TOLERANCES = {"final_q": 1e-6, "landing": 1e-6, "reward": 1e-6, "jacobian": 1e-6}
 RELATIVE = {"jacobian"}  # compared relative to the largest entry
 
 
 # ---------------------------------------------------------------------------- the rows
-Statistic = Callable[[list[dict], str], tuple[float, float]]  # (outputs, clock) -> best, median
+# A record is a worker's answer: a repeat's {"samples": {clock: {key: [s]}}} or a probe's
+# {"first_call_s": {clock: s}, "peak_rss_mb": MB}.
+Statistic = Callable[[list[dict], str], tuple[float, float]]  # (records, clock) -> best, median
 
 
-def pooled(outputs: list[dict], clock: str) -> dict[str, list[float]]:
-    """Every sample on ``clock`` of every worker of one tree, by key."""
+def pooled(records: list[dict], clock: str) -> dict[str, list[float]]:
+    """Every sample on ``clock`` of one tree's repeats, by key."""
     out: dict[str, list[float]] = {}
-    for o in outputs:
-        for key, values in o["samples"][clock].items():
+    for r in records:
+        for key, values in r["samples"][clock].items():
             out.setdefault(key, []).extend(values)
     return out
 
@@ -113,8 +123,8 @@ def pooled(outputs: list[dict], clock: str) -> dict[str, list[float]]:
 def per_call(scale: float) -> Statistic:
     """Mean over the keys of each key's fastest (and median) sample, times ``scale``."""
 
-    def stat(outputs: list[dict], clock: str) -> tuple[float, float]:
-        samples = pooled(outputs, clock).values()
+    def stat(records: list[dict], clock: str) -> tuple[float, float]:
+        samples = pooled(records, clock).values()
         best = statistics.fmean(min(s) for s in samples)
         median = statistics.fmean(statistics.median(s) for s in samples)
         return scale * best, scale * median
@@ -122,14 +132,15 @@ def per_call(scale: float) -> Statistic:
     return stat
 
 
-def per_second(outputs: list[dict], clock: str) -> tuple[float, float]:
-    steps = pooled(outputs, clock)["step"]
-    return 1.0 / min(steps), 1.0 / statistics.median(steps)
+def per_second(records: list[dict], clock: str) -> tuple[float, float]:
+    """Steps per second from the mean over the steps of each step's fastest (median) time."""
+    best, median = per_call(1.0)(records, clock)
+    return 1.0 / best, 1.0 / median
 
 
-def sensitivity_multiple(outputs: list[dict], clock: str) -> tuple[float, float]:
+def sensitivity_multiple(records: list[dict], clock: str) -> tuple[float, float]:
     """Summed over the actions: launch with sensitivities / plain launch."""
-    samples = pooled(outputs, clock)
+    samples = pooled(records, clock)
 
     def total(kind: str, reduce: Callable) -> float:
         return sum(reduce(v) for k, v in samples.items() if k.startswith(kind))
@@ -140,11 +151,11 @@ def sensitivity_multiple(outputs: list[dict], clock: str) -> tuple[float, float]
     )
 
 
-def per_process(field: str) -> Statistic:
-    """The least and the median of one figure of each worker process (by clock if timed)."""
+def per_process(name: str) -> Statistic:
+    """The least and the median of one figure of the probes (by clock if timed)."""
 
-    def stat(outputs: list[dict], clock: str) -> tuple[float, float]:
-        values = [o[field][clock] if isinstance(o[field], dict) else o[field] for o in outputs]
+    def stat(records: list[dict], clock: str) -> tuple[float, float]:
+        values = [r[name][clock] if isinstance(r[name], dict) else r[name] for r in records]
         return min(values), statistics.median(values)
 
     return stat
@@ -152,19 +163,19 @@ def per_process(field: str) -> Statistic:
 
 @dataclass(frozen=True)
 class Row:
-    """One line of the table: a figure of the outputs of one case's workers (``source``, by
-    default the case named ``name``)."""
+    """One line of the table: a figure of one tree's records of ``source``, the repeats of the
+    case named ``name`` unless ``probe`` (the probes of that case)."""
 
     name: str
     label: str
     unit: str
     statistic: Statistic
     source: str = ""
+    probe: bool = False
     higher_is_better: bool = False
-    checks_results: bool = True
 
     @property
-    def case(self) -> str:
+    def key(self) -> str:
         return self.source or self.name
 
 
@@ -197,7 +208,7 @@ ROWS = (
         "s",
         FIRST_CALL,
         "launch:y_realistic",
-        checks_results=False,
+        probe=True,
     ),
     Row(
         "first_call:YCatapult-v0",
@@ -205,16 +216,16 @@ ROWS = (
         "s",
         FIRST_CALL,
         "env:YCatapult-v0",
-        checks_results=False,
+        probe=True,
     ),
-    Row(COLD, "first call, Y launch (empty cache)", "s", FIRST_CALL),
+    Row(COLD, "first call, Y launch (empty cache)", "s", FIRST_CALL, probe=True),
     Row(
         "rss:YCatapult-v0",
         "peak RSS, YCatapult-v0 process",
         "MB",
         PEAK_RSS,
         "env:YCatapult-v0",
-        checks_results=False,
+        probe=True,
     ),
     Row(
         "rss:BeamCatapult-v0",
@@ -222,7 +233,7 @@ ROWS = (
         "MB",
         PEAK_RSS,
         "env:BeamCatapult-v0",
-        checks_results=False,
+        probe=True,
     ),
 )
 
@@ -321,57 +332,122 @@ def baseline_worktree(revision: str) -> Iterator[Tree]:
             git(CURRENT_TREE, "worktree", "remove", "--force", str(path))
 
 
-def run_worker(tree: Tree, cases: list[str], repeats: int, cache_dir: str | None = None) -> dict:
-    """One fresh worker process on ``tree``: its JSON output; RuntimeError if it failed."""
-    env = dict(os.environ, PYTHONPATH=str(tree.path))
-    env.update({name: "1" for name in THREAD_VARIABLES})
-    if cache_dir is not None:
-        env["NUMBA_CACHE_DIR"] = cache_dir
-    command = [sys.executable, str(WORKER), str(tree.path), ",".join(cases), str(repeats)]
-    out = subprocess.run(
-        command, cwd=tree.path, env=env, capture_output=True, text=True, timeout=WORKER_TIMEOUT_S
-    )
-    if out.returncode:
-        raise RuntimeError(
-            f"the worker on the {tree.label} tree ({tree.path}) failed on {cases}:\n"
-            f"{out.stderr.strip()[-3000:]}"
+@dataclass
+class Found:
+    """One tree's records: repeats by case, probes by case, results of every process by case."""
+
+    repeats: dict[str, list[dict]] = field(default_factory=dict)
+    probes: dict[str, list[dict]] = field(default_factory=dict)
+    results: dict[str, list[dict]] = field(default_factory=dict)
+
+
+class Worker:
+    """A worker process on one tree, answering one command at a time (a context manager)."""
+
+    def __init__(self, tree: Tree, cache_dir: str | None = None) -> None:
+        self.tree = tree
+        env = dict(os.environ, PYTHONPATH=str(tree.path))
+        env.update({name: "1" for name in THREAD_VARIABLES})
+        if cache_dir is not None:
+            env["NUMBA_CACHE_DIR"] = cache_dir
+        self._log = tempfile.TemporaryFile(mode="w+")  # its stderr, shown if it fails
+        self._process = subprocess.Popen(
+            [sys.executable, str(WORKER), str(tree.path)],
+            cwd=tree.path,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=self._log,
+            text=True,
         )
-    return json.loads(out.stdout.strip().splitlines()[-1])
+
+    def __enter__(self) -> Worker:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._process.poll() is None:
+            self._process.kill()
+        self._process.wait()
+        self._log.close()
+
+    def ask(self, op: str, case: str | None = None) -> dict:
+        """The worker's answer to one command; RuntimeError if it failed."""
+        command = {"op": op, "case": case}
+        with contextlib.suppress(BrokenPipeError):  # a dead worker: reported below
+            self._process.stdin.write(json.dumps(command) + "\n")
+            self._process.stdin.flush()
+        line = self._process.stdout.readline()
+        reply = json.loads(line) if line else {}
+        if "error" in reply or not line:
+            self._log.seek(0)
+            detail = reply.get("error") or self._log.read()[-3000:]
+            raise RuntimeError(
+                f"the worker on the {self.tree.label} tree ({self.tree.path}) failed on "
+                f"{command}:\n{detail.strip()}"
+            )
+        return reply
+
+    def exit(self) -> float:
+        """End the worker; its peak resident set size (MB)."""
+        peak = self.ask("exit")["peak_rss_mb"]
+        self._process.wait(timeout=EXIT_TIMEOUT_S)
+        return peak
 
 
-def outputs_of(process: dict) -> list[dict]:
-    """The per-case outputs of one worker process, each with the process's peak RSS."""
-    return [dict(r, peak_rss_mb=process["peak_rss_mb"]) for r in process["results"]]
+def probe(tree: Tree, case: str, found: Found, key: str, cache_dir: str | None = None) -> None:
+    """A fresh process that sets ``case`` up and exits: its first call and peak RSS."""
+    with Worker(tree, cache_dir) as worker:
+        first_call = worker.ask("open", case)["first_call_s"]
+        found.results.setdefault(case, []).append(worker.ask("close", case))
+        record = {"first_call_s": first_call, "peak_rss_mb": worker.exit()}
+    found.probes.setdefault(key, []).append(record)
+
+
+def alternate(trees: list, first: int) -> list:
+    """The trees in turn, starting with ``trees[first % 2]`` (AB for even, BA for odd)."""
+    return trees if first % 2 == 0 else trees[::-1]
 
 
 def measure(
     trees: list[Tree], cases: list[str], rounds: int, repeats: dict[str, int], warm: bool
-) -> dict[str, dict[str, list[dict]]]:
-    """Outputs by tree label and case: the cold first calls, then ``rounds`` rounds of every
-    case on every tree, alternating the trees and flipping their order every round."""
-    found: dict[str, dict[str, list[dict]]] = {t.label: {} for t in trees}
-
-    def record(tree: Tree, case: str, process: dict) -> None:
-        found[tree.label].setdefault(case, []).extend(outputs_of(process))
-
-    timed = [c for c in cases if c != COLD]
+) -> dict[str, Found]:
+    """Every tree's records: the cold first calls, then ``rounds`` rounds of probes and of
+    every case's repeats, the trees alternating (see the module docstring)."""
+    found = {t.label: Found() for t in trees}
+    timed = [c for c in cases if c in REPEATS]
     if COLD in cases:
         for tree in trees:
             _progress(f"cold first call on {tree.label} (compiles with an empty numba cache)")
             with tempfile.TemporaryDirectory(prefix="speed-numba-") as cache:
-                record(tree, COLD, run_worker(tree, ["launch:y_realistic"], 0, cache))
+                probe(tree, "launch:y_realistic", found[tree.label], COLD, cache)
     if warm and timed:
         for tree in trees:
             _progress(f"warming the numba cache of {tree.label}")
-            run_worker(tree, timed, 0)
+            with Worker(tree) as worker:
+                for case in timed:
+                    worker.ask("open", case)
+                worker.exit()
     for r in range(rounds):
-        order = trees if r % 2 == 0 else trees[::-1]
-        for case in timed:
-            for tree in order:
-                started = time.perf_counter()
-                record(tree, case, run_worker(tree, [case], repeats[case]))
-                seconds = time.perf_counter() - started
-                _progress(f"round {r + 1}/{rounds} {case} on {tree.label}: {seconds:.1f} s")
+        started = time.perf_counter()
+        for case in (c for c in PROBES if c in timed):
+            for tree in alternate(trees, r):
+                probe(tree, case, found[tree.label], case)
+        with contextlib.ExitStack() as stack:
+            workers = [stack.enter_context(Worker(t)) for t in alternate(trees, r)]
+            for case in timed:
+                for worker in workers:
+                    worker.ask("open", case)
+                for k in range(repeats[case]):
+                    for worker in alternate(workers, k):
+                        record = worker.ask("sample", case)
+                        found[worker.tree.label].repeats.setdefault(case, []).append(record)
+                for worker in workers:
+                    found[worker.tree.label].results.setdefault(case, []).append(
+                        worker.ask("close", case)
+                    )
+            for worker in workers:
+                worker.exit()
+        _progress(f"round {r + 1}/{rounds}: {time.perf_counter() - started:.0f} s")
     return found
 
 
@@ -380,13 +456,14 @@ def _progress(message: str) -> None:
 
 
 # ---------------------------------------------------------------------------- report
-def rows_of(found: dict[str, dict[str, list[dict]]], cases: list[str]) -> list[dict]:
+def rows_of(found: dict[str, Found]) -> list[dict]:
+    """The table's rows with data in ``found``."""
     rows = []
     for row in ROWS:
-        if row.case not in cases:
+        current = _records(row, found["current"])
+        if not current:
             continue
-        current = found["current"][row.case]
-        baseline = found.get("baseline", {}).get(row.case)
+        baseline = _records(row, found["baseline"]) if "baseline" in found else None
         out = {
             "case": row.name,
             "label": row.label,
@@ -395,28 +472,38 @@ def rows_of(found: dict[str, dict[str, list[dict]]], cases: list[str]) -> list[d
             "current": _figures(row, current),
             "baseline": _figures(row, baseline) if baseline else None,
             "gain": None,
-            "gain_median": None,
-            "results": results_check(current, baseline) if row.checks_results else None,
+            "paired_gain": None,
+            "results": None,
         }
         if baseline:
             out["gain"] = _gain(row, out["current"]["best"], out["baseline"]["best"])
-            out["gain_median"] = _gain(row, out["current"]["median"], out["baseline"]["median"])
+            out["paired_gain"] = statistics.median(
+                _gain(row, row.statistic([c], "cpu")[0], row.statistic([b], "cpu")[0])
+                for c, b in zip(current, baseline, strict=True)
+            )
+        if not row.probe:
+            out["results"] = results_check(
+                found["current"].results[row.key],
+                found["baseline"].results[row.key] if baseline else None,
+            )
         rows.append(out)
     return rows
 
 
-def _figures(row: Row, outputs: list[dict]) -> dict:
+def _records(row: Row, found: Found) -> list[dict]:
+    return (found.probes if row.probe else found.repeats).get(row.key, [])
+
+
+def _figures(row: Row, records: list[dict]) -> dict:
     """The row's figures on CPU time (``best``, ``median``) and on wall time."""
-    best, median = row.statistic(outputs, "cpu")
-    wall_best, wall_median = row.statistic(outputs, "wall")
-    samples = sum(len(v) for v in pooled(outputs, "cpu").values())
+    best, median = row.statistic(records, "cpu")
+    wall_best, wall_median = row.statistic(records, "wall")
     return {
         "best": best,
         "median": median,
         "wall_best": wall_best,
         "wall_median": wall_median,
-        "processes": len(outputs),
-        "samples": samples,
+        "records": len(records),
     }
 
 
@@ -462,7 +549,7 @@ def print_table(rows: list[dict], meta: dict) -> None:
     print(f"  {meta['rounds']} rounds, load average {meta['load_before']} -> {meta['load_after']}")
     print(
         f"{'case':<38}{'unit':>9}{'current':>10}{'(median)':>10}{'baseline':>10}{'(median)':>10}"
-        f"{'gain':>7}  results"
+        f"{'gain':>7}{'paired':>8}  results"
     )
     for r in rows:
         base = r["baseline"] or {}
@@ -470,12 +557,14 @@ def print_table(rows: list[dict], meta: dict) -> None:
         print(
             f"{r['label']:<38}{r['unit']:>9}{_number(r['current']['best']):>10}"
             f"{_number(r['current']['median']):>10}{_number(base.get('best')):>10}"
-            f"{_number(base.get('median')):>10}{_gain_text(r['gain']):>7}  {results}"
+            f"{_number(base.get('median')):>10}{_gain_text(r['gain']):>7}"
+            f"{_gain_text(r['paired_gain']):>8}  {results}"
         )
     print(
-        "gain: baseline / current (current / baseline for steps/s), > 1 when the current tree "
-        f"is better; wall time {meta['wall_s']:.0f} s"
+        "gain: baseline / current (current / baseline for steps/s) of the fastest, paired: its "
+        "median over side-by-side repeats; > 1 when the current tree is better"
     )
+    print(f"wall time {meta['wall_s']:.0f} s")
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -485,8 +574,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
     against.add_argument("--against", metavar="REV", help="a git revision to measure beside")
     against.add_argument("--against-tree", metavar="DIR", type=Path, help="a checkout to measure")
     parser.add_argument("--case", action="append", choices=CASES, help="only these (repeatable)")
-    parser.add_argument("--rounds", type=int, help=f"rounds of workers (default {ROUNDS})")
-    parser.add_argument("--repeats", type=int, help="timed repeats per worker (default per case)")
+    parser.add_argument("--rounds", type=int, help=f"rounds (default {ROUNDS})")
+    parser.add_argument(
+        "--repeats", type=int, help="timed repeats per tree and round (default per case)"
+    )
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -515,7 +606,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                 raise ValueError(f"--against-tree must be a source tree with physics/, got {path}")
             trees.append(Tree("baseline", path, describe(path)))
         found = measure(trees, cases, rounds, repeats, warm=not args.quick)
-    rows = rows_of(found, cases)
+    rows = rows_of(found)
     meta = {
         "date": date,
         "command": " ".join(["python -m benchmarks.speed", *(argv or sys.argv[1:])]),

@@ -1,14 +1,22 @@
-"""The measuring worker of ``benchmarks.speed``: one fresh process, one source tree.
+"""The measuring worker of ``benchmarks.speed``: one fresh process on one source tree.
 
-    python benchmarks/speed_worker.py TREE CASE[,CASE...] REPEATS
+    python benchmarks/speed_worker.py TREE
 
-``benchmarks.speed`` runs this file, always the current tree's copy, as a script in a fresh
-subprocess for every measurement; ``TREE`` (the current tree or a baseline checkout) replaces
-the script's directory at the front of ``sys.path``, so ``physics`` and ``catapult_env`` are
-imported from ``TREE``. It prints one JSON line: per case the timing samples (s), the results
-that must not change (``fingerprint``), the time from the worker's start to the end of its
-first call (imports, numba's cache load or compile, the first launch or step) and the
-process's peak resident set size.
+``benchmarks.speed`` runs this file, always the current tree's copy, as a script; ``TREE`` (the
+current tree or a baseline checkout) replaces the script's directory at the front of
+``sys.path``, so ``physics`` and ``catapult_env`` are imported from ``TREE``. The worker answers
+one JSON command per line on stdin with one JSON line on stdout:
+
+* ``{"op": "open", "case": C}``: set the case up and make its untimed first calls; answers the
+  time from the worker's start to the end of its first call (``first_call_s``: imports, numba's
+  cache load or compile, the first launch or step; meaningful for the first case a process
+  opens);
+* ``{"op": "sample", "case": C}``: one timed repeat; answers its seconds by clock and key;
+* ``{"op": "close", "case": C}``: answers the case's results (``fingerprint``) and how far any
+  repeat moved from them (``repeat_spread``);
+* ``{"op": "exit"}``: answers the process's peak resident set size and ends.
+
+An error answers ``{"error": traceback}``.
 
 The same code runs against old trees, so it relies only on these APIs (present at ``b288c14``
 and kept since); anything else the benchmark needs is written out here:
@@ -35,10 +43,11 @@ import os
 import resource
 import sys
 import time
+import traceback
 from collections.abc import Callable, Sequence
 
 # Every sample is taken on both clocks: the process's CPU time (all of it on one thread here),
-# which other processes' load hardly changes, and wall time.
+# which leaves out the time other processes hold the core, and wall time.
 CLOCKS = {"cpu": time.process_time, "wall": time.perf_counter}
 STARTED = {name: clock() for name, clock in CLOCKS.items()}  # before the tree is imported
 
@@ -51,7 +60,7 @@ Y_ACTIONS = ((0.3, 45.0, 0.0), (0.1, 20.0, 0.0), (0.2, 55.0, 0.0), (0.25, 35.0, 
 # Beam actions (pull m, clamp angle deg): the accuracy benchmark's case first.
 BEAM_ACTIONS = ((0.2, 20.0), (0.1, 10.0), (0.3, 35.0), (0.15, 60.0))
 SENSITIVITY_ACTIONS = ((0.3, 45.0, 0.0), (0.25, 35.0, 10.0))
-# Environment steps (reset + step of a one-step episode) timed as one block.
+# Environment steps (reset + step of a one-step episode) per repeat.
 ENV_BLOCK = {"YCatapult-v0": 8, "BeamCatapult-v0": 3}
 ENV_SEED = 0
 
@@ -122,6 +131,7 @@ class Record:
         self.first_call_s: dict[str, float] | None = None
         self.fingerprint: dict[str, list] = {}
         self.repeat_spread = 0.0  # how far a repeat's results moved from the first call's
+        self.close: Callable[[], None] = lambda: None  # frees what the case holds
 
     def first(self) -> None:
         if self.first_call_s is None:
@@ -140,7 +150,11 @@ class Record:
             self.repeat_spread = max(self.repeat_spread, spread(self.fingerprint[name], value))
 
 
-def engine(name: str, repeats: int, rec: Record) -> None:
+Sample = Callable[[], None]  # one timed repeat of an open case, recorded in its Record
+
+
+def engine(name: str, rec: Record) -> Sample:
+    """100 implicit Euler steps from rest."""
     from physics import integrate
 
     model = ENGINE_MODELS[name]()
@@ -149,13 +163,15 @@ def engine(name: str, repeats: int, rec: Record) -> None:
         state = model.rest_state()
         return integrate(model, state, ENGINE_STEPS * ENGINE_DT, ENGINE_DT, record_energies=False)
 
-    out = run()
+    rec.check("final_q", run().states[-1].q.tolist())
     rec.first()
-    rec.check("final_q", out.states[-1].q.tolist())
-    for _ in range(repeats):
+
+    def sample() -> None:
         seconds, out = timed(run)
         rec.add("step", seconds, per=out.n_steps)
         rec.check("final_q", out.states[-1].q.tolist())
+
+    return sample
 
 
 def _scene_launcher(scene: str) -> tuple[Callable, tuple]:
@@ -171,19 +187,24 @@ def _scene_launcher(scene: str) -> tuple[Callable, tuple]:
     return (lambda a: y.launch(a[0], math.radians(a[1]), math.radians(a[2]))), Y_ACTIONS
 
 
-def launch(scene: str, repeats: int, rec: Record) -> None:
+def launch(scene: str, rec: Record) -> Sample:
+    """One launch of every action, each timed on its own."""
     run, actions = _scene_launcher(scene)
     for i, action in enumerate(actions):
         rec.check(f"landing_{i}", landing(run(action)))
         rec.first()
-    for _ in range(repeats):
+
+    def sample() -> None:
         for i, action in enumerate(actions):
             seconds, result = timed(lambda a=action: run(a))
             rec.add(f"a{i}", seconds)
             rec.check(f"landing_{i}", landing(result))
 
+    return sample
 
-def sensitivity(scene: str, repeats: int, rec: Record) -> None:
+
+def sensitivity(scene: str, rec: Record) -> Sample:
+    """A plain launch and a launch with sensitivities of every action."""
     from physics.scenes.ycatapult import PRESETS, YCatapult
     from physics.sensitivity import launch_jacobian
 
@@ -191,80 +212,104 @@ def sensitivity(scene: str, repeats: int, rec: Record) -> None:
     calls = [
         (pull, math.radians(angle), math.radians(yaw)) for pull, angle, yaw in SENSITIVITY_ACTIONS
     ]
-    for i, args in enumerate(calls):
-        rec.check(f"landing_{i}", landing(y.launch(*args)))
-        result, jacobian = launch_jacobian(y, *args)
+
+    def both(i: int, args: tuple) -> tuple[dict, dict]:
+        seconds, result = timed(lambda: y.launch(*args))
+        rec.check(f"landing_{i}", landing(result))
+        jacobian_seconds, (_, jacobian) = timed(lambda: launch_jacobian(y, *args))
         rec.check(f"jacobian_{i}", jacobian.ravel().tolist())
+        return seconds, jacobian_seconds
+
+    for i, args in enumerate(calls):
+        both(i, args)
         rec.first()
-    for _ in range(repeats):
+
+    def sample() -> None:
         for i, args in enumerate(calls):
-            seconds, result = timed(lambda a=args: y.launch(*a))
+            seconds, jacobian_seconds = both(i, args)
             rec.add(f"launch_{i}", seconds)
-            rec.check(f"landing_{i}", landing(result))
-            seconds, (result, jacobian) = timed(lambda a=args: launch_jacobian(y, *a))
-            rec.add(f"jacobian_{i}", seconds)
-            rec.check(f"jacobian_{i}", jacobian.ravel().tolist())
+            rec.add(f"jacobian_{i}", jacobian_seconds)
+
+    return sample
 
 
-def env(env_id: str, repeats: int, rec: Record) -> None:
-    """Blocks of seeded one-step episodes (reset + step), the same actions in every block."""
+def env(env_id: str, rec: Record) -> Sample:
+    """Seeded one-step episodes (reset + step), the same actions in every repeat, each timed
+    on its own."""
     import gymnasium as gym
 
     import catapult_env  # noqa: F401  (registers the ids)
 
     environment = gym.make(env_id)
 
-    def reseed() -> None:
+    def episode() -> tuple:
+        environment.reset()
+        return environment.step(environment.action_space.sample())
+
+    def episodes(record: bool) -> None:
         environment.action_space.seed(ENV_SEED)
         environment.reset(seed=ENV_SEED)
-
-    def episodes() -> list[float]:
         rewards = []
-        for _ in range(ENV_BLOCK[env_id]):
-            environment.reset()
-            rewards.append(float(environment.step(environment.action_space.sample())[1]))
-        return rewards
+        for i in range(ENV_BLOCK[env_id]):
+            seconds, (_, reward, *_) = timed(episode)
+            rewards.append(float(reward))
+            if record:
+                rec.add(f"s{i}", seconds)
+        rec.check("reward", rewards)
 
-    reseed()
+    environment.action_space.seed(ENV_SEED)
+    environment.reset(seed=ENV_SEED)
     environment.step(environment.action_space.sample())
     rec.first()
-    reseed()
-    rec.check("reward", episodes())
-    for _ in range(repeats):
-        reseed()
-        seconds, rewards = timed(episodes)
-        rec.add("step", seconds, per=ENV_BLOCK[env_id])
-        rec.check("reward", rewards)
-    environment.close()
+    episodes(record=False)
+    rec.close = environment.close
+    return lambda: episodes(record=True)
 
 
 KINDS = {"engine": engine, "launch": launch, "sensitivity": sensitivity, "env": env}
 
 
-def run_case(case: str, repeats: int) -> dict:
-    kind, _, name = case.partition(":")
-    rec = Record()
-    KINDS[kind](name, repeats, rec)
-    return {
-        "case": case,
-        "samples": rec.samples,
-        "first_call_s": rec.first_call_s,
-        "fingerprint": rec.fingerprint,
-        "repeat_spread": rec.repeat_spread,
-    }
+def answer(command: dict, open_cases: dict[str, tuple[Record, Sample]]) -> dict:
+    """The reply to one command (see the module docstring)."""
+    op, case = command["op"], command.get("case")
+    if op == "open":
+        kind, _, name = case.partition(":")
+        rec = Record()
+        open_cases[case] = (rec, KINDS[kind](name, rec))
+        return {"first_call_s": rec.first_call_s}
+    if op == "sample":
+        rec, sample = open_cases[case]
+        rec.samples = {name: {} for name in CLOCKS}
+        sample()
+        return {"samples": rec.samples}
+    if op == "close":
+        rec, _ = open_cases.pop(case)
+        rec.close()
+        return {"fingerprint": rec.fingerprint, "repeat_spread": rec.repeat_spread}
+    if op == "exit":
+        return {"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+    raise ValueError(f"unknown command {command!r}")
 
 
-def main(argv: list[str]) -> None:
-    tree, cases, repeats = os.path.abspath(argv[0]), argv[1].split(","), int(argv[2])
+def main(tree: str) -> None:
+    tree = os.path.abspath(tree)
     sys.path[0] = tree  # instead of this script's directory: import the tree's packages
+    replies, sys.stdout = sys.stdout, sys.stderr  # stray prints must not corrupt the replies
     import physics
 
     if not os.path.abspath(physics.__file__).startswith(os.path.join(tree, "")):
         raise RuntimeError(f"physics was imported from {physics.__file__}, not from {tree}")
-    out = [run_case(case, repeats) for case in cases]
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
-    print(json.dumps({"tree": tree, "results": out, "peak_rss_mb": peak}))
+    open_cases: dict[str, tuple[Record, Sample]] = {}
+    for line in sys.stdin:
+        command = json.loads(line)
+        try:
+            reply = answer(command, open_cases)
+        except Exception:
+            reply = {"error": traceback.format_exc()}
+        print(json.dumps(reply), file=replies, flush=True)
+        if command["op"] == "exit":
+            break
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main(sys.argv[1])

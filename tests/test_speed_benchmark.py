@@ -46,10 +46,11 @@ def test_quick_run_against_the_same_tree(capsys):
     assert row["case"] == "engine:beam2d_n50" and row["unit"] == "ms"
     for tree in ("current", "baseline"):
         figures = row[tree]
-        assert figures["processes"] == 1 and figures["samples"] == 1
+        assert figures["records"] == 1
         assert 0.0 < figures["best"] <= figures["median"] < math.inf
         assert 0.0 < figures["wall_best"] <= figures["wall_median"] < math.inf
     assert row["gain"] == pytest.approx(row["baseline"]["best"] / row["current"]["best"])
+    assert row["paired_gain"] == pytest.approx(row["gain"])  # one pair of repeats
     assert row["results"]["agree"] is True
     assert row["results"]["text"].startswith("same (final_q")
 
@@ -127,3 +128,43 @@ def test_bad_arguments_are_value_errors():
         speed.main(["--rounds", "0"])
     with pytest.raises(ValueError, match="--against-tree"):
         speed.main(["--against-tree", "/"])
+
+
+class FakeWorker:
+    """Stands in for a worker process: records the commands, answers like one."""
+
+    log: list[tuple[str, str]] = []
+
+    def __init__(self, tree, cache_dir=None) -> None:
+        self.tree = tree
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+    def ask(self, op: str, case: str | None = None) -> dict:
+        FakeWorker.log.append((self.tree.label, op))
+        if op == "open":
+            return {"first_call_s": {"cpu": 1.0, "wall": 1.0}}
+        if op == "sample":
+            return {"samples": {"cpu": {"step": [1e-3]}, "wall": {"step": [1e-3]}}}
+        return {"fingerprint": {"final_q": [0.0]}, "repeat_spread": 0.0}
+
+    def exit(self) -> float:
+        return 100.0
+
+
+def test_repeats_alternate_the_trees_and_flip_every_round(monkeypatch):
+    monkeypatch.setattr(speed, "Worker", FakeWorker)
+    FakeWorker.log = []
+    trees = [
+        speed.Tree("current", speed.CURRENT_TREE, "a"),
+        speed.Tree("baseline", speed.CURRENT_TREE, "b"),
+    ]
+    found = speed.measure(trees, ["engine:beam2d_n50"], 2, {"engine:beam2d_n50": 3}, warm=False)
+    order = "".join(label[0] for label, op in FakeWorker.log if op == "sample")
+    assert order == "cbbccb" + "bccbbc"  # round 1: AB BA AB; round 2: BA AB BA
+    assert len(found["current"].repeats["engine:beam2d_n50"]) == 6
+    assert len(found["baseline"].results["engine:beam2d_n50"]) == 2  # one process per round
