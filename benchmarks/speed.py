@@ -260,25 +260,27 @@ def fingerprint_difference(a: dict, b: dict) -> tuple[float, str]:
     return worst, where
 
 
-def tree_spread(outputs: list[dict]) -> tuple[float, str]:
-    """How far a tree's workers and repeats moved from its first worker's results."""
+def tree_spread(results: list[dict]) -> tuple[float, str]:
+    """How far a tree's processes (``results``: one answer to ``close`` each) and their repeats
+    moved from its first process's results, as a multiple of the tolerance, and where."""
     worst, where = 0.0, ""
-    for o in outputs:
-        excess = o["repeat_spread"] / min(TOLERANCES.values())
+    for r in results:
+        excess = r["repeat_spread"] / min(TOLERANCES.values())
         if excess > worst:
-            worst, where = excess, f"repeats {o['repeat_spread']:.1e}"
-        excess, at = fingerprint_difference(outputs[0]["fingerprint"], o["fingerprint"])
+            worst, where = excess, f"repeats {r['repeat_spread']:.1e}"
+        excess, at = fingerprint_difference(results[0]["fingerprint"], r["fingerprint"])
         if excess > worst:
             worst, where = excess, at
     return worst, where
 
 
 def results_check(current: list[dict], baseline: list[dict] | None) -> dict:
-    """Whether the results agree within ``TOLERANCES`` between the trees and within each."""
-    if not all(o["fingerprint"] for o in current + (baseline or [])):
+    """Whether the results agree within ``TOLERANCES`` between the trees and within each
+    (``agree`` None without a baseline), and a line for the table."""
+    if not all(r["fingerprint"] for r in current + (baseline or [])):
         return {"agree": False, "text": "NO RESULTS recorded"}
-    for label, outputs in (("current", current), ("baseline", baseline or [])):
-        excess, where = tree_spread(outputs) if outputs else (0.0, "")
+    for label, results in (("current", current), ("baseline", baseline or [])):
+        excess, where = tree_spread(results) if results else (0.0, "")
         if excess > 1.0:
             return {"agree": False, "text": f"UNSTABLE {label}: {where}"}
     if baseline is None:

@@ -168,3 +168,15 @@ def test_repeats_alternate_the_trees_and_flip_every_round(monkeypatch):
     assert order == "cbbccb" + "bccbbc"  # round 1: AB BA AB; round 2: BA AB BA
     assert len(found["current"].repeats["engine:beam2d_n50"]) == 6
     assert len(found["baseline"].results["engine:beam2d_n50"]) == 2  # one process per round
+
+
+def test_a_failing_worker_is_reported_with_its_error(tmp_path):
+    (tmp_path / "physics").mkdir()
+    (tmp_path / "physics" / "__init__.py").write_text("raise ImportError('a broken tree')\n")
+    with speed.Worker(speed.Tree("baseline", tmp_path, "broken")) as worker:
+        with pytest.raises(RuntimeError, match="a broken tree"):
+            worker.ask("open", "engine:beam2d_n50")
+    with speed.Worker(speed.Tree("current", speed.CURRENT_TREE, "here")) as worker:
+        with pytest.raises(RuntimeError, match="KeyError"):
+            worker.ask("sample", "engine:beam2d_n50")  # not opened
+        assert worker.exit() > 0.0
