@@ -31,9 +31,6 @@ class NewtonOptions:
 
 
 DEFAULT_NEWTON = NewtonOptions()
-# A step evaluated without its Jacobian is followed by another with the same factors (a chord
-# step) while the corrections shrink at least this fast; else the Jacobian is assembled again.
-CHORD_CONTRACTION = 0.1
 
 
 @dataclass
@@ -101,9 +98,9 @@ def newton_solve(
 
     Once the corrections contract, a step is evaluated without its Jacobian and the next
     correction is the simplified one, with the factors of the last Jacobian (a back
-    substitution); such chord steps go on while each correction is at most
-    ``CHORD_CONTRACTION`` of the one before, else the Jacobian is assembled again. Near a
-    solution one Jacobian then serves the last two or three iterations. The returned evaluation
+    substitution); such chord steps go on while they pay (:func:`_chord_pays`), else the
+    Jacobian is assembled again. Near a solution one Jacobian then serves the last two or
+    three iterations. The returned evaluation
     has ``jacobian=None``: ``jacobian`` holds the LU factors of a Jacobian.
     """
     y = y0.copy()
@@ -138,7 +135,7 @@ def newton_solve(
             return NewtonResult(y, ev, it, r_norm, False, step)
         y, ev, dy, d_lam, simplified = step
         r_norm = _norm(ev.residual)
-        if simplified and float(np.abs(dy).max()) > CHORD_CONTRACTION * prev_dy:
+        if simplified and not _chord_pays(float(np.abs(dy).max()), prev_dy, x_tol):
             ev = evaluate(y, jacobian)  # the old factors contract too slowly: Newton again
             try:
                 dy, d_lam = _correction(jacobian, control, y, ev.residual, factorise=True)
@@ -175,6 +172,15 @@ def _full_step(evaluate, jacobian, control, y, dy, d_lam, lean, options):
     if control is not None:
         control.multiplier = lam0
     return "no point along the Newton step with a finite residual and a regular Jacobian"
+
+
+def _chord_pays(dy_max: float, prev_dy: float, x_tol: float) -> bool:
+    """Whether chord steps (the same factors) should go on after a correction of ``dy_max``
+    that followed one of ``prev_dy``: while they contract at least tenfold and, at that rate,
+    converge within two more steps (a chord step costs a residual and a back substitution,
+    less than half an assembled Jacobian and its factorisation)."""
+    rate = dy_max / prev_dy
+    return rate <= 0.1 and dy_max * rate * rate <= x_tol
 
 
 def _converged(y, ev, r_norm, dy_max, prev_dy, x_tol, tolerance) -> bool:
