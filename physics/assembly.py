@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from physics.banded import impose_fixed
 from physics.bending import (
@@ -601,3 +602,59 @@ def assemble_3d(
     potential += _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac, scalars)
     _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain, reactions)
     return potential
+
+
+def evaluate_kernel(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
+                    scalars, reactions):  # fmt: skip
+    """Residual, Jacobian and frames of a model at ``y`` (compiled code only; returns the
+    potential, J): :func:`assemble_planar` or :func:`assemble_3d` by the model's kind.
+
+    ``geometry`` holds the model's arrays (``physics.model.Model.kernel_geometry``; bending
+    stiffnesses per stencil are one column in a planar model, two in 3-D), ``source`` the frames
+    transported from and ``out`` those at ``y`` (tangents, directors, reference twists, edge
+    angles; the arrays a kind has no use for are empty), ``system`` the term of the Newton
+    system (mass, ``c``, ``y_tilde``, dead load, fixed DOFs, whether to constrain them, end-moment
+    edges and values).
+    """
+    raise NotImplementedError("evaluate_kernel is called from compiled code")
+
+
+@overload(evaluate_kernel)
+def _evaluate_kernel(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
+                     scalars, reactions):  # fmt: skip
+    if geometry[11].ndim == 1:
+
+        def planar(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
+                   scalars, reactions):  # fmt: skip
+            mass, c, y_tilde, dead, fixed, constrain, m_edges, m_values = system
+            g = geometry
+            return assemble_planar(
+                y, g[0], g[2], source[0], source[3], g[3], g[4], g[5], g[6], g[7], g[8], g[11],
+                g[13], g[15], g[16], g[17], g[18], m_edges, m_values, mass, c, y_tilde, dead,
+                fixed, constrain, want_jac, ab, offset, half_width, r, out[0], out[3], scalars,
+                reactions,
+            )  # fmt: skip
+
+        return planar
+
+    def spatial(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
+                scalars, reactions):  # fmt: skip
+        mass, c, y_tilde, dead, fixed, constrain, _, _ = system
+        g = geometry
+        return assemble_3d(
+            y, g[0], g[1], g[2], source[0], source[1], source[2], g[3], g[4], g[5], g[6], g[7],
+            g[8], g[9], g[10], g[11], g[12], g[13], g[14], g[15], g[16], g[17], g[18], mass, c,
+            y_tilde, dead, fixed, constrain, want_jac, ab, offset, half_width, r, out[0], out[1],
+            out[2], scalars, reactions,
+        )  # fmt: skip
+
+    return spatial
+
+
+@njit(cache=True)
+def evaluate_once(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
+                  scalars, reactions):  # fmt: skip
+    """:func:`evaluate_kernel`, callable from Python."""
+    return evaluate_kernel(
+        geometry, source, system, y, want_jac, ab, offset, half_width, r, out, scalars, reactions
+    )

@@ -29,7 +29,13 @@ from scipy.optimize import brentq
 from physics.banded import BandMatrix
 from physics.errors import ConvergenceError
 from physics.model import Evaluation, Model
-from physics.newton import DEFAULT_NEWTON, NewtonOptions, NewtonResult, newton_solve
+from physics.newton import (
+    DEFAULT_NEWTON,
+    NewtonOptions,
+    NewtonResult,
+    NewtonSystem,
+    newton_solve,
+)
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_int_at_least, check_positive
 
@@ -58,42 +64,18 @@ class TimeStepper(ABC):
         self.model = model
         self.options = options
         self._jacobian = model.new_jacobian()
-        self._last_solve: tuple[Callable, np.ndarray] | None = None
+        self._last_solve: tuple[NewtonSystem, np.ndarray] | None = None
 
     def step(
         self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
     ) -> tuple[RodState, NewtonResult]:
         """Advance ``state`` by ``dt`` seconds; raises :class:`StepFailure` if Newton fails."""
         c, y_tilde, y0 = self._system(state, dt)
-        model = self.model
-
-        def evaluate(y: np.ndarray, jacobian) -> Evaluation:
-            return model.evaluate(
-                y,
-                state,
-                mass_coefficient=c,
-                y_tilde=y_tilde,
-                dead_load=dead_load,
-                end_moments=end_moments,
-                jacobian=jacobian,
-            )
-
-        def tolerance(y: np.ndarray, ev: Evaluation) -> float:
-            return model.residual_tolerance(
-                y, ev, self.options.rtol, dead_load, c, y_tilde, end_moments
-            )
-
-        result = newton_solve(
-            evaluate,
-            y0,
-            self._jacobian,
-            tolerance=tolerance,
-            length_scale=model.length_scale,
-            options=self.options,
-        )
+        system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
+        result = newton_solve(self.model, system, y0, self._jacobian, options=self.options)
         if not result.converged:
             raise StepFailure(result)
-        self._last_solve = (evaluate, result.y)
+        self._last_solve = (system, result.y)
         return self._finish(state, result, dt, dead_load, end_moments), result
 
     @property
@@ -102,8 +84,16 @@ class TimeStepper(ABC):
         factorised (for sensitivities)."""
         if self._last_solve is None:
             raise RuntimeError("last_jacobian needs a converged step")
-        evaluate, y = self._last_solve
-        evaluate(y, self._jacobian)
+        system, y = self._last_solve
+        self.model.evaluate(
+            y,
+            system.source,
+            mass_coefficient=system.mass_coefficient,
+            y_tilde=system.y_tilde,
+            dead_load=system.dead_load,
+            end_moments=system.end_moments,
+            jacobian=self._jacobian,
+        )
         return self._jacobian
 
     @abstractmethod

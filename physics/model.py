@@ -24,7 +24,6 @@ the form shared by statics (``c = 0``) and every implicit time stepper.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -32,7 +31,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from physics import bending, frames
-from physics.assembly import assemble_3d, assemble_planar, stretch_energies
+from physics.assembly import evaluate_once, stretch_energies
 from physics.banded import BandMatrix
 from physics.joints import build_joint_springs
 from physics.network import RodNetwork
@@ -250,6 +249,7 @@ class Model:
             self.bend_k = self.bend_stiffness / self.voronoi
             self.kappa_bar = np.zeros(self.n_stencils)
             bending.planar_curvature(self.x0, self.st_nodes, self.kappa_bar)
+            self.twist_k = self.twist_bar = _NO_VALUES  # no twist in a plane
         else:
             self.bend_stiffness = np.ascontiguousarray(arr[:, 8:10])
             self.twist_stiffness = arr[:, 10].copy()
@@ -502,93 +502,79 @@ class Model:
         target = y if y_tilde is None else y_tilde
         want = jacobian is not None
         ab, off = (jacobian.ab, jacobian.offset) if want else (self._no_band, 0)
-        r = np.empty(self.n_dofs)
-        scalars = np.empty(4)
-        reactions = np.empty(len(self._fixed_dofs))
-        common = (
+        if end_moments and not self.planar:
+            raise ValueError("end_moments are in-plane moments: planar models only")
+        system = (
             self.mass,
             float(mass_coefficient),
             target,
             dead,
             self._fixed_dofs,
             constrain,
+            *self._moment_arrays(end_moments),
+        )
+        out = self.new_frames()
+        r = np.empty(self.n_dofs)
+        scalars = np.empty(4)
+        reactions = np.empty(len(self._fixed_dofs))
+        potential = evaluate_once(
+            self.kernel_geometry(),
+            self.frames_of(source),
+            system,
+            y,
             want,
             ab,
             off,
             self.half_width,
             r,
+            out,
+            scalars,
+            reactions,
         )
-        if self.planar:
-            t = np.empty((self.n_edges, 2))
-            angles = np.empty(self.n_edges)
-            m_edges, m_values = self._moment_arrays(end_moments)
-            potential = assemble_planar(
-                y,
-                self.node_dofs,
-                self.edge_nodes,
-                source.tangents,
-                source.edge_angles,
-                self.rest_length,
-                self.axial_stiffness,
-                self.tension_only,
-                self.neo_hookean,
-                self.stretch_dofs,
-                self.st_nodes,
-                self.bend_k,
-                self.kappa_bar,
-                self.bend_dofs,
-                self.joint_ptr,
-                self.joint_h,
-                self.joint_h_ptr,
-                m_edges,
-                m_values,
-                *common,
-                t,
-                angles,
-                scalars,
-                reactions,
-            )
-            frames = (t, _NO_DIRECTORS, _NO_VALUES, angles)
-        else:
-            if end_moments:
-                raise ValueError("end_moments are in-plane moments: planar models only")
-            t = np.empty((self.n_edges, 3))
-            u = np.empty((self.n_edges, 3))
-            twist = np.empty(self.n_stencils)
-            potential = assemble_3d(
-                y,
-                self.node_dofs,
-                self.edge_dofs,
-                self.edge_nodes,
-                source.tangents,
-                source.directors,
-                source.ref_twist,
-                self.rest_length,
-                self.axial_stiffness,
-                self.tension_only,
-                self.neo_hookean,
-                self.stretch_dofs,
-                self.st_nodes,
-                self.st_edges,
-                self.st_signs,
-                self.bend_k,
-                self.twist_k,
-                self.kappa_bar,
-                self.twist_bar,
-                self.bend_dofs,
-                self.joint_ptr,
-                self.joint_h,
-                self.joint_h_ptr,
-                *common,
-                t,
-                u,
-                twist,
-                scalars,
-                reactions,
-            )
-            frames = (t, u, twist, _NO_VALUES)
+        if want:
+            jacobian.factored = False
         inertia = float(np.sqrt(scalars[3]))
-        return Evaluation(r, potential, jacobian, *frames, scalars[:3], inertia, reactions)
+        return Evaluation(r, potential, jacobian, *out, scalars[:3], inertia, reactions)
+
+    def kernel_geometry(self) -> tuple:
+        """The model's arrays in the order of :func:`physics.assembly.evaluate_kernel`."""
+        return (
+            self.node_dofs,
+            self.edge_dofs,
+            self.edge_nodes,
+            self.rest_length,
+            self.axial_stiffness,
+            self.tension_only,
+            self.neo_hookean,
+            self.stretch_dofs,
+            self.st_nodes,
+            self.st_edges,
+            self.st_signs,
+            self.bend_k,
+            self.twist_k,
+            self.kappa_bar,
+            self.twist_bar,
+            self.bend_dofs,
+            self.joint_ptr,
+            self.joint_h,
+            self.joint_h_ptr,
+        )
+
+    def new_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Empty (tangents, directors, reference twists, edge angles) of this model's shape."""
+        if self.planar:
+            return np.empty((self.n_edges, 2)), _NO_DIRECTORS, _NO_VALUES, np.empty(self.n_edges)
+        return (
+            np.empty((self.n_edges, 3)),
+            np.empty((self.n_edges, 3)),
+            np.empty(self.n_stencils),
+            _NO_VALUES,
+        )
+
+    @staticmethod
+    def frames_of(state: RodState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """A state's (tangents, directors, reference twists, edge angles)."""
+        return state.tangents, state.directors, state.ref_twist, state.edge_angles
 
     def _moment_arrays(self, end_moments: dict[int, float] | None):
         if not end_moments:
@@ -685,60 +671,6 @@ class Model:
         twist = np.empty(self.n_stencils)
         frames.reference_twist(t, u, self.st_edges, self.st_signs, source.ref_twist, twist)
         return Evaluation(np.zeros(0), 0.0, None, t, u, twist, np.zeros(0))
-
-    def force_scale(
-        self, ev: Evaluation, dead_load: np.ndarray, end_moments: dict[int, float] | None = None
-    ) -> float:
-        """The force (N) the structure carries at the evaluated configuration: the norm of the
-        dead loads on free DOFs, the inertial force ``c M (y - y_tilde)``, the supports'
-        reaction forces (a clamp's couple left out, see :meth:`_build_supports`) and the end
-        moments over the structure's size, together.
-
-        This is the scale of the residual in the convergence test: at a solution the elastic
-        forces balance exactly these.
-        """
-        loads = dead_load[self._free_dofs]
-        held = self._fixed_support >= 0
-        resultants = np.bincount(
-            self._fixed_support[held], weights=ev.reactions[held], minlength=self._n_supports
-        )
-        moments = sum(m * m for m in (end_moments or {}).values()) / self.length_scale**2
-        return math.sqrt(
-            float(loads @ loads) + ev.inertia**2 + float(resultants @ resultants) + moments
-        )
-
-    def round_off(
-        self, y: np.ndarray, mass_coefficient: float = 0.0, y_tilde: np.ndarray | None = None
-    ) -> float:
-        """Round-off level (N) of the residual at ``y``.
-
-        A coordinate of size ``X`` is stored to ``eps X``; through the stiffest springs (the
-        axial stiffness EA / l of every edge, EI / l^3 of every bend stencil) that is a force
-        of ``eps X`` times the root-sum-square of their stiffnesses. The inertial term
-        ``c M (y - y_tilde)`` carries ``eps c |M| (|y| + |y_tilde|)``.
-        """
-        eps = np.finfo(float).eps
-        floor = eps * float(np.abs(y[self._position_dofs]).max()) * self._round_off_stiffness
-        if mass_coefficient:
-            size = float(np.abs(y).max()) + float(np.abs(y_tilde).max())
-            floor += 2.0 * eps * mass_coefficient * self._mass_norm * size
-        return floor
-
-    def residual_tolerance(
-        self,
-        y: np.ndarray,
-        ev: Evaluation,
-        rtol: float,
-        dead_load: np.ndarray,
-        mass_coefficient: float = 0.0,
-        y_tilde: np.ndarray | None = None,
-        end_moments: dict[int, float] | None = None,
-    ) -> tuple[float, float]:
-        """The residual norm (N) within which ``y`` may be converged, ``rtol`` times
-        :meth:`force_scale` or the round-off level if that is larger, and the round-off level
-        (:meth:`round_off`)."""
-        floor = self.round_off(y, mass_coefficient, y_tilde)
-        return max(rtol * self.force_scale(ev, dead_load, end_moments), floor), floor
 
     def rod_energies(self, state: RodState) -> np.ndarray:
         """Elastic energy (J) stored in each rod (network order): its edges' stretching, its

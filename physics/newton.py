@@ -1,15 +1,22 @@
-"""Newton-Raphson with full, watched steps, for statics and implicit time steps."""
+"""Newton-Raphson with full, watched steps, for statics and implicit time steps.
+
+The iteration runs compiled (:func:`_newton`, numba), with the model's assembly kernel and
+LAPACK's banded LU called from inside, so no Python runs per iteration; :func:`newton_solve` is
+its front.
+"""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
-from physics.banded import BandMatrix, SingularMatrixError
-from physics.model import Evaluation
+from physics.assembly import evaluate_kernel
+from physics.banded import LAPACK, BandMatrix, band_factor, band_solve
+from physics.model import Evaluation, Model
+from physics.state import RodState
 
 
 @dataclass(frozen=True)
@@ -54,6 +61,25 @@ class LoadControl:
 
 
 @dataclass(frozen=True)
+class NewtonSystem:
+    """The system ``c M (y - y_tilde) + grad E(y) - f_dead - f_moments(y) = 0`` of one solve.
+
+    Attributes:
+        source: the state the frames are transported from.
+        mass_coefficient: ``c`` (1/s^2), 0 in statics.
+        y_tilde: the inertial target (model DOF order); None in statics.
+        dead_load: dead load (N per DOF); the pulling force of a ``LoadControl`` is added.
+        end_moments: edge -> in-plane moment (N m), planar models only.
+    """
+
+    source: RodState
+    mass_coefficient: float = 0.0
+    y_tilde: np.ndarray | None = None
+    dead_load: np.ndarray | None = None
+    end_moments: dict[int, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class NewtonResult:
     """Outcome of one Newton solve (residuals in N)."""
 
@@ -66,114 +92,270 @@ class NewtonResult:
 
 
 def newton_solve(
-    evaluate: Callable[[np.ndarray, BandMatrix | None], Evaluation],
+    model: Model,
+    system: NewtonSystem,
     y0: np.ndarray,
     jacobian: BandMatrix,
     *,
-    tolerance: Callable[[np.ndarray, Evaluation], tuple[float, float]],
-    length_scale: float,
     options: NewtonOptions = DEFAULT_NEWTON,
     control: LoadControl | None = None,
 ) -> NewtonResult:
-    """Solve ``residual(y) = 0`` from ``y0`` by Newton's method with full steps.
+    """Solve ``system`` for the model's coordinates from ``y0`` by Newton's method.
 
-    ``tolerance(y, evaluation)`` gives the residual tolerance and the residual's round-off level
-    (N; see :meth:`physics.model.Model.residual_tolerance`). An iterate ``y`` is converged
-    when its residual norm is within the tolerance and the Newton correction *at* ``y``, the
-    estimate of ``y``'s own error, is at most ``xtol * length_scale`` in every component, or,
-    with the residual at its round-off level, stops contracting (see :func:`_converged`). The
-    correction is the next Newton step, or the simplified one (see below). ``y`` itself is
-    returned.
-    Neither test involves the starting point, and the correction test sees errors in soft modes
-    that the residual of stiff springs hides below its round-off.
+    Convergence (``docs/engine.md``, "Convergence"): an iterate ``y`` is converged when its
+    residual norm is within ``rtol`` times the force the structure carries or at its round-off
+    level (:func:`_tolerance`), and the Newton correction *at*
+    ``y``, the estimate of ``y``'s own error, is at most ``xtol`` times the structure's size in
+    every component, or, with the residual at its round-off level, stops contracting
+    (:func:`_converged`). ``y`` itself is returned. Neither test involves the starting point,
+    and the correction test sees errors in soft modes that the residual of stiff springs hides
+    below its round-off.
 
     Steps are not damped by a merit function: for rods that are stiff in stretch, a Newton step
     that turns edges lengthens them to first order, so any merit (energy or residual) rises
     steeply along it although the next step restores the lengths; a line search on it then
-    creeps. Full steps converge in a few iterations (``docs/engine.md``, "Convergence"). The
-    iteration is watched instead: if the correction grows in two successive iterations the
-    solve stops as diverging, and the caller (load stepping, time-step control) retries with a
-    smaller step. A step is halved only while it leads to non-finite values or a singular
-    Jacobian.
+    creeps. Full steps converge in a few iterations. The iteration is watched instead: if the
+    correction grows in two successive iterations the solve stops as diverging, and the caller
+    (load stepping, time-step control) retries with a smaller step. A step is halved only while
+    it leads to non-finite values or a singular Jacobian.
 
     Once the corrections contract, a step is evaluated without its Jacobian and the next
     correction is the simplified one, with the factors of the last Jacobian (a back
     substitution); such chord steps go on while they pay (:func:`_chord_pays`), else the
-    Jacobian is assembled again. Near a solution one Jacobian then serves the last two or
-    three iterations. The returned evaluation
-    has ``jacobian=None``: ``jacobian`` holds the LU factors of a Jacobian.
+    Jacobian is assembled again. Afterwards ``jacobian`` holds the LU factors of a Jacobian near
+    the solution (the returned evaluation has ``jacobian=None``).
+
+    With a ``control`` the pulling force is an unknown too (a bordered system); its
+    ``multiplier`` is updated in place.
     """
-    y = y0.copy()
-    ev = evaluate(y, jacobian)
-    r_norm = _norm(ev.residual)
-    if not math.isfinite(r_norm):
-        return NewtonResult(y, ev, 0, r_norm, False, "non-finite residual at the initial guess")
-    try:
-        dy, d_lam = _correction(jacobian, control, y, ev.residual, factorise=True)
-    except SingularMatrixError as exc:
-        return NewtonResult(y, ev, 0, r_norm, False, str(exc))
-    x_tol = options.xtol * length_scale
-    prev_dy, growths = math.inf, 0
-    for it in range(options.max_iter + 1):
-        dy_max = float(np.abs(dy).max())
-        if not math.isfinite(dy_max + d_lam):
-            return NewtonResult(y, ev, it, r_norm, False, "non-finite Newton correction")
-        if _converged(y, ev, r_norm, dy_max, prev_dy, x_tol, tolerance):
-            # the band now holds the factors of a Jacobian, not the matrix
-            return NewtonResult(y, ev._replace(jacobian=None), it, r_norm, True, "converged")
-        if it == options.max_iter:
+    n = model.n_dofs
+    y_tilde = y0 if system.y_tilde is None else system.y_tilde
+    base = model.gravity_vector if system.dead_load is None else system.dead_load
+    active = control is not None
+    pattern = control.pattern if active else _EMPTY
+    direction = control.direction if active else _EMPTY
+    multiplier = control.multiplier if active else 0.0
+    dead = base + multiplier * pattern if active else base.copy()
+    moment_edges, moment_values = model._moment_arrays(system.end_moments)
+    c = float(system.mass_coefficient)
+    kernel_system = (model.mass, c, y_tilde, dead, model.fixed_dofs, True, moment_edges,
+                     moment_values)  # fmt: skip
+    moments = sum(m * m for m in system.end_moments.values()) / model.length_scale**2
+    scales = (
+        options.rtol,
+        model._free_dofs,
+        model._fixed_support,
+        np.zeros(model._n_supports),
+        model._position_dofs,
+        model._round_off_stiffness,
+        model._mass_norm,
+        moments,
+    )
+    controls = (active, pattern, direction, control.target if active else 0.0, base)
+    settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks)
+    band = (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints)
+    n_fixed = len(model.fixed_dofs)
+    ys, rs, dys = np.empty((2, n)), np.empty((2, n)), np.empty((2, n))
+    ys[0] = y0
+    frames = (model.new_frames(), model.new_frames())
+    scalars, reactions = np.empty((2, 4)), np.empty((2, n_fixed))
+    code, iterations, r_norm, multiplier, cur, potential = _newton(
+        model.kernel_geometry(),
+        model.frames_of(system.source),
+        kernel_system,
+        scales,
+        controls,
+        multiplier,
+        settings,
+        LAPACK,
+        band,
+        (ys, rs, dys, frames, scalars, reactions, np.empty(n)),
+    )
+    if active:
+        control.multiplier = multiplier
+    jacobian.factored = True
+    out = frames[cur]
+    evaluation = Evaluation(
+        rs[cur].copy(),
+        potential,
+        None,
+        out[0].copy(),
+        out[1].copy(),
+        out[2].copy(),
+        out[3].copy(),
+        scalars[cur, :3].copy(),
+        math.sqrt(scalars[cur, 3]),
+        reactions[cur].copy(),
+    )
+    return NewtonResult(ys[cur].copy(), evaluation, iterations, r_norm, code == 0, MESSAGES[code])
+
+
+_EMPTY = np.zeros(0)
+
+#: The outcome of :func:`_newton`, by its code.
+MESSAGES = (
+    "converged",
+    "non-finite residual at the initial guess",
+    "singular matrix at the initial guess (a mechanism, or a slack tension-only band)",
+    "non-finite Newton correction",
+    "diverging: the correction grew twice in succession",
+    "no point along the Newton step with a finite residual and a regular Jacobian",
+    "maximum iterations reached",
+    "singular matrix (a mechanism, or a slack tension-only band)",
+)
+
+
+@njit(cache=True)
+def _newton(geometry, source, system, scales, controls, multiplier, settings, lapack, band,
+            buffers):  # fmt: skip
+    """The iteration of :func:`newton_solve` on double buffers (``k`` and ``1 - k``: the
+    current iterate and the trial). Returns ``(code, iterations, residual norm, multiplier,
+    buffer of the result, its potential)``; ``code`` indexes :data:`MESSAGES`."""
+    x_tol, max_iter, max_backtracks = settings
+    ys, rs, dys = buffers[0], buffers[1], buffers[2]
+    k = 0
+    potential, multiplier = _evaluate(geometry, source, system, controls, multiplier, band,
+                                      buffers, k, True)  # fmt: skip
+    r_norm = _norm(rs[k])
+    if not np.isfinite(r_norm):
+        return 1, 0, r_norm, multiplier, k, potential
+    ok, d_lam = _correction(controls, lapack, band, buffers, k, True)
+    if not ok:
+        return 2, 0, r_norm, multiplier, k, potential
+    prev_dy = np.inf
+    growths = 0
+    for it in range(max_iter + 1):
+        dy_max = np.abs(dys[k]).max()
+        if not np.isfinite(dy_max + d_lam):
+            return 3, it, r_norm, multiplier, k, potential
+        r_tol, round_off = _tolerance(scales, system, buffers, k)
+        if _converged(r_norm, dy_max, prev_dy, x_tol, r_tol, round_off):
+            return 0, it, r_norm, multiplier, k, potential
+        if it == max_iter:
             break
         growths = growths + 1 if dy_max > prev_dy else 0
         if growths == 2:
-            return NewtonResult(
-                y, ev, it, r_norm, False, "diverging: the correction grew twice in succession"
-            )
+            return 4, it, r_norm, multiplier, k, potential
         lean = it == 0 or dy_max <= 0.5 * prev_dy  # contracting: the factors may serve again
         prev_dy = dy_max
-        step = _full_step(evaluate, jacobian, control, y, dy, d_lam, lean, options)
-        if isinstance(step, str):
-            return NewtonResult(y, ev, it, r_norm, False, step)
-        y, ev, dy, d_lam, simplified = step
-        r_norm = _norm(ev.residual)
-        if simplified and not _chord_pays(float(np.abs(dy).max()), prev_dy, x_tol):
-            ev = evaluate(y, jacobian)  # the old factors contract too slowly: Newton again
-            try:
-                dy, d_lam = _correction(jacobian, control, y, ev.residual, factorise=True)
-            except SingularMatrixError as exc:
-                return NewtonResult(y, ev, it + 1, r_norm, False, str(exc))
-    return NewtonResult(y, ev, options.max_iter, r_norm, False, "maximum iterations reached")
+        # the full step, halved while it leads to a non-finite residual or a singular Jacobian
+        trial = 1 - k
+        lam0 = multiplier
+        alpha = 1.0
+        accepted = False
+        simplified = False
+        d_lam_new = 0.0
+        for _ in range(max_backtracks + 1):
+            ys[trial] = ys[k] + alpha * dys[k]
+            multiplier = lam0 + alpha * d_lam
+            simplified = lean and alpha == 1.0
+            potential, multiplier = _evaluate(geometry, source, system, controls, multiplier,
+                                              band, buffers, trial, not simplified)  # fmt: skip
+            if np.isfinite(_norm(rs[trial])) and np.isfinite(potential):
+                accepted, d_lam_new = _correction(controls, lapack, band, buffers, trial,
+                                                  not simplified)  # fmt: skip
+                if accepted:
+                    break
+            alpha *= 0.5
+        if not accepted:
+            return 5, it, r_norm, lam0, k, potential
+        k, d_lam = trial, d_lam_new
+        r_norm = _norm(rs[k])
+        if simplified and not _chord_pays(np.abs(dys[k]).max(), prev_dy, x_tol):
+            # the old factors contract too slowly: Newton again
+            potential, multiplier = _evaluate(geometry, source, system, controls, multiplier,
+                                              band, buffers, k, True)  # fmt: skip
+            ok, d_lam = _correction(controls, lapack, band, buffers, k, True)
+            if not ok:
+                return 7, it + 1, r_norm, multiplier, k, potential
+    return 6, max_iter, r_norm, multiplier, k, potential
 
 
-def _full_step(evaluate, jacobian, control, y, dy, d_lam, lean, options):
-    """The Newton step from ``y``: ``(y_new, evaluation, correction at y_new, its multiplier
-    change, whether that correction is the simplified one)``, or a failure message.
+@njit(cache=True)
+def _evaluate(geometry, source, system, controls, multiplier, band, buffers, k, want_jac):
+    """Evaluate buffer ``k``'s iterate (with the pulling force of the current multiplier);
+    returns ``(potential, multiplier)``."""
+    active, pattern, _, _, base = controls
+    if active:
+        dead = system[3]
+        for i in range(dead.shape[0]):
+            dead[i] = base[i] + multiplier * pattern[i]
+    ab, offset, half_width = band[0], band[1], band[2]
+    ys, rs, frames, scalars, reactions = buffers[0], buffers[1], buffers[3], buffers[4], buffers[5]
+    potential = evaluate_kernel(geometry, source, system, ys[k], want_jac, ab, offset,
+                                half_width, rs[k], frames[k], scalars[k], reactions[k])  # fmt: skip
+    return potential, multiplier
 
-    The full step, evaluated without its Jacobian when ``lean`` (the correction at the new
-    point is then the simplified one, with the current factors); it is halved while it leads to
-    a non-finite residual or a singular Jacobian (e.g. a tension-only cable gone slack).
+
+@njit(cache=True)
+def _correction(controls, lapack, band, buffers, k, factorise):
+    """The Newton correction at buffer ``k``'s iterate into its ``dys`` row, with the matrix
+    assembled in the band (factorised now) or with the band's factors (the simplified
+    correction); with a control, of the bordered system. Returns ``(ok, multiplier change)``,
+    ``ok`` False where the matrix is singular."""
+    active, pattern, direction, target, _ = controls
+    ab, _, half_width, ipiv, ints = band
+    ys, rs, dys, bvec = buffers[0], buffers[1], buffers[2], buffers[6]
+    if factorise and band_factor(lapack, ab, half_width, ipiv, ints) != 0:
+        return False, 0.0
+    dy = dys[k]
+    for i in range(dy.shape[0]):
+        dy[i] = -rs[k, i]
+    band_solve(lapack, ab, half_width, ipiv, ints, dy)
+    if not active:
+        return True, 0.0
+    # [J, -p; d^T, 0] [dy; dlam] = [-r; gap]: dy = J^-1 (-r) + dlam J^-1 p
+    bvec[:] = pattern
+    band_solve(lapack, ab, half_width, ipiv, ints, bvec)
+    gap = target - direction @ ys[k]
+    d_lam = (gap - direction @ dy) / (direction @ bvec)
+    for i in range(dy.shape[0]):
+        dy[i] += d_lam * bvec[i]
+    return True, d_lam
+
+
+@njit(cache=True)
+def _tolerance(scales, system, buffers, k):
+    """``(residual tolerance, round-off level)`` (N) at buffer ``k``'s iterate.
+
+    The tolerance is ``rtol`` times the force the structure carries, which its elastic forces
+    balance at a solution: the norm of the dead loads on free DOFs, the inertial force
+    ``c M (y - y_tilde)``, the supports' reaction forces (a clamp's resultant on its two fixed
+    nodes; their couple, moment over edge length, grows as the mesh is refined and is left out)
+    and the end moments over the structure's size, together; or the round-off level if that is
+    larger. Round-off: a coordinate of size ``X`` is stored to ``eps X``, which the stiffest
+    springs turn into a force (``Model._round_off_stiffness``: the root-sum-square of ``EA / l``
+    of every edge and ``EI / l^3`` of every bend stencil), plus ``2 eps c |M| (|y| + |y_tilde|)``
+    for the inertial term.
     """
-    lam0 = control.multiplier if control is not None else 0.0
-    alpha = 1.0
-    for _ in range(options.max_backtracks + 1):
-        trial = y + dy if alpha == 1.0 else y + alpha * dy
-        if control is not None:
-            control.multiplier = lam0 + alpha * d_lam
-        simplified = lean and alpha == 1.0
-        ev = evaluate(trial, None if simplified else jacobian)
-        if math.isfinite(_norm(ev.residual)) and math.isfinite(ev.potential):
-            try:
-                dy_new, d_lam_new = _correction(
-                    jacobian, control, trial, ev.residual, factorise=not simplified
-                )
-                return trial, ev, dy_new, d_lam_new, simplified
-            except SingularMatrixError:
-                pass
-        alpha *= 0.5
-    if control is not None:
-        control.multiplier = lam0
-    return "no point along the Newton step with a finite residual and a regular Jacobian"
+    rtol, free, support, sums, positions, stiffness, mass_norm, moments = scales
+    c, y_tilde, dead, fixed = system[1], system[2], system[3], system[4]
+    y, scalars, reactions = buffers[0][k], buffers[4][k], buffers[5][k]
+    total = scalars[3] + moments  # inertia^2
+    for i in free:
+        total += dead[i] * dead[i]
+    for j in range(fixed.shape[0]):
+        if support[j] >= 0:
+            sums[support[j]] = 0.0
+    for j in range(fixed.shape[0]):
+        if support[j] >= 0:
+            sums[support[j]] += reactions[j]
+    for j in range(fixed.shape[0]):
+        g = support[j]
+        if g >= 0:
+            total += sums[g] * sums[g]
+            sums[g] = 0.0  # each support once
+    eps = np.finfo(np.float64).eps
+    size = 0.0
+    for i in positions:
+        size = max(size, abs(y[i]))
+    floor = eps * size * stiffness
+    if c != 0.0:
+        floor += 2.0 * eps * c * mass_norm * (np.abs(y).max() + np.abs(y_tilde).max())
+    return max(rtol * np.sqrt(total), floor), floor
 
 
+@njit(cache=True)
 def _chord_pays(dy_max: float, prev_dy: float, x_tol: float) -> bool:
     """Whether chord steps (the same factors) should go on after a correction of ``dy_max``
     that followed one of ``prev_dy``: while they contract at least tenfold and, at that rate,
@@ -183,43 +365,21 @@ def _chord_pays(dy_max: float, prev_dy: float, x_tol: float) -> bool:
     return rate <= 0.1 and dy_max * rate * rate <= x_tol
 
 
-def _converged(y, ev, r_norm, dy_max, prev_dy, x_tol, tolerance) -> bool:
-    """The convergence test of :func:`newton_solve` at ``y`` with correction ``dy_max``.
+@njit(cache=True)
+def _converged(r_norm, dy_max, prev_dy, x_tol, r_tol, round_off) -> bool:
+    """The convergence test of :func:`newton_solve` at an iterate with residual norm
+    ``r_norm`` (N) and correction ``dy_max``.
 
     Where the residual is at its round-off level and the correction no longer contracts
     (``dy_max > prev_dy / 2``: Newton's quadratic convergence would have shrunk a true error
-    far more), the correction is round-off too: ``y`` is as accurate as the arithmetic allows.
+    far more), the correction is round-off too: the iterate is as accurate as the arithmetic
+    allows.
     """
-    r_tol, round_off = tolerance(y, ev)
     if r_norm > r_tol:
         return False
     return dy_max <= x_tol or (r_norm <= round_off and 2.0 * dy_max > prev_dy)
 
 
-def _correction(
-    jacobian: BandMatrix,
-    control: LoadControl | None,
-    y: np.ndarray,
-    residual: np.ndarray,
-    *,
-    factorise: bool,
-) -> tuple[np.ndarray, float]:
-    """The Newton correction ``(dy, d_multiplier)`` for ``residual`` at ``y``: with the matrix
-    assembled in ``jacobian`` (factorised now), or with its last factors (``factorise=False``:
-    the simplified correction)."""
-    dy = jacobian.solve(-residual) if factorise else jacobian.resolve(-residual)
-    if control is None:
-        return dy, 0.0
-    return _border(jacobian, control, y, dy)
-
-
-def _norm(v: np.ndarray) -> float:
-    return math.sqrt(float(v @ v))
-
-
-def _border(jacobian: BandMatrix, control: LoadControl, y: np.ndarray, a: np.ndarray):
-    """Newton correction of the bordered system ``[J, -p; d^T, 0] [dy; dlam] = [-r; gap]``."""
-    b = jacobian.resolve(control.pattern)
-    gap = control.target - float(control.direction @ y)
-    d_lam = (gap - float(control.direction @ a)) / float(control.direction @ b)
-    return a + d_lam * b, d_lam
+@njit(cache=True)
+def _norm(v) -> float:
+    return np.sqrt(v @ v)

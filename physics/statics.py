@@ -8,7 +8,13 @@ import numpy as np
 
 from physics.errors import ConvergenceError
 from physics.model import Model
-from physics.newton import DEFAULT_NEWTON, LoadControl, NewtonOptions, newton_solve
+from physics.newton import (
+    DEFAULT_NEWTON,
+    LoadControl,
+    NewtonOptions,
+    NewtonSystem,
+    newton_solve,
+)
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_int_at_least, check_nonnegative
 
@@ -172,26 +178,9 @@ class _LoadPath:
         if self.control is not None:
             self.control.target = self.pull_start + lam * self.pull.distance
         moments = {e: lam * m for e, m in self.moments.items()}
-
-        def evaluate(y, jacobian):
-            return model.evaluate(
-                y, current, dead_load=self.dead_load(lam), end_moments=moments, jacobian=jacobian
-            )
-
-        def tolerance(y, ev):
-            return model.residual_tolerance(
-                y, ev, options.rtol, self.dead_load(lam), end_moments=moments
-            )
-
-        return newton_solve(
-            evaluate,
-            y0,
-            jac,
-            tolerance=tolerance,
-            length_scale=model.length_scale,
-            options=options,
-            control=self.control,
-        )
+        base = (1.0 - lam) * self.f_start + lam * self.f_end
+        system = NewtonSystem(current, dead_load=base, end_moments=moments)
+        return newton_solve(model, system, y0, jac, options=options, control=self.control)
 
 
 def _pull_control(model: Model, state: RodState, pull: Pull | None) -> LoadControl | None:
