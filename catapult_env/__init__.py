@@ -34,14 +34,17 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from physics.errors import SolverError
 from physics.launch import LaunchResult
 from physics.launch_map import LaunchMap
 from physics.validation import (
@@ -55,7 +58,7 @@ __all__ = [
     "LAUNCH_MAP",
     "REWARD_TYPES",
     "CatapultEnv",
-    "MapLaunch",
+    "BareLaunch",
     "Reach",
     "cached_launch_map",
     "grid_landings",
@@ -66,7 +69,7 @@ LAUNCH_MAP = "launch_map"  # the fidelity that interpolates a map of full launch
 REWARD_TYPES = ("distance", "shaped")
 GRID_ANGLES = 4  # pull angles of the reachability grid, at the shortest and the longest pull
 TARGET_LIMIT = 5.0  # largest |normalised target| accepted in options (observation bound)
-FAILURE_MARGIN = 10.0  # m beyond the farthest target: the distance reward of a failed launch
+FAILURE_MARGIN = 10.0  # m beyond the farthest target: the miss scale of the distance reward
 SHAPED_FAILURE_REWARD = -1.0  # below every completed launch's shaped reward, which is > 0
 HIT_FRACTION = 0.02  # default hit radius, as a fraction of the target interval's length
 FIGURE_SIZE = (9.6, 3.6)  # inches; at FIGURE_DPI the frame is 768 x 288 pixels
@@ -131,8 +134,9 @@ def cached_launch_map(
 
 
 @dataclass
-class MapLaunch:
-    """A launch answered by the launch map: its landing point only (no structure to draw)."""
+class BareLaunch:
+    """A launch known by its result only, with no structure to draw: the launch map's answer,
+    or a launch whose solver raised."""
 
     result: LaunchResult
 
@@ -215,7 +219,11 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         if fidelity == LAUNCH_MAP:
             points = check_int_at_least("launch_map_points", launch_map_points, 4)
             self.launch_map = cached_launch_map(
-                self.scene_class, params, tuple(self.bounds.items()), points, launch_map_file
+                self.scene_class,
+                params,
+                tuple(self.bounds.items()),
+                points,
+                _launch_map_path(launch_map_file),
             )
         self._factors = np.ones(len(self.randomized))
         self._target: np.ndarray | None = None
@@ -230,6 +238,11 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         """The preset's parameters with ``overrides`` (validated by the scene) and ``drag``
         (None keeps the preset's)."""
         _check_choice("preset", preset, list(cls.presets))
+        if overrides is not None and not isinstance(overrides, Mapping):
+            raise ValueError(
+                f"overrides must be a dict of scene parameters by name, e.g. "
+                f"{{'bird_mass': 0.05}}, got {type(overrides).__name__} {overrides!r}"
+            )
         params = cls.presets[preset].with_values(**dict(overrides or {}))
         if drag is None:
             return params
@@ -244,40 +257,78 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         return "yaw" in self.bounds
 
     def _reach(self, target_range: tuple[float, float] | None) -> Reach:
-        """The given interval, or the grid estimate (see the subclasses' docstrings)."""
-        if target_range is not None:
-            lo, hi = check_finite_array("target_range", target_range, (2,))
-            if not lo < hi:
-                raise ValueError(f"target_range must be (lo, hi) with lo < hi, got {target_range}")
-            yaw = self.bounds.get("yaw", (0.0, 0.0))[1]
-            return Reach((float(lo), float(hi)), bearing=yaw)
-        return self._estimate_reach()
+        """The given interval (checked), or the grid estimate (see the subclasses'
+        docstrings)."""
+        if target_range is None:
+            return self._estimate_reach()
+        lo, hi = (float(v) for v in check_finite_array("target_range", target_range, (2,)))
+        if not lo < hi:
+            raise ValueError(f"target_range must be (lo, hi) with lo < hi, got {target_range}")
+        self._check_target_range(lo, hi)
+        return Reach((lo, hi), bearing=self.bounds.get("yaw", (0.0, 0.0))[1])
+
+    def _grid(self) -> tuple[tuple, tuple]:
+        """The reachability grid's actions, without and (with yaw) at the largest yaw."""
+        pulls = self.bounds["pull"]
+        angles = np.linspace(*self.bounds["angle"], GRID_ANGLES)
+        plain = tuple((("pull", pull), ("angle", float(a))) for pull in pulls for a in angles)
+        yawed = tuple((*a, ("yaw", self.bounds["yaw"][1])) for a in plain) if self.lateral else ()
+        return plain, yawed
+
+    def _check_target_range(self, lo: float, hi: float) -> None:
+        """Refuse a target interval that no launch of the box comes near: it must overlap the
+        downrange interval of the nominal scene's grid without yaw (the launches the estimate
+        makes, cached alike) and lie within that interval widened by its own length on each
+        side. Where too few of those launches complete, the interval is taken as given."""
+        ranges = [p[0] for p in grid_landings(self.scene_class, self.params, self._grid()[0]) if p]
+        if len(ranges) < 2:
+            gym.logger.warn(
+                f"target_range ({lo:g}, {hi:g}) m taken as given: too few launches of the "
+                f"reachability grid completed ({len(ranges)}) to check it"
+            )
+            return
+        near, far = min(ranges), max(ranges)
+        span = far - near
+        if lo < far and hi > near and lo >= near - span and hi <= far + span:
+            return
+        raise ValueError(
+            f"target_range ({lo:g}, {hi:g}) m does not fit the action box, whose grid of "
+            f"launches lands from {near:.3g} to {far:.3g} m: give an interval that overlaps "
+            f"that one and lies within {near - span:.3g} to {far + span:.3g} m"
+        )
 
     def _estimate_reach(self) -> Reach:
         """Launch a grid (the shortest and longest pull, each at ``GRID_ANGLES`` pull angles
         spread over their range; with yaw, the same at the largest yaw) for each corner of the
         randomisation box (the nominal scene alone without randomisation) and keep the
-        downrange interval and bearing that every corner reaches."""
-        plain = tuple(
-            (("pull", pull), ("angle", float(angle)))
-            for pull in self.bounds["pull"]
-            for angle in np.linspace(*self.bounds["angle"], GRID_ANGLES)
-        )
-        yawed = tuple((*a, ("yaw", self.bounds["yaw"][1])) for a in plain) if self.lateral else ()
+        downrange interval and bearing that every corner reaches.
+
+        The bearing is the narrowest, over the corners and the two pulls, of the widest bearing
+        the pull's angles reach: a target is reachable if some angle reaches its bearing (the
+        yaw then sweeps the landing through every smaller one), so one steep, short shot that
+        happens to land straight does not narrow the fan of the whole box."""
+        pulls = self.bounds["pull"]
+        plain, yawed = self._grid()
         lows, highs, bearings, failures = [], [], [], 0
         for params in self._corner_params():
             ranges = [p[0] for p in grid_landings(self.scene_class, params, plain) if p]
-            offsets = [p for p in grid_landings(self.scene_class, params, yawed) if p]
-            failures += len(plain) + len(yawed) - len(ranges) - len(offsets)
-            if len(ranges) < 2 or (self.lateral and not offsets):
+            offsets = grid_landings(self.scene_class, params, yawed)
+            completed = [p for p in offsets if p]
+            failures += len(plain) + len(yawed) - len(ranges) - len(completed)
+            widest = [
+                max((math.atan2(abs(p[1]), abs(p[0])) for p in row if p), default=None)
+                for row in (offsets[:GRID_ANGLES], offsets[GRID_ANGLES:])
+            ]
+            if len(ranges) < 2 or (self.lateral and None in widest):
                 raise ValueError(
                     f"too few launches of the reachability grid completed ({len(ranges)} of "
-                    f"{len(plain)} without yaw, {len(offsets)} of {len(yawed)} with yaw) for "
-                    f"{params}; pass target_range=(lo, hi) or change the scene"
+                    f"{len(plain)} without yaw, {len(completed)} of {len(yawed)} with yaw, "
+                    f"none at one of the pulls {pulls} m) for {params}; pass "
+                    "target_range=(lo, hi) or change the scene"
                 )
             lows.append(min(ranges))
             highs.append(max(ranges))
-            bearings.extend(math.atan2(abs(y), abs(x)) for x, y in offsets)
+            bearings.extend(widest if self.lateral else [])
         lo, hi = max(lows), min(highs)
         if not lo < hi:
             raise ValueError(
@@ -328,6 +379,7 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._target is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         raw = check_finite_array("action", action, self.action_space.shape)
+        was_clipped = bool(np.any(np.abs(raw) > 1.0))  # in the caller's precision
         clipped = np.clip(raw, -1.0, 1.0).astype(np.float32)
         physical = self.physical_action(clipped)
         self._launch = self._simulate(physical)
@@ -336,16 +388,22 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         if result.status == "ok":
             miss = math.dist(result.landing_point[:2], self._target)
         self._miss = miss
-        info = self._step_info(result, clipped, bool(np.any(clipped != raw)), physical, miss)
+        info = self._step_info(result, clipped, was_clipped, physical, miss)
         if self.render_mode == "human":
             self.render()
-        return self._observation(), self._reward(miss), True, False, info
+        return self._observation(), self.reward(miss), True, False, info
 
     def _simulate(self, physical: dict[str, float]) -> Any:
         """The scene's launch, or the launch map's landing point with ``"launch_map"``; where
-        the map's spline leans on a failed launch, the launch counts as failed."""
+        the map's spline leans on a failed launch, the launch counts as failed. A numerical
+        failure the scene raises instead of reporting is a failed launch too, so ``step``
+        never raises for one."""
         if self.launch_map is None:
-            return self._scene.simulate(**physical)
+            try:
+                return self._scene.simulate(**physical)
+            except SolverError as exc:
+                message = f"{type(exc).__name__}: {exc}"
+                return BareLaunch(LaunchResult(self._scene.name, "failed", message=message))
         action = np.array([physical[name] for name in self.launch_map.names])
         x, y = (float(v) for v in self.launch_map.landing(action))
         result = LaunchResult(
@@ -354,7 +412,7 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         if not bool(self.launch_map.trusted(action)):
             result.status = "failed"
             result.message = "the launch map interpolates a failed launch near this action"
-        return MapLaunch(result)
+        return BareLaunch(result)
 
     def physical_action(self, action: np.ndarray) -> dict[str, float]:
         """The affine map of each action component from [-1, 1] onto its physical range
@@ -416,10 +474,28 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
             parts.append((self._factors - 1.0) / self.randomization_scale)
         return np.concatenate(parts).astype(np.float32)
 
-    def _reward(self, miss: float | None) -> float:
-        """Negative miss distance (m), or the shaped reward; the failure penalty without a miss."""
+    @property
+    def miss_scale(self) -> float:
+        """``C`` (m): the farthest target plus ``FAILURE_MARGIN``; beyond it the distance
+        reward saturates (see :meth:`reward`)."""
+        return self.reachable.farthest + FAILURE_MARGIN
+
+    def reward(self, miss: float | None) -> float:
+        """The reward of a launch that missed by ``miss`` (m), or of a failed launch (None).
+
+        ``"distance"``: ``-miss`` up to the miss scale ``C``, then ``-C (1 + tanh((miss - C) /
+        C))`` (continuous with its slope, decreasing, never below ``-2 C``); a failed launch
+        gets ``-(2 C + FAILURE_MARGIN)``, below every completed launch whatever its miss, so
+        failing never pays. ``"shaped"``: 1 within the
+        hit radius ``r``, ``exp(-(miss - r) / r)`` beyond (in (0, 1]); a failed launch gets
+        ``SHAPED_FAILURE_REWARD`` (-1)."""
         if self.reward_type == "distance":
-            return -(self.reachable.farthest + FAILURE_MARGIN) if miss is None else -miss
+            scale = self.miss_scale
+            if miss is None:
+                return -(2.0 * scale + FAILURE_MARGIN)
+            if miss <= scale:
+                return -miss
+            return -scale * (1.0 + math.tanh((miss - scale) / scale))
         if miss is None:
             return SHAPED_FAILURE_REWARD
         if miss <= self.hit_radius:
@@ -478,10 +554,13 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> np.ndarray | None:
-        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: the frame in a window."""
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: the frame in a window. Before the
+        first ``reset`` there is no target to draw: ``gymnasium.error.ResetNeeded``."""
         if self.render_mode is None:
             gym.logger.warn("render() needs a render_mode: 'rgb_array' or 'human'")
             return None
+        if self._target is None:
+            raise gym.error.ResetNeeded("call reset() before render(): there is no target yet")
         if self.render_mode == "human":
             return self._show()
         from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -526,8 +605,8 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         ax.set_title("catapult, side view", fontsize=9)
         ax.axhline(0.0, color="0.5", lw=1)
         ax.set_aspect("equal", adjustable="datalim")
-        if self._launch is None or isinstance(self._launch, MapLaunch):
-            text = "no launch yet" if self._launch is None else "launch map: no structure"
+        if self._launch is None or isinstance(self._launch, BareLaunch):
+            text = "no launch yet" if self._launch is None else "no structure to draw"
             ax.text(0.5, 0.5, text, ha="center", transform=ax.transAxes)
             return
         launch = self._launch
@@ -584,6 +663,32 @@ def pull_bounds(pull_range: tuple[float, float]) -> tuple[float, float]:
     if not 0.0 < lo < hi:
         raise ValueError(f"pull_range must be (lo, hi) m with 0 < lo < hi, got {pull_range}")
     return float(lo), float(hi)
+
+
+def _launch_map_path(path: Any) -> str | None:
+    """``launch_map_file`` checked before any launch: its folder is made, and a file already
+    there must be a launch map (an npz file of a build, complete or partial)."""
+    if path is None:
+        return None
+    if not isinstance(path, str | os.PathLike):
+        raise ValueError(f"launch_map_file must be None or a path, got {path!r}")
+    file = Path(path)
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"launch_map_file {path}: cannot make its folder ({exc})") from None
+    if file.exists():
+        try:
+            with np.load(file) as data:
+                is_map = "meta" in data.files
+        except Exception as exc:  # numpy raises several types for a file that is not npz
+            raise ValueError(f"launch_map_file {path} is not an npz file ({exc})") from None
+        if not is_map:
+            raise ValueError(
+                f"launch_map_file {path} is an npz file but not a launch map: delete it or "
+                "pass another path"
+            )
+    return str(file)
 
 
 def _present(**values: float | None) -> dict[str, float]:

@@ -61,16 +61,19 @@ class BeamCatapultEnv(CatapultEnv):
 
     ## Rewards
 
-    ``reward_type="distance"`` (default): minus the miss distance (m) from the landing point to
-    the target. ``reward_type="shaped"``: 1 within ``hit_radius`` of the target,
-    ``exp(-(d - hit_radius) / hit_radius)`` beyond, in (0, 1].
+    ``reward_type="distance"`` (default): minus the miss distance ``d`` (m) from the landing
+    point to the target, up to the miss scale ``C = max(abs(lo), abs(hi)) + 10`` m
+    (``env.miss_scale``); a longer miss saturates smoothly, ``-C (1 + tanh((d - C) / C))``,
+    never below ``-2 C``. ``reward_type="shaped"``: 1 within ``hit_radius`` of the target,
+    ``exp(-(d - hit_radius) / hit_radius)`` beyond, in (0, 1]. ``env.reward(d)`` computes
+    either.
 
-    A launch that does not complete (the scene's status is not ``"ok"``: a solve failed, or the
-    bird never left the tip within the scene's ``max_time``) ends the episode with
-    ``info["failed"] = True``, the scene's message in ``info["message"]``, and a penalty below
-    the reward of every completed launch at a drawn target: ``-(max(abs(lo), abs(hi)) + 10)``
-    m for ``"distance"``, -1 for ``"shaped"``. The observation stays the (finite) target and
-    the environment stays usable.
+    A launch that does not complete (the scene's status is not ``"ok"``: a solve failed, the
+    bird never left the tip within the scene's ``max_time``, or its flight failed) ends the
+    episode with ``info["failed"] = True``, the scene's message in ``info["message"]``, and a
+    penalty below the reward of every completed launch, whatever it missed by:
+    ``-(2 C + 10)`` m for ``"distance"``, -1 for ``"shaped"``. The observation stays the
+    (finite) target and the environment stays usable.
 
     ## Starting State
 
@@ -86,7 +89,10 @@ class BeamCatapultEnv(CatapultEnv):
     the interval is the one that all corners reach. The range is continuous in the action, so
     every distance between the grid's extremes is reached by some action in the box; the grid
     can miss a little of the true extremes. The landing points are cached per scene parameters
-    within a process, so further environments of the same scene cost no launches.
+    within a process, so further environments of the same scene cost no launches. A given
+    ``target_range`` is checked against the same grid (the nominal scene's, cached alike): it
+    must overlap the grid's interval and lie within it widened by its own length on each side
+    (ValueError otherwise).
 
     | preset  | randomisation | downrange (m)  |
     |---------|---------------|----------------|
@@ -120,7 +126,7 @@ class BeamCatapultEnv(CatapultEnv):
     * ``preset``: a key of ``physics.scenes.beam.PRESETS``, default ``"default"`` (the seed's
       1 m steel beam, 3 cm x 3.5 mm, a 10 g bird; ``"seed"`` uses the seed's numerics).
     * ``overrides``: dict of ``BeamParams`` fields replacing the preset's (e.g. ``n_nodes``,
-      ``dt``), validated by the scene.
+      ``dt``), validated by the scene; anything but a dict (or None) is a ValueError.
     * ``drag``: air drag in flight; None (default) keeps the preset's.
     * ``pull_range``: (shortest, longest) pull in m, default (0.1, 0.3): below about 0.075 m a
       beam leaning back by 40 deg or more keeps the bird on its tip (no release), and each such

@@ -67,16 +67,20 @@ class YCatapultEnv(CatapultEnv):
 
     ## Rewards
 
-    ``reward_type="distance"`` (default): minus the miss distance, the horizontal distance (m)
-    from the landing point to the target. ``reward_type="shaped"``: 1 within ``hit_radius`` of
-    the target, ``exp(-(d - hit_radius) / hit_radius)`` beyond, in (0, 1].
+    ``reward_type="distance"`` (default): minus the miss distance ``d``, the horizontal
+    distance (m) from the landing point to the target, up to the miss scale ``C = R + 10`` m
+    (``env.miss_scale``); a longer miss saturates smoothly, ``-C (1 + tanh((d - C) / C))``,
+    never below ``-2 C`` (with the defaults every miss is shorter than ``C``).
+    ``reward_type="shaped"``: 1 within ``hit_radius`` of the target,
+    ``exp(-(d - hit_radius) / hit_radius)`` beyond, in (0, 1]. ``env.reward(d)`` computes
+    either.
 
     A launch that does not complete (the scene's status is not ``"ok"``: a solve failed, the
-    bird never left the pouch, or it separated below the ground) ends the episode with
-    ``info["failed"] = True``, the scene's message in ``info["message"]``, and a penalty below
-    the reward of every completed launch at a drawn target: ``-(R + 10)`` m for
-    ``"distance"``, -1 for ``"shaped"``. The observation stays the (finite) target and the
-    environment stays usable.
+    bird never left the pouch, it separated below the ground, or its flight failed) ends the
+    episode with ``info["failed"] = True``, the scene's message in ``info["message"]``, and a
+    penalty below the reward of every completed launch, whatever it missed by:
+    ``-(2 C + 10)`` m for ``"distance"``, -1 for ``"shaped"``. The observation stays the
+    (finite) target and the environment stays usable.
 
     ## Starting State
 
@@ -90,23 +94,28 @@ class YCatapultEnv(CatapultEnv):
     The reachable set, unless ``target_range=(lo, hi)`` gives the interval, is estimated at
     construction by launching a grid: the shortest and the longest pull, each at 4 pull angles
     spread evenly from 0 to ``max_angle_deg`` (8 launches, about 0.2 s); with yaw, the same 8
-    at the largest yaw give ``bearing``, the smallest ``atan(abs(lateral) / abs(range))`` among
-    them (the scene is mirror-symmetric in y). With ``domain_randomization`` the grid is
-    launched at each corner of the randomisation box and the interval is the one that all
-    corners reach. The range is continuous in the action, so every downrange distance between
-    the grid's extremes is reached by some action in the box; the grid can miss a little of
-    the true extremes, and a turned target's distance is taken to be reachable as it is at
-    zero yaw. The landing points are cached per scene parameters within a process, so further
-    environments of the same scene cost no launches. With ``target_range`` given, no launch is
-    made and ``bearing`` is ``max_yaw_deg``. Measured with the defaults:
+    at the largest yaw give ``bearing``: for each of the two pulls the widest
+    ``atan(abs(lateral) / abs(range))`` of its angles, and of those the narrower (the scene is
+    mirror-symmetric in y, and the yaw sweeps a landing through every smaller bearing; a
+    short, steep shot can land nearly straight, and the widest angle of its pull keeps it from
+    narrowing the fan). With ``domain_randomization`` the grid is launched at each corner of
+    the randomisation box and the interval and fan are those that all corners reach. The
+    range is continuous in the action, so every downrange distance between the grid's extremes
+    is reached by some action in the box; the grid can miss a little of the true extremes, and
+    a turned target's distance is taken to be reachable as it is at zero yaw. The landing
+    points are cached per scene parameters within a process, so further environments of the
+    same scene cost no launches. A given ``target_range`` is checked against the same grid
+    without yaw (the nominal scene's 8 launches, cached alike): it must overlap the grid's
+    interval and lie within it widened by its own length on each side (ValueError otherwise);
+    ``bearing`` is then ``max_yaw_deg``. Measured with the defaults:
 
     | preset    | yaw (deg) | randomisation | downrange (m)  | bearing (deg) |
     |-----------|-----------|---------------|----------------|---------------|
     | realistic | off       | off           | 0.13 to 23.80  |               |
-    | realistic | 10        | off           | 0.13 to 23.80  | 10.65         |
+    | realistic | 10        | off           | 0.13 to 23.80  | 10.66         |
     | realistic | off       | 0.2           | 0.16 to 16.96  |               |
     | paper     | off       | off           | -0.85 to -0.01 |               |
-    | paper     | 10        | off           | -0.85 to -0.01 | 8.93          |
+    | paper     | 10        | off           | -0.85 to -0.01 | 9.75          |
 
     ## Episode End
 
@@ -136,7 +145,7 @@ class YCatapultEnv(CatapultEnv):
       garden catapult: maple fork, latex band, 20 g stone, air drag). The seed's ``"paper"``
       preset is accepted, but its soft frame lands every bird behind the stem (-0.85 to 0 m).
     * ``overrides``: dict of ``YParams`` fields replacing the preset's (e.g. node counts or
-      ``dt``), validated by the scene.
+      ``dt``), validated by the scene; anything but a dict (or None) is a ValueError.
     * ``drag``: air drag in flight; None (default) keeps the preset's.
     * ``yaw``: add the yaw action and lateral targets (default False).
     * ``pull_range``: (shortest, longest) pull in m, default (0.03, 0.3): the realistic band
@@ -147,7 +156,8 @@ class YCatapultEnv(CatapultEnv):
     * ``max_yaw_deg``: largest yaw, default 10 (at most 60). The realistic band is a
       tension-only cable: from about 15 deg the static pull fails at some pulls (one half of
       the band goes slack on the way from rest), which such launches report as failed.
-    * ``target_range``: (lo, hi) downrange interval in m; default None, estimated (above).
+    * ``target_range``: (lo, hi) downrange interval in m; default None, estimated (above);
+      one that does not fit the action box is a ValueError.
     * ``reward_type``: ``"distance"`` (default) or ``"shaped"``.
     * ``hit_radius``: m; default None, 2 % of ``hi - lo`` (0.47 m for the default interval).
     * ``domain_randomization``: randomise the bird's mass and the band's modulus (default False).

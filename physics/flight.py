@@ -7,6 +7,7 @@ the landing being a terminal event on the height above the ground.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,6 +97,25 @@ def vacuum_time_of_flight(vz: float, height: float, gravity: float = STANDARD_GR
     return 2.0 * height / (disc - vz) if height > 0.0 else 0.0
 
 
+def drag_flight_time_bound(velocity, height: float, gravity: float, k: float) -> float:
+    """An upper bound (s) on the flight time under quadratic drag ``a = -g z - k |v| v`` from
+    ``height`` (m) above the ground with ``velocity`` (m/s).
+
+    Drag only slows the rise, so it lasts at most ``w / g`` (``w`` the upward speed) and ends
+    at most ``H = height + w^2 / (2 g)`` high. The speed never exceeds ``S = max(|v0|, v_t)``
+    with ``v_t = sqrt(g / k)`` the terminal velocity (``d|v|/dt <= g - k |v|^2``), so the
+    falling speed ``u`` obeys ``du/dt >= g - k S u``: it grows at least as fast as in a
+    vertical fall with the constant drag rate ``k S``, which falls ``H`` within
+    ``H k S / g + 1 / (k S)``. For a light bird that is about ``H / v_t``, far longer than the
+    vacuum flight."""
+    v = np.asarray(velocity, float)
+    rise = max(float(v[2]), 0.0)
+    apex = height + rise * rise / (2.0 * gravity)
+    top_speed = max(float(np.linalg.norm(v)), math.sqrt(gravity / k))
+    rate = k * top_speed
+    return rise / gravity + apex * rate / gravity + 1.0 / rate
+
+
 def _vacuum(p0, v0, height, g, samples) -> Flight:
     tf = vacuum_time_of_flight(v0[2], height, g)
     t = np.linspace(0.0, tf, samples)
@@ -120,8 +140,7 @@ def _with_drag(p0, v0, ground, g, k, samples) -> Flight:
 
     hit_ground.terminal = True
     hit_ground.direction = -1
-    # The vacuum flight time bounds the drag flight time from above.
-    t_max = 2.0 * vacuum_time_of_flight(v0[2], p0[2] - ground, g) + 1.0
+    t_max = 1.5 * drag_flight_time_bound(v0, p0[2] - ground, g, k)  # a margin over the bound
     sol = solve_ivp(
         rhs,
         (0.0, t_max),

@@ -181,7 +181,7 @@ def test_failed_solve_gives_penalty_finite_obs_and_a_usable_env():
     obs, reward, terminated, truncated, info = env.step(action)
     assert info["failed"] is True and info["status"] == "failed"
     assert "static solve failed" in info["message"]
-    assert reward == -(20.0 + FAILURE_MARGIN)
+    assert reward == -(2 * (20.0 + FAILURE_MARGIN) + FAILURE_MARGIN)
     assert "landing_point" not in info and info["hit"] is False
     assert_valid_observation(env, obs)
     assert (terminated, truncated) == (True, False)
@@ -322,3 +322,80 @@ def test_sac_trains_for_a_few_hundred_steps():
     model.learn(total_timesteps=200)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
+
+
+# ---------------------------------------------------------------------------------- reliability
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"yaw": True, "max_yaw_deg": 30.0, "target_range": (0.13, 2.0)},
+        {"target_range": (5.0, 6.0)},
+        {"reward_type": "shaped", "target_range": (0.5, 1.0)},
+    ],
+)
+def test_failure_penalty_is_below_every_completed_reward(kwargs):
+    env = y_env(**kwargs).unwrapped
+    penalty = env.reward(None)
+    misses = np.concatenate([[0.0], np.geomspace(1e-6, 1e12, 400)])
+    rewards = np.array([env.reward(float(m)) for m in misses])
+    assert np.all(rewards > penalty)
+    assert np.all(np.diff(rewards) <= 0.0)  # a longer miss never pays more
+
+
+def test_a_failed_launch_pays_less_than_the_longest_shot_at_a_near_target():
+    # Targets from 0.13 to 2 m while the box throws to 23.8 m: the longest shot misses the
+    # nearest target by over 20 m, more than the target interval suggests.
+    env = y_env(yaw=True, max_yaw_deg=30.0, target_range=(0.13, 2.0))
+    env.reset(seed=0, options={"target": (0.13, 0.0)})
+    action = env.unwrapped.normalised_action(pull=0.3, angle=math.radians(43.0), yaw=0.0)
+    _, far, *_, info = env.step(action)
+    assert info["failed"] is False and info["miss_distance"] > 20.0
+    env.reset(seed=0, options={"target": (0.13, 0.0)})
+    slack = env.unwrapped.normalised_action(
+        pull=0.1, angle=math.radians(40.0), yaw=math.radians(30.0)
+    )
+    _, failed, *_, info = env.step(slack)
+    assert info["failed"] is True
+    assert failed < far
+
+
+def test_float64_actions_inside_the_box_are_not_reported_clipped():
+    env = y_env()
+    env.reset(seed=0)
+    *_, info = env.step(np.array([0.1, 0.2]))
+    assert info["clipped"] is False
+    *_, info = env.step(np.array([0.1, 1.0 + 1e-12]))
+    assert info["clipped"] is True
+
+
+@pytest.mark.parametrize("pull_range", [(0.03, 0.3), (0.06, 0.3), (0.1, 0.3), (0.03, 0.15)])
+def test_yawed_target_fan_follows_the_largest_yaw_over_pull_ranges(pull_range):
+    # A yawed band throws the bird along the yaw; short, steep shots land near the base at any
+    # bearing, and one of them must not narrow the fan of the whole box.
+    env = y_env(yaw=True, pull_range=pull_range).unwrapped
+    assert 0.8 * math.radians(10.0) < env.reachable.bearing < 1.5 * math.radians(10.0)
+
+
+def test_absurd_target_ranges_are_refused_and_plausible_ones_kept():
+    for absurd in ((0.0, 1e9), (30.0, 40.0), (-50.0, 1.0)):
+        with pytest.raises(ValueError, match="does not fit the action box"):
+            y_env(target_range=absurd)
+    assert y_env(target_range=(0.13, 2.0)).unwrapped.reachable.downrange == (0.13, 2.0)
+
+
+def test_bad_overrides_render_before_reset_and_launch_map_files_are_clear_errors(tmp_path):
+    for overrides in (["bird_mass=0.1"], [1, 2], "bird_mass=0.1"):
+        with pytest.raises(ValueError, match="overrides must be a dict"):
+            y_env(overrides=overrides, target_range=(1.0, 20.0))
+    unwrapped = catapult_env.ycatapult_env.YCatapultEnv(
+        render_mode="rgb_array", overrides=COARSE, target_range=(1.0, 20.0)
+    )
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
+        unwrapped.render()
+    garbage = tmp_path / "garbage.npz"
+    garbage.write_text("not a launch map")
+    np.savez(tmp_path / "other.npz", x=np.zeros(2))
+    for path, match in ((garbage, "not an npz file"), (tmp_path / "other.npz", "not a launch map")):
+        with pytest.raises(ValueError, match=match):
+            y_env(fidelity="launch_map", launch_map_points=4, launch_map_file=str(path))

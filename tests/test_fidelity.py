@@ -230,4 +230,4 @@ def test_untrusted_map_action_is_a_failed_launch(map_file, monkeypatch):
     env.reset(seed=0)
     _, reward, terminated, _, info = env.step(np.zeros(2, dtype=np.float32))
     assert info["failed"] and "launch map" in info["message"] and terminated
-    assert reward == -(env.reachable.farthest + 10.0)
+    assert reward == env.reward(None) < env.reward(1e9)

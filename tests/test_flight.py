@@ -245,6 +245,33 @@ def test_drag_vertical_motion_matches_closed_form():
     assert throw.positions[:, 2].max() <= h0 + rise + 1e-9
 
 
+@pytest.mark.parametrize(
+    ("mass", "height", "speed"), [(1e-6, 0.6, 5.0), (1e-6, 3.0, 30.0), (1e-4, 0.0, 1.0)]
+)
+def test_drag_limited_descents_reach_the_ground(mass, height, speed):
+    """A light bird is slowed to its terminal velocity within centimetres and then falls far
+    longer than any vacuum flight of its launch would take."""
+    drag = Drag(coefficient=0.47, diameter=0.025)
+    k = drag.factor(mass)
+    v0 = velocity(speed, math.radians(40.0))
+    flight = fly([0.0, 0.0, height], v0, mass=mass, drag=drag)
+    x_ref, t_ref, v_ref = reference_drag_flight(np.array([0.0, 0.0, height]), v0, k)
+    np.testing.assert_allclose(flight.landing_point, x_ref, atol=1e-6)
+    assert flight.time_of_flight == pytest.approx(t_ref, rel=1e-7)
+    np.testing.assert_allclose(flight.landing_velocity, v_ref, atol=1e-6)
+
+
+def test_heavy_drag_drop_lasts_its_closed_form():
+    drag = Drag(coefficient=0.47, diameter=0.025)
+    k = drag.factor(1e-6)
+    gk, h = math.sqrt(G * k), 0.6
+    drop = fly([0.0, 0.0, h], [0.0, 0.0, 0.0], mass=1e-6, drag=drag)
+    # acosh(exp(k h)) = k h + ln(1 + sqrt(1 - exp(-2 k h))) for large k h, without overflow
+    t_drop = (k * h + math.log1p(math.sqrt(-math.expm1(-2.0 * k * h)))) / gk
+    assert drop.time_of_flight > 2.0 * vacuum_time_of_flight(0.0, h, G) + 1.0
+    assert drop.time_of_flight == pytest.approx(t_drop, rel=1e-8)
+
+
 # ---------------------------------------------------------------------------------- input
 def test_release_below_ground_raises_naming_the_field():
     with pytest.raises(ValueError, match="release position"):

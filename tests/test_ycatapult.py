@@ -502,3 +502,39 @@ def test_neo_hookean_band_tension_matches_the_uniaxial_law():
         total += tension * vec / length
     reaction = held.reactions[model.node_dofs[pouch]]
     np.testing.assert_allclose(-reaction, total, atol=1e-6 * np.linalg.norm(total))
+
+
+def test_a_drag_limited_flight_lands(capsys):
+    # A 1 mg bird is stopped by the air within centimetres and falls at its terminal velocity
+    # (0.26 m/s), far longer than its vacuum flight would last.
+    argv = ["launch", "--scene", "y", "--preset", "realistic", "--pull", "0.03", "--angle", "0"]
+    assert main([*argv, "--set", "bird_mass=1e-6", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["status"] == "ok" and data["time_of_flight"] > 2.0
+
+
+def test_a_failed_flight_is_a_failed_launch_in_scenes_and_envs(monkeypatch):
+    import gymnasium as gym
+
+    import catapult_env  # noqa: F401
+    from physics.errors import SolverError
+    from physics.scenes import beam, ycatapult
+
+    def failing_flight(*args, **kwargs):
+        raise SolverError("drag flight did not reach the ground")
+
+    monkeypatch.setattr(ycatapult, "fly", failing_flight)
+    monkeypatch.setattr(beam, "fly", failing_flight)
+    result = YCatapult(REALISTIC).launch(0.2, math.radians(30.0))
+    assert result.status == "failed" and result.message.startswith("flight:")
+    assert result.landing_point is None
+    seed_beam = beam.BeamCatapult(beam.PRESETS["seed"])
+    assert seed_beam.launch(0.2, math.radians(20.0)).status == "failed"
+    env = gym.make("YCatapult-v0", overrides=COARSE, target_range=(1.0, 20.0))
+    env.reset(seed=0)
+    *_, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info["failed"] is True and "flight" in info["message"]
+    monkeypatch.setattr(env.unwrapped._scene, "simulate", failing_flight)
+    env.reset(seed=0)
+    *_, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info["failed"] is True and info["message"].startswith("SolverError")

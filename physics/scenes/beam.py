@@ -412,8 +412,18 @@ class BeamCatapult:
             "balance_error": (e_sep["kinetic"] + elastic_sep + e_sep["gravity"])
             - (result.stored_energy + e_hold["gravity"]),
         }
+        if pos[tip][2] < 0.0:
+            result.status = "failed"
+            result.message = f"the bird separated below the ground (z = {pos[tip][2]:.3g} m)"
+            return
         drag = Drag(p.drag_coefficient, p.bird_diameter, p.air_density) if p.drag else None
-        flight = fly(pos[tip], vel, mass=p.bird_mass, drag=drag, ground=0.0, gravity=p.gravity)
+        try:
+            flight = fly(
+                pos[tip], vel, mass=p.bird_mass, drag=drag, ground=0.0, gravity=p.gravity
+            )
+        except SolverError as exc:
+            result.status, result.message = "failed", f"flight: {exc}"
+            return
         result.landing_point = flight.landing_point.tolist()
         result.range = float(flight.landing_point[0])
         result.lateral = float(flight.landing_point[1])

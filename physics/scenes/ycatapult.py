@@ -625,7 +625,11 @@ class YCatapult:
             result.message = f"the bird separated below the ground (z = {pos[2]:.3g} m)"
             return
         drag = Drag(p.drag_coefficient, p.bird_diameter, p.air_density) if p.drag else None
-        flight = fly(pos, vel, mass=p.bird_mass, drag=drag, ground=0.0, gravity=p.gravity)
+        try:
+            flight = fly(pos, vel, mass=p.bird_mass, drag=drag, ground=0.0, gravity=p.gravity)
+        except SolverError as exc:
+            result.status, result.message = "failed", f"flight: {exc}"
+            return
         result.landing_point = flight.landing_point.tolist()
         result.range = float(flight.landing_point[0])
         result.lateral = float(flight.landing_point[1])
