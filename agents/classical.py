@@ -213,7 +213,9 @@ class SeedEnergySolver(InverseSolver):
     vacuum projectile from the ground at ``angle`` needs to reach the target's distance; with
     lateral targets, the yaw is the target's bearing. It ignores drag, the release height and
     the energy left in the structure, and is reported unreachable when the pull range of the
-    box cannot store that energy. Costs static solves and the check launch."""
+    box cannot store that energy, when the target lies behind the catapult (its projectile
+    flies forwards) or when its bearing needs a yaw outside the box. Costs static solves and
+    the check launch."""
 
     name = "seed_energy"
 
@@ -224,6 +226,24 @@ class SeedEnergySolver(InverseSolver):
         angle = _check_angle(problem, self.angle)
         goal = _padded(target)
         distance = math.hypot(*goal)
+        if goal[0] <= 0.0:
+            return Found(
+                None,
+                converged=False,
+                reachable=False,
+                message=f"seed method: the target at x = {goal[0]:.4g} m is not in front of "
+                "the catapult, and its projectile flies forwards",
+            )
+        yaw = math.atan2(goal[1], goal[0])
+        if problem.lateral and not problem.bounds["yaw"][0] <= yaw <= problem.bounds["yaw"][1]:
+            lo, hi = (math.degrees(b) for b in problem.bounds["yaw"])
+            return Found(
+                None,
+                converged=False,
+                reachable=False,
+                message=f"seed method: the target's bearing {math.degrees(yaw):.3g} deg needs "
+                f"a yaw outside [{lo:g}, {hi:g}] deg",
+            )
         try:
             pull = seed_energy_pull(problem.scene, distance, angle)
         except ValueError as exc:
@@ -238,7 +258,7 @@ class SeedEnergySolver(InverseSolver):
             )
         action = {"pull": pull, "angle": angle}
         if problem.lateral:
-            action["yaw"] = math.atan2(goal[1], goal[0])
+            action["yaw"] = yaw
         return Found(problem.clip(action), converged=True, message="energy balance")
 
 

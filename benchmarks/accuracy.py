@@ -32,12 +32,18 @@ already there (delete the file to start over). Each case gets a log-log plot
 ``--fidelity`` measures every fidelity level of the environments (``with_fidelity`` of each
 scene, and the launch map) against ``"full"`` on the beam's default preset and the Y's realistic
 and paper presets: each level launches a grid of ``FIDELITY_GRID`` x ``FIDELITY_GRID`` actions
-at the cell centres of the environment's default action box (pull and angle) and reports the
+spread evenly over the whole of the environment's default action box, its edges included (pull
+and angle; the shortest pulls are where a loose adaptive tolerance shows first), and reports the
 largest and the median distance between its landing point and the full model's, and the speed-up
 (the full model's CPU time over the level's, summed over the grid; each launch is the least of
 two, after a warm-up launch). The launch map is built from ``MAP_POINTS`` x ``MAP_POINTS`` full
-launches over the box (its build cost is reported) and evaluated at the same grid (whose actions
-lie between the map's nodes). Rows go to ``accuracy_fidelity.csv``.
+launches over the box (its build cost is reported) and evaluated at the same grid (inside the
+box its actions lie between the map's nodes; on its edges, between nodes along the edge). Rows
+go to ``accuracy_fidelity.csv``.
+
+Rows already in a CSV are not measured again: a run into the shipped ``docs/figures`` reads
+their numbers (and CPU times) from the file and says so; ``--out`` with an empty folder
+re-measures everything.
 
 ``--front`` asks whether the defaults are on the Pareto front over many actions rather than one:
 on the default scenes (the beam's ``"default"``, the Y's ``"realistic"`` and ``"paper"`` with
@@ -251,8 +257,17 @@ def load_rows(path: Path) -> dict[tuple[str, ...], dict]:
 
 
 def run_all(runs: Iterable[Run], path: Path, repeats: int) -> dict[tuple[str, ...], dict]:
-    """Measure the runs not yet in the CSV at ``path``, appending each row as it finishes."""
+    """Measure the runs not yet in the CSV at ``path``, appending each row as it finishes; say
+    how many were read from the file instead (with their recorded CPU times)."""
+    runs = list(runs)
     done = load_rows(path)
+    reused = sum(run.key in done for run in runs)
+    if reused:
+        print(
+            f"  {reused} of {len(runs)} runs read from {path}, measured earlier (their CPU times "
+            f"are that machine's); to re-measure, pass --out with an empty folder",
+            flush=True,
+        )
     new_file = not path.exists()
     with path.open("a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=FIELDS)
@@ -443,7 +458,7 @@ def _sweep(row: dict, case: Case) -> tuple[str, str] | None:
     return row["scheme"], "dt"
 
 
-FIDELITY_GRID = 4
+FIDELITY_GRID = 5
 MAP_POINTS = 12
 FIDELITY_SCENES = (("beam", "default"), ("y", "realistic"), ("y", "paper"))
 
@@ -458,11 +473,11 @@ def fidelity_rows(out: Path) -> list[dict]:
     for scene_name, preset in FIDELITY_SCENES:
         env = _env(scene_name, preset)
         bounds = env.bounds
-        centres = (np.arange(FIDELITY_GRID) + 0.5) / FIDELITY_GRID
+        spread = np.linspace(0.0, 1.0, FIDELITY_GRID)
         grid = [
             {"pull": float(pull), "angle": float(angle)}
-            for pull in _within(bounds["pull"], centres)
-            for angle in _within(bounds["angle"], centres)
+            for pull in _within(bounds["pull"], spread)
+            for angle in _within(bounds["angle"], spread)
         ]
         full_scene = env.scene_class(env.params)
         full_scene.launch(**grid[0])  # warm-up: the first launch of a process loads the kernels
@@ -502,7 +517,7 @@ def _env(scene_name: str, preset: str):
     from catapult_env.ycatapult_env import YCatapultEnv
 
     env_class = BeamCatapultEnv if scene_name == "beam" else YCatapultEnv
-    return env_class(preset=preset, target_range=(0.0, 1.0))  # a given range skips the reach grid
+    return env_class(preset=preset)
 
 
 def _within(bounds: tuple[float, float], fractions):

@@ -147,6 +147,20 @@ def test_level_lands_within_its_stated_error(module, preset, level, bound, worst
         assert math.dist(a.landing_point, b.landing_point) < bound
 
 
+@pytest.mark.parametrize(("pull", "angle_deg"), [(0.03, 0.0), (0.031, 10.0), (0.035, 3.0)])
+def test_adaptive_steps_complete_where_fixed_steps_do_at_the_shortest_pulls(pull, angle_deg):
+    # A 3 cm pull moves the pouch so little that 0.1 mm of local error per step is too loose a
+    # tolerance for the energy balance: the refined reruns must tighten the tolerance, not
+    # only the first step.
+    params = ycatapult.PRESETS["realistic"]
+    full = YCatapult(params).launch(pull, math.radians(angle_deg))
+    adaptive = YCatapult(ycatapult.with_fidelity(params, "adaptive"))
+    result = adaptive.launch(pull, math.radians(angle_deg))
+    assert full.status == result.status == "ok", result.message
+    assert abs(result.energy["balance_error"]) < 0.01 * result.stored_energy
+    assert math.dist(full.landing_point, result.landing_point) < 0.006
+
+
 def test_levels_change_only_what_they_name():
     p = ycatapult.PRESETS["paper"]
     assert ycatapult.with_fidelity(p, "full") == p

@@ -156,6 +156,18 @@ def test_seed_energy_method_is_checked_and_stays_approximate(problem):
     assert solution.action["angle"] == pytest.approx(math.radians(45.0))
 
 
+def test_seed_energy_method_reports_targets_behind_or_aside_as_unreachable(
+    problem, yaw_problem
+):
+    # Its projectile flies forwards: a target behind the catapult has no pull (the method
+    # used to aim at the distance and land 2.33 m on the other side of the base).
+    cases = ((problem, [-2.33]), (yaw_problem, [-2.0, 0.5]), (yaw_problem, [3.0, 3.0]))
+    for where, target in cases:
+        solution = SeedEnergySolver().solve(where, target)
+        assert not solution.reachable and not solution.converged, solution.message
+        assert solution.action is None and solution.simulations == 0
+
+
 def test_hybrid_refines_an_initial_guess_within_its_budget(problem, launch_map):
     exact = SurrogateSolver(launch_map).guess([10.0], problem)
     off = {**exact, "pull": 0.97 * exact["pull"]}  # a rough guess, as from a policy

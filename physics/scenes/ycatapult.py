@@ -116,6 +116,7 @@ MAX_YAW_DEG = 60.0
 STRING_MODELS = ("rod", "cable")
 BALANCE_TOLERANCE = 0.01  # energy balance at separation, as a fraction of the stored energy
 MAX_REFINEMENTS = 2
+REFINEMENT = 4.0  # time step division of a rerun whose energy balance does not close
 # Stretch (current / rest length) up to which each band law describes rubber (physics/stretching)
 HOOKEAN_STRETCH_LIMIT = 1.2
 NEO_HOOKEAN_STRETCH_LIMIT = 4.0
@@ -371,6 +372,21 @@ class YLaunch:
     release_path: list[RodState] = field(default_factory=list)
 
 
+def _refined(params: YParams) -> YParams:
+    """The numerics of a refined rerun: the (first) step divided by ``REFINEMENT`` and an
+    adaptive tolerance by ``REFINEMENT**3``."""
+    tolerance = params.adaptive_tolerance
+    return params.with_values(
+        dt=params.dt / REFINEMENT,
+        adaptive_tolerance=None if tolerance is None else tolerance / REFINEMENT**3,
+    )
+
+
+def _tolerance_note(params: YParams) -> str:
+    tolerance = params.adaptive_tolerance
+    return "" if tolerance is None else f" (local error tolerance {tolerance:.3g} m)"
+
+
 class YCatapult:
     """The Y catapult scene: ``launch(pull, angle, yaw)`` -> :class:`LaunchResult`."""
 
@@ -391,8 +407,11 @@ class YCatapult:
 
         With an energy-conserving scheme, a launch whose energy balance misses by more than
         ``BALANCE_TOLERANCE`` of the stored energy is an unresolved time step: it is rerun with
-        the step divided by 4, up to ``MAX_REFINEMENTS`` times, and reported as failed (with the
-        advice to reduce dt) if that does not help.
+        the step divided by 4 (with adaptive steps, also the local error tolerance divided by
+        4^3, the same refinement for a second-order scheme's local error of order h^3: the
+        controller would otherwise grow the shorter first step straight back), up to
+        ``MAX_REFINEMENTS`` times, and reported as failed (with the advice to reduce dt) if
+        that does not help.
 
         ``observer(model, rig, held)``, if given, is called when the pouch is let go (the model
         released, ``held`` the hold's state) and returns the ``on_step`` callback of the
@@ -400,23 +419,25 @@ class YCatapult:
         rerun calls it again, so its last call belongs to the returned launch.
         """
         launch = self._simulate_once(pull, angle, yaw, observer)
-        dt = self.params.dt
+        params = self.params
         for _ in range(MAX_REFINEMENTS):
             if not self._unbalanced(launch.result):
                 break
-            dt /= 4.0
-            finer = YCatapult(self.params.with_values(dt=dt))
-            launch = finer._simulate_once(pull, angle, yaw, observer)
+            params = _refined(params)
+            launch = YCatapult(params)._simulate_once(pull, angle, yaw, observer)
             launch.result.warnings.append(
-                f"time step refined to {dt:.3g} s to close the energy balance within "
-                f"{100 * BALANCE_TOLERANCE:g} %"
+                f"time step refined to {params.dt:.3g} s{_tolerance_note(params)} to close the "
+                f"energy balance within {100 * BALANCE_TOLERANCE:g} %"
             )
+        dt = params.dt
         if self._unbalanced(launch.result):
             error = launch.result.energy["balance_error"] / launch.result.stored_energy
+            advice = "dt" if params.adaptive_tolerance is None else "dt and adaptive_tolerance"
             launch.result.status = "failed"
             launch.result.message = (
                 f"energy balance off by {100 * error:.3g} % of the stored energy at dt = "
-                f"{dt:.3g} s: the time step does not resolve the release; reduce dt"
+                f"{dt:.3g} s{_tolerance_note(params)}: the time step does not resolve the "
+                f"release; reduce {advice}"
             )
         launch.result.solver["dt"] = dt
         return launch
