@@ -6,10 +6,12 @@ bearing uniform in the fan with yaw) from ``numpy.random.default_rng(seed)``; th
 environments draw their targets from their own seeded generators, so these are held out.
 
 :func:`run` solves every target with every method and appends one JSON line per (method,
-target) to ``results.jsonl`` in the output directory; a rerun skips what is there, so an
-interrupted comparison resumes. :func:`summarise` turns the rows into the table (median and
-95th-percentile miss, hit rate within the hit radius, simulations and wall time per target,
-build or training cost) and :func:`plot` into the log-log plot of miss against cost.
+target) to ``results.jsonl`` in the output directory (an :class:`~agents.records.RecordFile`:
+one writer at a time, a line cut short by an interruption cut off before the next is written);
+a rerun skips what is there, so an interrupted comparison resumes. :func:`summarise` turns the
+rows into the table (median and 95th-percentile miss, hit rate within the hit radius,
+simulations and wall time per target, build or training cost) and :func:`plot` into the log-log
+plot of miss against cost.
 
 Methods are named by :data:`METHOD_NAMES` entries, or ``KIND:PATH`` for a trained policy
 (``ppo:run/ppo.zip``, ``sac:...``, ``td3:...``) and the hybrid, the policy's action refined by
@@ -31,6 +33,7 @@ import numpy as np
 
 from agents.base import AimProblem, InverseSolver, Solution
 from agents.classical import BrentSolver, NewtonSolver, SecantSolver, SeedEnergySolver
+from agents.records import RecordFile
 from agents.two_parameter import AngleChoiceSolver, SurrogateSolver
 from physics.launch_map import LaunchMap
 from physics.validation import check_int_at_least
@@ -242,28 +245,36 @@ def run(
 ) -> list[dict[str, Any]]:
     """Solve every target with every method, appending rows to ``out/results.jsonl`` and
     skipping (method, target) pairs already there; returns all rows for these methods and
-    targets. Raises ValueError if the file holds other targets under the same indices."""
+    targets. Raises ValueError if the file holds other targets under the same indices, and
+    :class:`~agents.records.FileInUseError` if another process is writing it.
+
+    ``progress(method, done, total)``, if given, is called before the first solve (``done``
+    0) and after every solve, with the counts of this run's solves."""
     path = Path(out) / RESULTS
-    path.parent.mkdir(parents=True, exist_ok=True)
-    rows = read_rows(path)
-    done = {(r["method"], r["index"]): r for r in rows}
-    for row in rows:
-        if row["index"] < len(targets) and not np.allclose(row["target"], targets[row["index"]]):
-            raise ValueError(
-                f"{path} holds other targets (index {row['index']}: {row['target']} m, not "
-                f"{targets[row['index']].tolist()} m): use another output directory"
-            )
-    with path.open("a") as stream:
-        for method in methods:
-            for index, target in enumerate(targets):
-                if (method.name, index) in done:
-                    continue
-                line = json.dumps(_row(method, index, method.solver.solve(problem, target)))
-                stream.write(line + "\n")
-                stream.flush()
-                done[(method.name, index)] = json.loads(line)  # as a rerun reads it
-                if progress is not None:
-                    progress(method.name, index + 1, len(targets))
+    with RecordFile(path) as records:
+        rows = _parse_rows(records.lines)
+        done = {(r["method"], r["index"]): r for r in rows}
+        for row in rows:
+            index = row["index"]
+            if index < len(targets) and not np.allclose(row["target"], targets[index]):
+                raise ValueError(
+                    f"{path} holds other targets (index {index}: {row['target']} m, not "
+                    f"{targets[index].tolist()} m): use another output directory"
+                )
+        todo = [
+            (method, index)
+            for method in methods
+            for index in range(len(targets))
+            if (method.name, index) not in done
+        ]
+        for count, (method, index) in enumerate(todo):
+            if progress is not None and count == 0:
+                progress(method.name, 0, len(todo))
+            line = json.dumps(_row(method, index, method.solver.solve(problem, targets[index])))
+            records.append(line)
+            done[(method.name, index)] = json.loads(line)  # as a rerun reads it
+            if progress is not None:
+                progress(method.name, count + 1, len(todo))
     return [done[(m.name, i)] for m in methods for i in range(len(targets))]
 
 
@@ -281,13 +292,16 @@ def _row(method: Method, index: int, solution: Solution) -> dict[str, Any]:
 
 
 def read_rows(path: str | Path) -> list[dict[str, Any]]:
-    """The rows of a results file (none if it does not exist); a line cut short by an
-    interruption is dropped."""
+    """The rows of a results file (none if it does not exist), without writing to it; a line
+    that does not parse (cut short by an interruption) is left out."""
     path = Path(path)
-    if not path.exists():
-        return []
+    return _parse_rows(path.read_text().splitlines()) if path.exists() else []
+
+
+def _parse_rows(lines: Iterable[str]) -> list[dict[str, Any]]:
+    """The rows of JSON lines; a line that does not parse is left out (its solve is redone)."""
     rows = []
-    for line in path.read_text().splitlines():
+    for line in lines:
         try:
             rows.append(json.loads(line))
         except json.JSONDecodeError:

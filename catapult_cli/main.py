@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from agents.records import FileInUseError
 from physics import Model, Rectangle, RodNetwork, integrate, solve_static
 from physics.materials import SEED_STEEL
 from physics.validation import check_int_at_least, check_positive, check_range
@@ -609,6 +610,8 @@ def main(argv: list[str] | None = None) -> int:
         return args.run(args)
     except ValueError as exc:
         parser.exit(2, f"catapult: error: {exc}\n")
+    except FileInUseError as exc:
+        parser.exit(1, f"catapult: {exc}\n")
 
 
 if __name__ == "__main__":

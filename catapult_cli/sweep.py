@@ -9,17 +9,19 @@ scene's parameters (``YParams``, ``BeamParams``; SI units, angles in rad) or an 
 ``yaw`` (deg). Unset actions default to the Y catapult's Table I action (0.3 m at 45 degrees, yaw
 0) and, for the beam, the beam studies' 0.2 m pull on an upright clamp.
 
-:func:`run_sweep` checks every point before it launches any (a bad name, with the valid ones, or
-a value out of range raises ValueError), saves the resolved spec beside the output as
-``FILE.spec.json`` and writes one CSV row per launch: the inputs (every action, then the varied
-parameters), then every :class:`~physics.launch.LaunchResult` field but the trajectory, vectors
-as ``_x``, ``_y``, ``_z`` columns, dicts and lists as JSON, and ``wall_time`` (s) measured
-around the launch. A launch that fails keeps its row: the scene's status ("failed",
-"no_release") and message, or status "error" with the exception. Rows are appended and flushed
-one by one by the parent process only, so a sweep stopped at any moment (Ctrl-C, SIGKILL, a lost
-worker) resumes from its file: rows are keyed by their input cells, finished points are skipped,
-and a half-written last line is dropped. Cells hold one line each (newlines in messages become
-spaces); floats are written with ``repr``, which reads back exactly.
+:func:`run_sweep` checks every point before it launches any (a bad name, with the valid ones, or a
+value out of range raises ValueError), holds the output (an :class:`agents.records.RecordFile`: a
+second sweep on the same file while this one runs stops at once with
+:class:`~agents.records.FileInUseError`, naming this process), saves the resolved spec beside the
+output as ``FILE.spec.json`` and writes one CSV row per launch: the inputs (every action, then the
+varied parameters), then every :class:`~physics.launch.LaunchResult` field but the trajectory,
+vectors as ``_x``, ``_y``, ``_z`` columns, dicts and lists as JSON, and ``wall_time`` (s) measured
+around the launch. A launch that fails keeps its row: the scene's status ("failed", "no_release")
+and message, or status "error" with the exception. Rows are appended and flushed one by one by the
+parent process only, so a sweep stopped at any moment (Ctrl-C, SIGKILL, a lost worker) resumes from
+its file: rows are keyed by their input cells, finished points are skipped, and a half-written last
+line is dropped. Cells hold one line each (newlines in messages become spaces); floats are written
+with ``repr``, which reads back exactly.
 
 Launches run on a local process pool (every core by default) or, given a
 ``dask.distributed.Client``, on its cluster, whose workers must be able to import this package.
@@ -29,6 +31,7 @@ Both run the same function on the same inputs, so their rows are identical but f
 from __future__ import annotations
 
 import csv
+import io
 import itertools
 import json
 import math
@@ -48,6 +51,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple, get_args, get_type_hints
 
 import numpy as np
 
+from agents.records import RecordFile
 from physics.launch import LaunchResult
 from physics.scenes import beam, ycatapult
 from physics.validation import check_int_at_least, check_range
@@ -147,13 +151,15 @@ class Plan:
 @dataclass(frozen=True)
 class SweepSummary:
     """What :func:`run_sweep` did: rows computed now, rows found in the file and skipped, the
-    computed rows whose status is "failed" or "error", and the wall time (s)."""
+    computed rows whose status is "failed" or "error", the computed rows with warnings, and
+    the wall time (s)."""
 
     out: Path
     total: int
     computed: int
     skipped: int
     failures: int
+    warned: int
     wall_time: float
 
     @property
@@ -372,33 +378,34 @@ def load_spec(path: Path) -> SweepSpec:
     return SweepSpec.from_dict(json.loads(Path(path).read_text()))
 
 
-def _claim(out: Path, plan: Plan) -> set[tuple[str, ...]]:
-    """Tie ``out`` to this sweep (save or check its spec and header) and return the keys of the
-    rows already in it, after dropping a half-written last line."""
+def _claim(records: RecordFile, plan: Plan) -> set[tuple[str, ...]]:
+    """Tie the held file to this sweep (save or check its spec and header) and return the keys
+    of the rows already in it."""
+    out = records.path
     saved = spec_path(out)
     spec = plan.spec.to_dict()
     if saved.exists() and json.loads(saved.read_text()) != spec:
         raise ValueError(f"{out} belongs to another sweep (see {saved}); choose another output")
-    data = out.read_bytes() if out.exists() else b""
-    end = data.rfind(b"\n") + 1  # a last line without its newline was cut short
-    rows = csv.reader(data[:end].decode("utf-8").splitlines())
+    rows = csv.reader(records.lines)
     header = next(rows, None)
     if header is not None and tuple(header) != plan.columns:
         raise ValueError(f"{out} has other columns than this sweep; choose another output")
-    out.parent.mkdir(parents=True, exist_ok=True)
     if not saved.exists():
         tmp = saved.with_suffix(".tmp")
         tmp.write_text(json.dumps(spec, indent=2) + "\n")
         tmp.replace(saved)
     if header is None:
-        with out.open("w", newline="", encoding="utf-8") as f:
-            csv.writer(f, lineterminator="\n").writerow(plan.columns)
+        records.append(_csv_line(plan.columns))
         return set()
-    if end < len(data):
-        with out.open("r+b") as f:
-            f.truncate(end)
     n = len(plan.input_columns)
     return {tuple(row[:n]) for row in rows}
+
+
+def _csv_line(cells: Iterable[str]) -> str:
+    """One CSV row as a line (cells hold no newlines)."""
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="").writerow(cells)
+    return buffer.getvalue()
 
 
 # ----------------------------------------------------------------------------- running
@@ -426,32 +433,34 @@ def run_sweep(
         "workers", (os.cpu_count() or 1) if workers is None else workers, 1
     )
     plan = plan_sweep(spec)
-    done = _claim(out, plan)
-    todo = [p for p in plan.points if tuple(p.inputs.values()) not in done]
-    failures = 0
-    bar = _Progress(len(todo), enabled=progress and bool(todo))
-    tasks = [(plan.spec.scene, p.params, p.actions) for p in todo]
-    inputs = [p.inputs for p in todo]
-    rows = _dask_rows(client, tasks) if client is not None else _local_rows(n_workers, tasks)
-    with out.open("a", newline="", encoding="utf-8") as f, closing(rows), bar:
-        writer = csv.writer(f, lineterminator="\n")
-        try:
-            for index, cells in rows:
-                writer.writerow([*inputs[index].values(), *cells.values()])
-                f.flush()
-                failures += cells["status"] in FAILED_STATUSES
-                bar.update(failures)
-        except Exception as exc:
-            raise RuntimeError(
-                f"sweep stopped after {bar.count} of {len(todo)} launches ({exc!r}); the rows "
-                f"are in {out}: run it again or `catapult sweep --resume {out}` to resume"
-            ) from exc
+    with RecordFile(out) as records:
+        done = _claim(records, plan)
+        todo = [p for p in plan.points if tuple(p.inputs.values()) not in done]
+        failures = warned = 0
+        bar = _Progress(len(todo), enabled=progress and bool(todo))
+        tasks = [(plan.spec.scene, p.params, p.actions) for p in todo]
+        inputs = [p.inputs for p in todo]
+        rows = _dask_rows(client, tasks) if client is not None else _local_rows(n_workers, tasks)
+        with closing(rows), bar:
+            try:
+                for index, cells in rows:
+                    records.append(_csv_line([*inputs[index].values(), *cells.values()]))
+                    failures += cells["status"] in FAILED_STATUSES
+                    warned += cells["warnings"] not in ("", "[]")
+                    bar.update(failures)
+            except Exception as exc:
+                raise RuntimeError(
+                    f"sweep stopped after {bar.count} of {len(todo)} launches ({exc!r}); the "
+                    f"rows are in {out}: run it again or `catapult sweep --resume {out}` to "
+                    "resume"
+                ) from exc
     return SweepSummary(
         out=out,
         total=len(plan.points),
         computed=len(todo),
         skipped=len(plan.points) - len(todo),
         failures=failures,
+        warned=warned,
         wall_time=time.perf_counter() - started,
     )
 
@@ -534,6 +543,6 @@ class _Progress:
 def summary_lines(summary: SweepSummary) -> Iterable[str]:
     """The summary as ``key: value`` lines."""
     yield f"rows: {summary.total} ({summary.computed} computed, {summary.skipped} skipped)"
-    yield f"failures: {summary.failures}"
+    yield f"failures: {summary.failures}, launches with warnings: {summary.warned}"
     yield f"wall time: {summary.wall_time:.2f} s ({summary.launches_per_second:.1f} launches/s)"
     yield f"written to: {summary.out}"

@@ -301,6 +301,33 @@ def test_run_resumes_and_policies_plug_in_by_name(problem, tmp_path):
         make_method("cmaes", problem, tmp_path)
 
 
+def test_a_row_cut_short_is_recomputed_once_and_the_file_stays_readable(problem, tmp_path):
+    dummy = _Counting()
+    policy = Method("dummy", dummy)
+    targets = held_out_targets(problem, 3)
+    run(problem, [policy], targets, tmp_path)
+    results = tmp_path / "results.jsonl"
+    data = results.read_bytes()
+    results.write_bytes(data[: len(data) - 25])  # the last row cut short by an interruption
+    rows = run(problem, [policy], targets, tmp_path)
+    assert dummy.solves == 4 and len(rows) == 3
+    lines = results.read_text().splitlines()
+    assert len(lines) == 3 and [json.loads(line)["index"] for line in lines] == [0, 1, 2]
+    assert run(problem, [policy], targets, tmp_path) == rows and dummy.solves == 4
+
+
+def test_a_second_writer_is_refused_naming_the_first(problem, tmp_path):
+    import os
+
+    from agents.records import FileInUseError, RecordFile
+
+    methods, targets = [Method("dummy", _Counting())], held_out_targets(problem, 2)
+    with RecordFile(tmp_path / "results.jsonl"):
+        with pytest.raises(FileInUseError, match=f"process {os.getpid()} on"):
+            run(problem, methods, targets, tmp_path)
+    assert len(run(problem, methods, targets, tmp_path)) == 2  # released
+
+
 def test_cli_evaluates_resumably_and_writes_table_and_plot(tmp_path, capsys):
     args = [
         "evaluate",

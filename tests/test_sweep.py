@@ -104,6 +104,23 @@ def test_killed_sweep_resumes_without_losing_or_recomputing_rows(tmp_path, capsy
     assert all(row["status"] == "ok" for row in rows.values())
 
 
+def test_a_second_sweep_on_a_running_sweeps_file_is_refused(tmp_path, capsys):
+    out = tmp_path / "shared.csv"
+    command = [sys.executable, "-m", "catapult_cli.main", "sweep", "--scene", "y"]
+    command += ["--preset", "realistic", *COARSE_SET, "--param", "pull=0.1:0.4:8"]
+    command += ["--param", "angle=20:60:5", "--out", str(out), "--workers", "1", "--no-progress"]
+    proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        wait_for_rows(out, proc, 2)
+        assert main(["sweep", "--resume", str(out), "--no-progress"]) == 1
+        assert f"being written by process {proc.pid} on" in capsys.readouterr().err
+        assert proc.wait(timeout=120) == 0
+    finally:
+        proc.kill()
+    rows = read_rows(out)  # no point twice
+    assert set(rows) == grid_keys(load_spec(spec_path(out)))
+
+
 def test_failed_launch_is_a_row_with_its_error(tmp_path):
     out = tmp_path / "failed.csv"
     summary = run_sweep(y_spec(string_youngs_modulus=[SOFT_BAND, 1.5e6]), out, progress=False)
