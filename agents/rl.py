@@ -613,6 +613,8 @@ class PolicySolver(InverseSolver):
         import catapult_env  # noqa: F401  (registers the env ids)
 
         path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"no policy model {path}: give the path of a saved model (.zip)")
         card = _find_card(path)
         algo = _check_algo(algo or card.get("algo", ""))
         env_id = env_id or card.get("env_id", "YCatapult-v0")

@@ -32,8 +32,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -62,7 +64,39 @@ def build_upright_beam(n_nodes: int) -> tuple[Model, int]:
     return Model(net), rod.nodes[-1]
 
 
+def output_file(option: str, path: str | None) -> Path | None:
+    """An output file named by ``option``, checked before anything is computed: its folder is
+    made if missing; a path that is a folder, or a folder that cannot be made or written, is a
+    ValueError naming the option."""
+    if not path:
+        return None
+    file = Path(path)
+    if file.is_dir():
+        raise ValueError(f"{option} {path} is a folder: give a file name")
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{option} {path}: cannot make its folder ({exc.strerror})") from None
+    if not os.access(file.parent, os.W_OK):
+        raise ValueError(f"{option} {path}: its folder {file.parent} is not writable")
+    return file
+
+
+def output_folder(option: str, path: str) -> Path:
+    """An output folder named by ``option``, made (with its parents) before anything is
+    computed; ValueError naming the option if it cannot be."""
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{option} {path}: cannot make the folder ({exc.strerror})") from None
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"{option} {path} is not writable")
+    return folder
+
+
 def run_demo(args: argparse.Namespace) -> int:
+    plot = output_file("--plot", args.plot)
     pull = check_range("pull", args.pull, 0.0, 0.5, lo_inclusive=False)
     n_nodes = check_int_at_least("nodes", args.nodes, 3)
     dt = check_positive("dt", args.dt)
@@ -87,9 +121,9 @@ def run_demo(args: argparse.Namespace) -> int:
         f"{out.n_steps} steps, {out.n_newton / out.n_steps:.2f} Newton iterations per step, "
         f"{wall:.2f} s wall time"
     )
-    if args.plot:
-        _plot(model, out, tip_path, args.plot)
-        print(f"plot written to {args.plot}")
+    if plot:
+        _plot(model, out, tip_path, plot)
+        print(f"plot written to {plot}")
     return 0
 
 
@@ -144,29 +178,97 @@ def _parse_value(raw: str):
 
 
 def run_launch(args: argparse.Namespace) -> int:
+    """One launch of either scene: the summary (or JSON), then the files asked for."""
+    outputs = {
+        "plot": output_file("--plot", args.plot),
+        "animate": output_file("--animate", args.animate),
+        "html": output_file("--html", args.html),
+    }
+    target = parse_target(args.target, lateral=args.scene == "y")
     if args.scene == "y":
-        return run_y_launch(args)
-    from physics.scenes.beam import PRESETS, BeamCatapult
-
-    if args.scene != "beam":
-        raise ValueError(f"scene must be one of ['beam', 'y'], got {args.scene!r}")
-    if args.yaw is not None or args.animate:
-        raise ValueError("--yaw and --animate apply to --scene y only")
-    if args.preset not in PRESETS:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
-    params = PRESETS[args.preset].with_values(**parse_settings(args.set))
-    angle = np.radians(check_range("angle", args.angle, 0.0, 80.0))
-    launch = BeamCatapult(params).simulate(args.pull, angle)
+        launch, parts, bird, writers = _y_launch(args)
+    else:
+        if args.yaw is not None or args.animate:
+            raise ValueError("--yaw and --animate apply to --scene y only")
+        launch, parts, bird, writers = _beam_launch(args)
     result = launch.result
     if args.json:
         print(result.to_json(indent=2))
     else:
-        _print_launch(result)
-    if args.plot:
-        _plot_beam_launch(launch, args.plot)
-        if not args.json:
-            print(f"plot written to {args.plot}")
+        (_print_y_launch if args.scene == "y" else _print_launch)(result)
+        if target is not None and result.status == "ok":
+            miss = math.hypot(result.range - target[0], result.lateral - target[1])
+            print(f"target ({target[0]:g}, {target[1]:g}) m: missed by {miss:.3f} m")
+    writers["html"] = partial(_write_html, parts=parts, bird=bird, target=target)
+    for name, path in outputs.items():
+        if path is not None:
+            writers[name](launch, path)
+            if not args.json:
+                print(f"{name} written to {path}")
     return 0 if result.status == "ok" else 1
+
+
+def parse_target(text: str | None, lateral: bool) -> np.ndarray | None:
+    """``--target X`` or ``X,Y`` (m) as (x, y); the beam is planar, so its targets have y = 0."""
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--target expects X or X,Y in m, got {text!r}") from None
+    if len(values) not in (1, 2) or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"--target expects X or X,Y in m (finite), got {text!r}")
+    if len(values) == 2 and values[1] != 0.0 and not lateral:
+        raise ValueError("--target: the beam is planar, its targets lie on the x axis (X only)")
+    return np.array([values[0], values[1] if len(values) == 2 else 0.0])
+
+
+def _beam_launch(args: argparse.Namespace):
+    from catapult_cli.html import Part
+    from physics.scenes.beam import MAX_CLAMP_ANGLE_DEG, PRESETS, BeamCatapult
+
+    if args.preset not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
+    params = PRESETS[args.preset].with_values(**parse_settings(args.set))
+    angle = np.radians(check_range("angle", args.angle, 0.0, MAX_CLAMP_ANGLE_DEG))
+    launch = BeamCatapult(params).simulate(args.pull, angle)
+    beam = tuple(launch.model.network.rods[0].nodes)
+    return launch, [Part("beam", (beam,))], beam[-1], {"plot": _plot_beam_launch}
+
+
+def _y_launch(args: argparse.Namespace):
+    from catapult_cli.html import Part
+    from physics.scenes.ycatapult import (
+        DEFAULT_PRESET,
+        MAX_ANGLE_DEG,
+        MAX_YAW_DEG,
+        PRESETS,
+        YCatapult,
+    )
+
+    name = DEFAULT_PRESET if args.preset == "default" else args.preset
+    if name not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
+    params = PRESETS[name].with_values(**parse_settings(args.set))
+    angle = np.radians(check_range("angle", args.angle, 0.0, MAX_ANGLE_DEG))
+    yaw = 0.0 if args.yaw is None else args.yaw
+    yaw = np.radians(check_range("yaw", yaw, -MAX_YAW_DEG, MAX_YAW_DEG))
+    launch = YCatapult(params).simulate(args.pull, angle, yaw)
+    rig = launch.rig
+    parts = [
+        Part("frame", tuple(tuple(rod.nodes) for rod in rig.frame)),
+        Part("band", (tuple(rig.string.nodes),)),
+    ]
+    return launch, parts, rig.pouch, {"plot": _plot_y_launch, "animate": _animate_y_launch}
+
+
+def _write_html(launch, path: Path, *, parts, bird: int, target) -> None:
+    from catapult_cli.html import write_launch_html
+
+    r = launch.result
+    landed = f"range {r.range:.3f} m, lateral {r.lateral:.3f} m" if r.status == "ok" else r.status
+    title = f"{'Y' if launch.result.scene == 'y' else 'Beam'} catapult launch: {landed}"
+    write_launch_html(launch, parts, bird, path, target, title)
 
 
 def _print_launch(r) -> None:
@@ -213,36 +315,6 @@ def _plot_beam_launch(launch, filename: str) -> None:
     fig.tight_layout()
     fig.savefig(filename, dpi=120)
     plt.close(fig)
-
-
-def run_y_launch(args: argparse.Namespace) -> int:
-    from physics.scenes.ycatapult import (
-        DEFAULT_PRESET,
-        MAX_ANGLE_DEG,
-        MAX_YAW_DEG,
-        PRESETS,
-        YCatapult,
-    )
-
-    name = DEFAULT_PRESET if args.preset == "default" else args.preset
-    if name not in PRESETS:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
-    params = PRESETS[name].with_values(**parse_settings(args.set))
-    angle = np.radians(check_range("angle", args.angle, 0.0, MAX_ANGLE_DEG))
-    yaw = 0.0 if args.yaw is None else args.yaw
-    yaw = np.radians(check_range("yaw", yaw, -MAX_YAW_DEG, MAX_YAW_DEG))
-    launch = YCatapult(params).simulate(args.pull, angle, yaw)
-    result = launch.result
-    if args.json:
-        print(result.to_json(indent=2))
-    else:
-        _print_y_launch(result)
-    for filename, write in ((args.plot, _plot_y_launch), (args.animate, _animate_y_launch)):
-        if filename:
-            write(launch, filename)
-            if not args.json:
-                print(f"written to {filename}")
-    return 0 if result.status == "ok" else 1
 
 
 def _print_y_launch(r) -> None:
@@ -468,22 +540,50 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
+ALGO_HELP = (
+    "the stable-baselines3 algorithm: sac (off-policy, entropy-regularised; the shipped policy), "
+    "td3 (off-policy, deterministic actor with target smoothing) or ppo (on-policy); "
+    "hyperparameters from agents/hyperparams/ALGO.yml"
+)
+
+
 def _add_train_parser(sub) -> None:
-    train = sub.add_parser("train", help="train an SB3 policy (PPO, SAC, TD3) on an env")
-    train.add_argument("--algo", required=True, choices=["ppo", "sac", "td3"])
+    train = sub.add_parser(
+        "train",
+        help="train an SB3 policy (PPO, SAC, TD3) on an env",
+        description="Train a policy; Ctrl-C saves a checkpoint that --resume continues from.",
+        formatter_class=HelpFormatter,
+    )
+    train.add_argument("--algo", required=True, choices=["ppo", "sac", "td3"], help=ALGO_HELP)
     train.add_argument("--timesteps", type=int, help="env steps (default: the YAML n_timesteps)")
     train.add_argument("--out", required=True, help="run directory")
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seeds the algorithm, its networks and the training targets; seed + 1 draws the "
+        "evaluation targets",
+    )
     train.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     train.add_argument("--env-id", default="YCatapult-v0", help="Gymnasium id")
     train.add_argument(
-        "--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="env arguments (YAML)"
+        "--env-kwargs",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env arguments, values read as YAML (e.g. yaw=true pull_range=[0.03,0.2])",
     )
-    train.add_argument("--hyperparams", help="YAML file (default agents/hyperparams/ALGO.yml)")
+    train.add_argument(
+        "--hyperparams", help="YAML file (default: agents/hyperparams/ALGO.yml, rl-zoo3 layout)"
+    )
     train.add_argument("--eval-freq", type=int, default=1000, help="env steps between evals")
     train.add_argument("--eval-targets", type=int, default=50, help="targets per evaluation")
-    train.add_argument("--checkpoint-freq", type=int, default=5000, help="env steps")
-    train.add_argument("--max-minutes", type=float, help="stop after this much training time")
+    train.add_argument(
+        "--checkpoint-freq", type=int, default=5000, help="env steps between checkpoints"
+    )
+    train.add_argument(
+        "--max-minutes", type=float, help="stop after this much training time (default: none)"
+    )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(run=run_train)
 
@@ -516,44 +616,107 @@ def run_evaluate(args: argparse.Namespace) -> int:
 def _add_evaluate_parser(sub) -> None:
     from agents.evaluate import DEFAULT_METHODS, HELD_OUT_SEED, METHOD_NAMES
 
-    evaluate = sub.add_parser("evaluate", help="compare aiming methods on held-out targets")
+    evaluate = sub.add_parser(
+        "evaluate",
+        help="compare aiming methods on held-out targets",
+        formatter_class=HelpFormatter,
+    )
     evaluate.add_argument("--out", required=True, help="directory of results (resumable)")
     evaluate.add_argument(
         "--methods",
         nargs="+",
         default=[",".join(DEFAULT_METHODS)],
-        help=f"comma- or space-separated: {', '.join(METHOD_NAMES)}; policies as KIND:MODEL.zip",
+        help=f"comma- or space-separated, of {', '.join(METHOD_NAMES)}; policies as "
+        "KIND:MODEL.zip, e.g. sac:agents/policies/ycatapult_sac.zip (default: "
+        f"{' '.join(DEFAULT_METHODS)})",
     )
     evaluate.add_argument("--targets", type=int, default=200, help="held-out targets")
-    evaluate.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="of the target set")
+    evaluate.add_argument(
+        "--seed", type=int, default=HELD_OUT_SEED, help="seed of the held-out target set"
+    )
     evaluate.add_argument("--env-id", default="YCatapult-v0", help="Gymnasium id")
     evaluate.add_argument(
-        "--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="env arguments (YAML)"
+        "--env-kwargs",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env arguments, values read as YAML",
     )
-    evaluate.add_argument("--no-progress", action="store_true", help="no progress on stderr")
+    evaluate.add_argument("--no-progress", action="store_true", help="no progress bar")
     evaluate.set_defaults(run=run_evaluate)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="catapult", description="Elastic catapult simulator")
-    sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="release a pulled steel beam and plot it")
-    demo.add_argument("--plot", default="demo.png", help="output PNG (default demo.png)")
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Adds each option's default to its help where it has one (and the help does not say
+    it), and keeps descriptions and epilogs as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        silent = default is None or default is False or default == []
+        silent = silent or default is argparse.SUPPRESS
+        if silent or "default" in text:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def version() -> str:
+    """The installed package's version."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("elastic-catapult")
+    except PackageNotFoundError:
+        return "unknown (not installed: pip install -e .)"
+
+
+def settings_epilog() -> str:
+    """The ``--set`` keys of both scenes, for the help of ``launch`` and ``sweep``."""
+    import textwrap
+    from dataclasses import fields
+
+    from physics.scenes.beam import BeamParams
+    from physics.scenes.ycatapult import YParams
+
+    lines = ["--set KEY=VALUE keys (SI units, angles in rad):"]
+    for scene, params in (("beam", BeamParams), ("y", YParams)):
+        names = ", ".join(f.name for f in fields(params))
+        lines += textwrap.wrap(
+            f"{scene}: {names}", 79, initial_indent="  ", subsequent_indent="    "
+        )
+    return "\n".join(lines)
+
+
+def _add_demo_parser(sub) -> None:
+    demo = sub.add_parser(
+        "demo", help="release a pulled steel beam and plot it", formatter_class=HelpFormatter
+    )
+    demo.add_argument("--plot", default="demo.png", help="output PNG")
     demo.add_argument("--pull", type=float, default=0.3, help="tip pull-back (m), in (0, 0.5]")
     demo.add_argument("--nodes", type=int, default=50, help="nodes on the beam (>= 3)")
     demo.add_argument(
         "--scheme",
         default="implicit_midpoint",
         choices=["implicit_euler", "implicit_midpoint", "newmark"],
+        help="time integrator",
     )
     demo.add_argument("--dt", type=float, default=1e-4, help="time step (s)")
     demo.set_defaults(run=run_demo)
-    launch = sub.add_parser("launch", help="simulate one launch")
-    launch.add_argument("--scene", default="beam", help="scene name (beam, y)")
+
+
+def _add_launch_parser(sub) -> None:
+    launch = sub.add_parser(
+        "launch",
+        help="simulate one launch",
+        formatter_class=HelpFormatter,
+        epilog=settings_epilog(),
+    )
+    launch.add_argument("--scene", default="beam", choices=["beam", "y"], help="the catapult")
     launch.add_argument(
         "--preset",
         default="default",
-        help="parameter preset (beam: default, seed; y: paper = default, realistic)",
+        help="parameter preset: beam default or seed; y default (= paper) or realistic",
     )
     launch.add_argument("--pull", type=float, required=True, help="pull distance (m)")
     launch.add_argument(
@@ -565,21 +728,46 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a scene parameter (repeatable)",
+        help="override a scene parameter (repeatable; keys below)",
+    )
+    launch.add_argument(
+        "--target", metavar="X[,Y]", help="a target on the ground (m): the miss is printed"
     )
     launch.add_argument("--json", action="store_true", help="print the result as JSON")
-    launch.add_argument("--plot", help="write a PNG of the launch")
+    launch.add_argument("--plot", metavar="FILE.png", help="write a PNG of the launch")
     launch.add_argument("--animate", metavar="FILE.gif", help="y: write a GIF of the launch")
+    launch.add_argument(
+        "--html",
+        metavar="FILE.html",
+        help="write an interactive 3-D animation of the launch (one self-contained file)",
+    )
     launch.set_defaults(run=run_launch)
-    study = sub.add_parser("study", help="regenerate a parametric study (CSV + PNG)")
-    study.add_argument("name", help="study name (beam, paper)")
+
+
+def _add_study_parser(sub) -> None:
+    study = sub.add_parser(
+        "study", help="regenerate a parametric study (CSV + PNG)", formatter_class=HelpFormatter
+    )
+    study.add_argument("name", choices=["beam", "paper"], help="the beam or the paper (Y) study")
     study.add_argument("--out", default="docs/figures", help="output folder")
     study.add_argument("--quick", action="store_true", help="coarse grids (seconds)")
-    study.add_argument("--preset", help="Y catapult preset of the paper study (paper, realistic)")
+    study.add_argument(
+        "--preset", help="paper study: the Y preset, paper or realistic (default: paper)"
+    )
     study.set_defaults(run=run_study)
-    sweep = sub.add_parser("sweep", help="launch over a grid of parameters into a CSV file")
-    sweep.add_argument("--scene", help="scene name (y, beam)")
-    sweep.add_argument("--preset", help="parameter preset (default: the scene's default)")
+
+
+def _add_sweep_parser(sub) -> None:
+    sweep = sub.add_parser(
+        "sweep",
+        help="launch over a grid of parameters into a CSV file",
+        formatter_class=HelpFormatter,
+        epilog=settings_epilog(),
+    )
+    sweep.add_argument("--scene", choices=["y", "beam"], help="the catapult")
+    sweep.add_argument(
+        "--preset", help="parameter preset (default: the scene's, y paper and beam default)"
+    )
     sweep.add_argument(
         "--param",
         action="append",
@@ -589,22 +777,43 @@ def main(argv: list[str] | None = None) -> int:
         "start:stop:num[:log] (repeatable; the grid is the product)",
     )
     sweep.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="fix a scene parameter"
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="fix a scene parameter (repeatable; keys below)",
     )
-    sweep.add_argument("--pull", type=float, help="fixed pull (m)")
+    sweep.add_argument("--pull", type=float, help="fixed pull (m; default: y 0.3, beam 0.2)")
     sweep.add_argument(
-        "--angle", type=float, help="fixed clamp angle (beam) or pull angle (y), deg"
+        "--angle",
+        type=float,
+        help="fixed clamp angle (beam) or pull angle (y), deg (default: y 45, beam 0)",
     )
-    sweep.add_argument("--yaw", type=float, help="y: fixed yaw (deg)")
+    sweep.add_argument("--yaw", type=float, help="y: fixed yaw (deg; default 0)")
     sweep.add_argument("--spec", help="a JSON spec (scene, preset, overrides, actions, vary)")
     sweep.add_argument("--out", help="output CSV (the spec is saved as OUT.spec.json)")
     sweep.add_argument("--resume", metavar="FILE", help="continue the sweep writing FILE")
-    sweep.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    sweep.add_argument(
+        "--workers", type=int, help=f"local worker processes (default: all {os.cpu_count()} cores)"
+    )
     sweep.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler, e.g. tcp://host:8786")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     sweep.set_defaults(run=run_sweep_command)
-    _add_train_parser(sub)
-    _add_evaluate_parser(sub)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="catapult", description="Elastic catapult simulator")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (
+        _add_demo_parser,
+        _add_launch_parser,
+        _add_study_parser,
+        _add_sweep_parser,
+        _add_train_parser,
+        _add_evaluate_parser,
+    ):
+        add(sub)
     args = parser.parse_args(argv)
     try:
         return args.run(args)

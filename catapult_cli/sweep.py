@@ -296,7 +296,7 @@ def _check_action(info: _Scene, params: Any, actions: dict[str, float]) -> None:
         ycatapult.YCatapult(params).pull_target(actions["pull"], *_radians(actions))
     else:  # as BeamCatapult.simulate checks them
         check_range("angle (deg)", actions["angle"], 0.0, beam.MAX_CLAMP_ANGLE_DEG)
-        check_range("pull", actions["pull"], 0.0, 0.8 * params.length)
+        check_range("pull", actions["pull"], 0.0, 0.8 * params.length, lo_inclusive=False)
 
 
 def _radians(actions: dict[str, float]) -> list[float]:

@@ -334,6 +334,7 @@ def test_seed_preset_runs(reference, seed):
     ("pull", "angle", "field"),
     [
         (-0.01, ANGLE, "pull"),
+        (0.0, ANGLE, "pull"),  # as the Y scene: a pull of nothing launches nothing
         (math.nan, ANGLE, "pull"),
         (math.inf, ANGLE, "pull"),
         (PULL, math.radians(80.5), "angle"),

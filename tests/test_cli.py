@@ -1,6 +1,7 @@
 """The ``catapult`` command: launch, demo and study run end to end from their arguments."""
 
 import json
+import re
 
 import pytest
 
@@ -90,3 +91,50 @@ def test_quick_beam_study_writes_outputs_and_resumes(tmp_path):
 
     again = run_beam_study(tmp_path, quick=True)
     assert again["launches_computed"] == 0
+
+
+def test_outputs_in_missing_folders_are_made_before_the_launch(tmp_path, capsys):
+    png = tmp_path / "new" / "deeper" / "launch.png"
+    argv = ["launch", "--pull", "0.1", "--angle", "10", "--set", "n_nodes=20", "--plot", str(png)]
+    assert main(argv) == 0
+    assert png.stat().st_size > 10_000
+
+
+Y_ANIMATE = ["launch", "--scene", "y", "--pull", "0.1", "--angle", "10", "--animate"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["demo", "--nodes", "10", "--plot", "{file}/demo.png"], "--plot"),
+        (["launch", "--pull", "0.1", "--angle", "10", "--plot", "{file}/x.png"], "--plot"),
+        ([*Y_ANIMATE, "{file}/x.gif"], "--animate"),
+        (["launch", "--pull", "0", "--angle", "20"], r"pull must be in \(0, 0.8\]"),
+        (["evaluate", "--out", "{dir}", "--methods", "sac:missing.zip"], "no policy model missing"),
+    ],
+)
+def test_bad_outputs_and_models_are_one_line_errors_before_any_launch(
+    argv, message, tmp_path, capsys, monkeypatch
+):
+    import catapult_cli.main as cli
+    from physics.scenes.beam import BeamCatapult
+    from physics.scenes.ycatapult import YCatapult
+
+    def no_launch(*args, **kwargs):
+        raise AssertionError("launched before checking the arguments")
+
+    if "--plot" in argv or "--animate" in argv:
+        for owner in (BeamCatapult, YCatapult):
+            monkeypatch.setattr(owner, "simulate", no_launch)
+        monkeypatch.setattr(cli, "integrate", no_launch)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    argv = [a.format(file=a_file, dir=tmp_path / "evaluation") for a in argv]
+    if argv[0] == "evaluate":
+        argv += ["--env-kwargs", "target_range=[1.0, 20.0]", "--targets", "2"]
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert re.search(message, err) and ".zip.zip" not in err

@@ -223,7 +223,7 @@ class BeamCatapult:
     def simulate(self, pull: float, angle: float) -> BeamLaunch:
         """As :meth:`launch`, keeping the model and states."""
         p = self.params
-        pull = check_range("pull", pull, 0.0, 0.8 * p.length)
+        pull = check_range("pull", pull, 0.0, 0.8 * p.length, lo_inclusive=False)
         angle = check_range("clamp angle", angle, 0.0, np.radians(MAX_CLAMP_ANGLE_DEG))
         started = time.perf_counter()
         model, tip, prev = self._build(angle)
