@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import time
 from collections.abc import Callable, Sequence
 from functools import partial
@@ -28,6 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from catapult_cli.progress import ProgressBar
 from physics.flight import vacuum_time_of_flight
 from physics.scenes.beam import MAX_CLAMP_ANGLE_DEG, PRESETS, BeamCatapult, BeamParams
 
@@ -64,12 +66,13 @@ Row = dict[str, float | str]
 def launch_row(params: BeamParams, pull: float, clamp_deg: float) -> Row:
     """One launch (pull in m, clamp angle in degrees) as a row of ``LAUNCH_COLUMNS``.
 
-    A launch that cannot fly (the pulled tip below the ground, no release, a failed solve) gives
-    a row with status "failed" or "no_release", NaN numbers and the reason in ``message``.
+    A launch that cannot fly (an action the scene refuses, no release, a failed solve, a
+    separation below the ground) gives a row with status "failed" or "no_release", NaN numbers
+    and the reason in ``message``.
     """
     try:
         r = BeamCatapult(params).launch(pull, np.radians(clamp_deg))
-    except ValueError as exc:  # the flight refuses a release point below the ground
+    except ValueError as exc:  # an action the scene refuses
         return _failed_row("failed", str(exc))
     if r.status != "ok":
         return _failed_row(r.status, r.message)
@@ -117,20 +120,31 @@ class PointTable:
     """A CSV of study points, keyed by some of its columns and appended one row at a time.
 
     Rows already in the file are reused, so a rerun computes only the missing points. A row cut
-    off mid-write by an interruption is dropped; a file with other columns is refused.
+    off mid-write by an interruption is dropped; a file with other columns is refused. Each
+    computed row advances ``bar``; :meth:`plan` announces the points still to compute.
     """
 
-    def __init__(self, path: Path, key: Sequence[str], values: Sequence[str]) -> None:
+    def __init__(
+        self, path: Path, key: Sequence[str], values: Sequence[str], bar: ProgressBar
+    ) -> None:
         self.path = path
         self.key = tuple(key)
         self.columns = self.key + tuple(values)
         self.rows = self._load()
+        self.bar = bar
+
+    def plan(self, keys: Sequence[dict[str, float | str]]) -> None:
+        """Announce to the bar the points of ``keys`` (each a key as for :meth:`row`) that are
+        not in the file yet."""
+        cells = {tuple(_cell(k[name]) for name in self.key) for k in keys}
+        self.bar.expect(len(cells - set(self.rows)))
 
     def row(self, compute: Callable[[], Row], **key: float | str) -> Row:
         """The row at ``key``: read from the file, or computed by ``compute()`` and appended."""
         cells = tuple(_cell(key[name]) for name in self.key)
         if cells not in self.rows:
             full = {**key, **compute()}
+            self.bar.advance(self.path.stem)
             line = [_cell(full[c]) for c in self.columns]
             with self.path.open("a", newline="") as f:
                 csv.writer(f, lineterminator="\n").writerow(line)
@@ -195,18 +209,23 @@ def vacuum_distance(speed: float, angle_deg: float, height: float, g: float) -> 
 
 
 # ----------------------------------------------------------------------------- 1. clamp angle
-def study_angle(out: Path, quick: bool) -> dict:
+def study_angle(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Range against clamp angle (grid), and the maximum-range clamp angle (bounded Brent)."""
     params = PRESETS["default"]
-    table = PointTable(out / "beam_range_vs_angle.csv", ("clamp_angle_deg",), LAUNCH_COLUMNS)
+    table = PointTable(
+        out / "beam_range_vs_angle.csv", ("clamp_angle_deg",), LAUNCH_COLUMNS, bar
+    )
 
     def launch(deg: float) -> Row:
         return table.row(partial(launch_row, params, PULL, deg), clamp_angle_deg=deg)
 
-    grid = [launch(float(a)) for a in np.linspace(0.0, MAX_CLAMP_ANGLE_DEG, 6 if quick else 17)]
+    angles = [float(a) for a in np.linspace(0.0, MAX_CLAMP_ANGLE_DEG, 6 if quick else 17)]
+    table.plan([{"clamp_angle_deg": a} for a in angles])
+    grid = [launch(a) for a in angles]
     evaluations: list[Row] = []
 
     def negative_range(deg: float) -> float:
+        table.plan([{"clamp_angle_deg": float(deg)}])  # the search's points come one by one
         row = launch(float(deg))
         evaluations.append(row)
         if row["status"] != "ok":
@@ -294,14 +313,16 @@ def _plot_angle(
 
 
 # ----------------------------------------------------------------------------- 2. materials
-def study_materials(out: Path, quick: bool) -> dict:
+def study_materials(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Range, release speed and efficiency against clamp angle for several materials."""
     table = PointTable(
         out / "beam_materials.csv",
         ("material", "clamp_angle_deg"),
         ("youngs_modulus_pa", "density_kg_m3", "wave_speed_m_s", "beam_mass_kg", *LAUNCH_COLUMNS),
+        bar,
     )
     angles = [0.0, 30.0] if quick else [float(a) for a in np.arange(0.0, 61.0, 10.0)]
+    table.plan([{"material": n, "clamp_angle_deg": a} for n in MATERIALS for a in angles])
     rows = {name: [_material_row(table, name, a) for a in angles] for name in MATERIALS}
     _plot_materials(rows, out / "beam_materials.png")
     return {name: _material_summary(rs) for name, rs in rows.items()}
@@ -363,7 +384,7 @@ def _plot_materials(rows: dict[str, list[Row]], path: Path) -> None:
 
 
 # ----------------------------------------------------------------------------- 3. slenderness
-def study_slenderness(out: Path, quick: bool) -> dict:
+def study_slenderness(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Range, release speed and efficiency against L/h at fixed thickness, pull 0.2 L.
 
     The time step and the hand's release time scale with the first bending period (as L^2,
@@ -375,8 +396,10 @@ def study_slenderness(out: Path, quick: bool) -> dict:
         out / "beam_slenderness.csv",
         ("hand_release", "slenderness"),
         ("length_m", "pull_m", "dt_s", "release_duration_s", *LAUNCH_COLUMNS),
+        bar,
     )
     ratios = [100.0, 300.0, 500.0] if quick else [float(r) for r in np.arange(100.0, 501.0, 50.0)]
+    table.plan([{"hand_release": h, "slenderness": r} for h in ("scaled", "fixed") for r in ratios])
     rows = {hand: [_slender_row(table, hand, r) for r in ratios] for hand in ("scaled", "fixed")}
     _plot_slenderness(rows, out / "beam_slenderness.png")
     keys = ("length_m", "range_m", "release_speed_m_s", "efficiency", "release_time_s")
@@ -436,15 +459,17 @@ def numerics_settings() -> dict[str, BeamParams]:
     return {"seed": PRESETS["seed"], "default": default, "reference": reference}
 
 
-def study_numerics(out: Path, quick: bool) -> dict:
+def study_numerics(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Range, release time and speed with the seed's numerics and with converged settings."""
     settings = numerics_settings()
     table = PointTable(
         out / "beam_seed_numerics.csv",
         ("setting", "clamp_angle_deg"),
         ("scheme", "dt_s", "n_nodes", *LAUNCH_COLUMNS),
+        bar,
     )
     angles = [0.0, 40.0] if quick else [0.0, 20.0, 40.0, 60.0]
+    table.plan([{"setting": n, "clamp_angle_deg": a} for n in settings for a in angles])
     rows = {
         name: [_numerics_row(table, name, p, a) for a in angles] for name, p in settings.items()
     }
@@ -506,10 +531,11 @@ def _plot_numerics(rows: dict[str, list[Row]], path: Path) -> None:
 
 
 # ----------------------------------------------------------------------------- 5. bird mass
-def study_bird_mass(out: Path, quick: bool) -> dict:
+def study_bird_mass(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Release angle, efficiency and range against the bird's mass (clamp upright, pull 0.2 m)."""
-    table = PointTable(out / "beam_bird_mass.csv", ("bird_mass_kg",), LAUNCH_COLUMNS)
+    table = PointTable(out / "beam_bird_mass.csv", ("bird_mass_kg",), LAUNCH_COLUMNS, bar)
     masses = [0.01, 0.1] if quick else [0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5]
+    table.plan([{"bird_mass_kg": m} for m in masses])
     base = PRESETS["default"]
     rows = [
         table.row(
@@ -543,11 +569,14 @@ def _plot_bird_mass(rows: list[Row], path: Path) -> None:
 
 
 # ----------------------------------------------------------------------------- 6. hand release
-def study_hand_release(out: Path, quick: bool) -> dict:
+def study_hand_release(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Release time, speed and range against the time over which the hand lets go (s)."""
-    table = PointTable(out / "beam_hand_release.csv", ("release_duration_s",), LAUNCH_COLUMNS)
+    table = PointTable(
+        out / "beam_hand_release.csv", ("release_duration_s",), LAUNCH_COLUMNS, bar
+    )
     full = (1, 2, 3, 4, 4.5, 5, 6, 8, 12, 16, 18, 19, 20, 25, 30, 40, 60, 100)
     ms = [4.0, 5.0] if quick else [float(t) for t in full]
+    table.plan([{"release_duration_s": 1e-3 * t} for t in ms])
     base = PRESETS["default"]
     rows = [
         table.row(
@@ -592,25 +621,61 @@ STUDIES: dict[str, Callable[[Path, bool], dict]] = {
 }
 
 
-def run_beam_study(out_dir: str | Path, quick: bool = False) -> dict:
+def run_beam_study(out_dir: str | Path, quick: bool = False, progress: bool = False) -> dict:
     """Run every beam study into ``out_dir`` (CSV and PNG files) and return the key numbers.
 
     ``quick`` uses a few points per study (seconds, for tests). Points already in the CSVs are
     reused. The summary holds each study's numbers (SI units, angles in degrees), the wall time
-    of each study and of the whole run (s), and how many launches this run computed.
+    of each study and of the whole run (s), how many launches this run computed and the files
+    written (also saved, as JSON, to ``beam_summary.json``). ``progress`` draws a bar of the
+    launches on stderr.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows_before = _csv_rows(out)
     started = time.perf_counter()
     summary: dict = {"quick": quick, "wall_time_s": {}}
-    for name, study in STUDIES.items():
-        t0 = time.perf_counter()
-        summary[name] = study(out, quick)
-        summary["wall_time_s"][name] = time.perf_counter() - t0
+    with ProgressBar("beam study", "launch", enabled=progress) as bar:
+        for name, study in STUDIES.items():
+            t0 = time.perf_counter()
+            summary[name] = study(out, quick, bar)
+            summary["wall_time_s"][name] = time.perf_counter() - t0
     summary["wall_time_s"]["total"] = time.perf_counter() - started
     summary["launches_computed"] = _csv_rows(out) - rows_before
+    summary_file = out / "beam_summary.json"
+    files = {*out.glob("beam_*.csv"), *out.glob("beam_*.png")}
+    summary["files"] = [*sorted(str(f) for f in files), str(summary_file)]
+    summary_file.write_text(json.dumps(summary, indent=2, default=float) + "\n")
     return summary
+
+
+def summary_lines(summary: dict) -> list[str]:
+    """A few lines a person reads: each study's headline, the launches, time and files."""
+    angle = summary["angle"]
+    lines = [
+        f"beam study{' (quick grids)' if summary['quick'] else ''}:",
+        f"  angle: longest range {angle['optimum_range_m']:.3g} m at a clamp angle of "
+        f"{angle['optimum_clamp_angle_deg']:.3g} deg (launch angle "
+        f"{angle['optimum_launch_angle_deg']:.3g} deg)",
+    ]
+    name, best = max(summary["materials"].items(), key=lambda kv: kv[1]["best_grid_range_m"])
+    lines.append(
+        f"  materials: longest range {best['best_grid_range_m']:.3g} m with {name} at "
+        f"{best['best_grid_clamp_angle_deg']:.3g} deg"
+    )
+    for name in ("slenderness", "numerics", "bird_mass", "hand_release"):
+        lines.append(f"  {name}: {_points(summary[name])} points")
+    wall = summary["wall_time_s"]["total"]
+    lines.append(f"{summary['launches_computed']} launches computed now, {wall:.0f} s")
+    lines.append("files written:")
+    return lines + [f"  {f}" for f in summary["files"]]
+
+
+def _points(part: dict) -> int:
+    """Points of a study's summary (nested one level for the series of a study)."""
+    first = next(iter(part.values()), {})
+    nested = isinstance(first, dict) and all(isinstance(v, dict) for v in first.values())
+    return sum(len(v) for v in part.values()) if nested else len(part)
 
 
 def _csv_rows(out: Path) -> int:

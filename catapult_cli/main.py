@@ -440,20 +440,21 @@ def _animate_y_launch(launch, filename: str, fps: int = 15) -> None:
 
 
 def run_study(args: argparse.Namespace) -> int:
+    """A parametric study into ``--out``: a progress bar, then a short summary and the files."""
+    out = output_folder("--out", args.out)
+    progress = not args.no_progress
     if args.name == "paper":
-        from catapult_cli.paper_study import run_paper_study
+        from catapult_cli.paper_study import run_paper_study, summary_lines
 
-        summary = run_paper_study(args.out, quick=args.quick, preset=args.preset or "paper")
-    elif args.name == "beam":
+        preset = args.preset or "paper"
+        summary = run_paper_study(out, quick=args.quick, preset=preset, progress=progress)
+    else:
         if args.preset is not None:
             raise ValueError("--preset applies to the paper study only")
-        from catapult_cli.beam_study import run_beam_study
+        from catapult_cli.beam_study import run_beam_study, summary_lines
 
-        summary = run_beam_study(args.out, quick=args.quick)
-    else:
-        raise ValueError(f"study must be one of ['beam', 'paper'], got {args.name!r}")
-    for key, value in summary.items():
-        print(f"{key}: {value}")
+        summary = run_beam_study(out, quick=args.quick, progress=progress)
+    print("\n".join(summary_lines(summary)))
     return 0
 
 
@@ -597,17 +598,17 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from agents.evaluate import held_out_targets, make_method, report
     from agents.rl import parse_env_kwargs
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder("--out", args.out)
+    n_targets = check_int_at_least("targets", args.targets, 1)
     problem = AimProblem.from_env(gym.make(args.env_id, **parse_env_kwargs(args.env_kwargs)))
     specs = [m for group in args.methods for m in group.split(",") if m]
     methods = [make_method(spec, problem, out) for spec in specs]
-    targets = held_out_targets(problem, check_int_at_least("targets", args.targets, 1), args.seed)
+    targets = held_out_targets(problem, n_targets, args.seed)
+    from catapult_cli.progress import ProgressBar
 
-    def progress(name: str, done: int, total: int) -> None:
-        print(f"\r{name}: {done}/{total}", end="" if done < total else "\n", file=sys.stderr)
-
-    _, text = report(problem, methods, targets, out, None if args.no_progress else progress)
+    bar = ProgressBar("evaluate", "solve", enabled=not args.no_progress)
+    with bar:
+        _, text = report(problem, methods, targets, out, bar.update)
     print(text, end="")
     print(f"wrote {out / 'table.md'}, {out / 'comparison.png'}; rows in {out / 'results.jsonl'}")
     return 0
@@ -754,6 +755,7 @@ def _add_study_parser(sub) -> None:
     study.add_argument(
         "--preset", help="paper study: the Y preset, paper or realistic (default: paper)"
     )
+    study.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     study.set_defaults(run=run_study)
 
 

@@ -21,6 +21,7 @@ rerun skips every launch already in the CSVs. Units are SI (m, kg, Pa, J); angle
 from __future__ import annotations
 
 import csv
+import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -29,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from catapult_cli.beam_study import _pyplot, _save
+from catapult_cli.progress import ProgressBar
 from catapult_cli.sweep import SweepSpec, run_sweep
 from physics.scenes.ycatapult import PAPER_ACTION, PRESETS, YParams
 
@@ -50,11 +52,15 @@ class Context:
     """Where a study writes (``out``, file ``prefix``), its preset and grid size, and the count
     of launches it has computed."""
 
-    def __init__(self, out: Path, preset: str, quick: bool) -> None:
+    def __init__(
+        self, out: Path, preset: str, quick: bool, bar: ProgressBar | None = None
+    ) -> None:
         self.out, self.preset, self.quick = out, preset, quick
         self.base: YParams = PRESETS[preset]
         self.prefix = "paper_" if preset == "paper" else f"paper_{preset}_"
         self.computed = 0
+        self.bar = bar or ProgressBar("paper study", "launch", enabled=False)
+        self.written: list[Path] = []
 
     def path(self, name: str, suffix: str) -> Path:
         """``out / prefix + name + suffix``."""
@@ -69,7 +75,7 @@ class Context:
             actions={"angle": PULL_ANGLE_DEG},
             vary=vary,
         )
-        summary = run_sweep(spec, out, workers=None, progress=False)
+        summary = run_sweep(spec, out, workers=None, progress=self.bar)
         self.computed += summary.computed
         return read_rows(out)
 
@@ -366,24 +372,82 @@ STUDIES: dict[str, Callable[[Context], dict]] = {
 }
 
 
-def run_paper_study(out_dir: str | Path, quick: bool = False, preset: str = "paper") -> dict:
+def run_paper_study(
+    out_dir: str | Path, quick: bool = False, preset: str = "paper", progress: bool = False
+) -> dict:
     """Run every study of the seed's section III into ``out_dir`` and return the key numbers.
 
     ``quick`` uses two or three points per axis (seconds, for tests); a quick and a full run
     need different folders. The summary holds each study's fit (SI units) beside the seed's,
-    the wall time of each study and of the whole run (s), and the launches this run computed.
+    the wall time of each study and of the whole run (s), the launches this run computed and
+    the files written (also saved, as JSON, to ``paper_summary.json`` or
+    ``paper_{preset}_summary.json``). ``progress`` draws a bar of the launches on stderr (its
+    total grows as each study's sweeps are planned).
     """
     if preset not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    ctx = Context(out, preset, quick)
-    started = time.perf_counter()
-    summary: dict = {"preset": preset, "quick": quick, "wall_time_s": {}}
-    for name, study in STUDIES.items():
-        t0 = time.perf_counter()
-        summary[name] = study(ctx)
-        summary["wall_time_s"][name] = time.perf_counter() - t0
+    with ProgressBar("paper study", "launch", enabled=progress) as bar:
+        ctx = Context(out, preset, quick, bar)
+        started = time.perf_counter()
+        summary: dict = {"preset": preset, "quick": quick, "wall_time_s": {}}
+        for name, study in STUDIES.items():
+            t0 = time.perf_counter()
+            bar.advance(name, 0)
+            summary[name] = study(ctx)
+            summary["wall_time_s"][name] = time.perf_counter() - t0
     summary["wall_time_s"]["total"] = time.perf_counter() - started
     summary["launches_computed"] = ctx.computed
+    summary_file = ctx.path("summary", ".json")
+    summary["files"] = sorted(
+        str(f) for f in {*out.glob(f"{ctx.prefix}fig*.csv"), *out.glob(f"{ctx.prefix}fig*.png")}
+        if not f.name.startswith(f"{ctx.prefix}fig9_height_runs")
+    ) + [str(summary_file)]
+    summary_file.write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
     return summary
+
+
+def _plain(value: object) -> object:
+    """JSON for what ``json`` does not know (NaN stays NaN, numpy numbers become floats)."""
+    return float(value)  # type: ignore[arg-type]
+
+
+def summary_lines(summary: dict) -> list[str]:
+    """A few lines a person reads: per study its launches by status and its result beside
+    the seed's, then the launches computed, the time and the files."""
+    quick = " (quick grids)" if summary["quick"] else ""
+    lines = [f"paper study, {summary['preset']} preset{quick}:"]
+    for name in STUDIES:
+        part = summary[name]
+        lines.append(f"  {name}: {_study_line(name, part)}")
+    wall = summary["wall_time_s"]["total"]
+    lines.append(f"{summary['launches_computed']} launches computed now, {wall:.0f} s")
+    lines.append("files written:")
+    lines += [f"  {f}" for f in summary["files"]]
+    return lines
+
+
+def _study_line(name: str, part: dict) -> str:
+    if name == "fig6_7_moduli":
+        return "; ".join(
+            f"bird {m} kg: range {v['min_range_m']:.3g} to {v['max_range_m']:.3g} m"
+            for m, v in part.items()
+        )
+    counts = ", ".join(f"{n} {status}" for status, n in part["statuses"].items())
+    text = f"{sum(part['statuses'].values())} launches ({counts})"
+    if name == "fig10_y_angle":
+        ranges = list(part["range_by_deg"].values())
+        if ranges:
+            text += f", range {min(ranges):.3g} to {max(ranges):.3g} m"
+        return text
+    if math.isnan(part["slope"]):
+        return f"{text}, no fit (fewer than two completed launches)"
+    y, x = ("d", "R") if name == "fig8_pull" else ("R", "x")
+    ours = _line(part["slope"], part["intercept"], x)
+    return f"{text}, fit {y} = {ours} (seed: {_line(*SEED_FITS[name], x)}; SI units)"
+
+
+def _line(slope: float, intercept: float, x: str) -> str:
+    """``a x + b`` with the sign of b written once."""
+    return f"{slope:.4g} {x} {'-' if intercept < 0 else '+'} {abs(intercept):.4g}"

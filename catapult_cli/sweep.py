@@ -38,7 +38,6 @@ import math
 import multiprocessing
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Iterable, Iterator
@@ -52,6 +51,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple, get_args, get_type_hints
 import numpy as np
 
 from agents.records import RecordFile
+from catapult_cli.progress import ProgressBar
 from physics.launch import LaunchResult
 from physics.scenes import beam, ycatapult
 from physics.validation import check_int_at_least, check_range
@@ -68,7 +68,6 @@ RESULT_COLUMNS = tuple(
 )
 FAILED_STATUSES = ("failed", "error")
 PARENT_POLL_S = 0.5  # how often a pool worker checks that the sweep process is alive
-PROGRESS_EVERY_S = 0.2  # shortest interval between redraws of the progress line
 
 
 class _Scene(NamedTuple):
@@ -415,7 +414,7 @@ def run_sweep(
     *,
     workers: int | None = None,
     client: Client | None = None,
-    progress: bool = True,
+    progress: bool | ProgressBar = True,
 ) -> SweepSummary:
     """Run (or resume) a sweep into the CSV file ``out``.
 
@@ -423,7 +422,8 @@ def run_sweep(
     ``dask.distributed.Client``, on its cluster. Every point is checked first (ValueError, see
     :func:`plan_sweep`); points already in ``out`` are skipped. If the sweep stops early (Ctrl-C
     raises KeyboardInterrupt, a lost worker RuntimeError), the rows so far are kept and a rerun
-    resumes it.
+    resumes it. ``progress``: a bar on stderr (True), none (False), or a
+    :class:`~catapult_cli.progress.ProgressBar` to advance (a study's, across its sweeps).
     """
     started = time.perf_counter()
     out = Path(out)
@@ -436,24 +436,29 @@ def run_sweep(
     with RecordFile(out) as records:
         done = _claim(records, plan)
         todo = [p for p in plan.points if tuple(p.inputs.values()) not in done]
-        failures = warned = 0
-        bar = _Progress(len(todo), enabled=progress and bool(todo))
+        failures = warned = written = 0
+        own = not isinstance(progress, ProgressBar)
+        bar = ProgressBar("sweep", "launch", bool(progress) and bool(todo)) if own else progress
+        bar.expect(len(todo))
         tasks = [(plan.spec.scene, p.params, p.actions) for p in todo]
         inputs = [p.inputs for p in todo]
         rows = _dask_rows(client, tasks) if client is not None else _local_rows(n_workers, tasks)
-        with closing(rows), bar:
-            try:
+        try:
+            with closing(rows):
                 for index, cells in rows:
                     records.append(_csv_line([*inputs[index].values(), *cells.values()]))
+                    written += 1
                     failures += cells["status"] in FAILED_STATUSES
                     warned += cells["warnings"] not in ("", "[]")
-                    bar.update(failures)
-            except Exception as exc:
-                raise RuntimeError(
-                    f"sweep stopped after {bar.count} of {len(todo)} launches ({exc!r}); the "
-                    f"rows are in {out}: run it again or `catapult sweep --resume {out}` to "
-                    "resume"
-                ) from exc
+                    bar.advance(f"{failures} failed, {warned} with warnings" if own else "")
+        except Exception as exc:
+            raise RuntimeError(
+                f"sweep stopped after {written} of {len(todo)} launches ({exc!r}); the rows "
+                f"are in {out}: run it again or `catapult sweep --resume {out}` to resume"
+            ) from exc
+        finally:
+            if own:
+                bar.close()
     return SweepSummary(
         out=out,
         total=len(plan.points),
@@ -505,39 +510,6 @@ def _exit_with_parent(parent: int) -> None:
     while os.getppid() == parent:
         time.sleep(PARENT_POLL_S)
     os._exit(1)
-
-
-class _Progress:
-    """A one-line progress bar on stderr: rows done, failures, launches/s, time left."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.enabled, self.stream = total, enabled, sys.stderr
-        self.count, self.failures = 0, 0
-        self.started = self.drawn = time.perf_counter()
-
-    def __enter__(self) -> _Progress:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.enabled:
-            self._draw()
-            self.stream.write("\n")
-
-    def update(self, failures: int) -> None:
-        self.count, self.failures = self.count + 1, failures
-        if self.enabled and time.perf_counter() - self.drawn >= PROGRESS_EVERY_S:
-            self._draw()
-
-    def _draw(self) -> None:
-        self.drawn = time.perf_counter()
-        rate = self.count / max(self.drawn - self.started, 1e-9)
-        left = (self.total - self.count) / rate if rate > 0.0 else math.inf
-        filled = round(20 * self.count / self.total)
-        self.stream.write(
-            f"\rsweep [{'#' * filled}{'.' * (20 - filled)}] {self.count}/{self.total}, "
-            f"{self.failures} failed, {rate:.1f} launches/s, {left:.0f} s left "
-        )
-        self.stream.flush()
 
 
 def summary_lines(summary: SweepSummary) -> Iterable[str]:

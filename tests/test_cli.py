@@ -83,14 +83,39 @@ def test_demo_writes_its_plot(tmp_path):
     assert png.stat().st_size > 10_000
 
 
-def test_quick_beam_study_writes_outputs_and_resumes(tmp_path):
+def test_quick_beam_study_writes_outputs_and_resumes(tmp_path, capsys):
     assert main(["study", "beam", "--quick", "--out", str(tmp_path)]) == 0
     csvs = sorted(tmp_path.glob("beam_*.csv"))
     assert csvs and all((tmp_path / f"{c.stem}.png").exists() for c in csvs)
+    printed = capsys.readouterr()
+    assert "launches computed now" in printed.out and "files written:" in printed.out
+    assert all(str(c) in printed.out for c in csvs) and "beam_summary.json" in printed.out
+    assert len(printed.out) < 2500 and "{" not in printed.out and "nan" not in printed.out
+    assert "launch" in printed.err  # the progress bar
     from catapult_cli.beam_study import run_beam_study
 
     again = run_beam_study(tmp_path, quick=True)
     assert again["launches_computed"] == 0
+
+
+def test_version_and_help_show_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert re.fullmatch(r"catapult \S+\n", capsys.readouterr().out)
+    expected = {
+        "launch": ["--scene {beam,y}", "(default: beam)", "--set KEY=VALUE keys", "y_angle"],
+        "sweep": ["default: y 0.3, beam 0.2", "default: y 45, beam 0", "string_law"],
+        "study": ["(default: docs/figures)", "(default: paper)"],
+        "evaluate": ["(default: 200)", "(default: seed brent secant"],
+        "train": ["sac (off-policy", "seed + 1 draws the", "(default: 0)"],
+        "demo": ["(default: demo.png)", "(default: 0.3)"],
+    }
+    for command, parts in expected.items():
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        for part in parts:
+            assert part in text, (command, part)
 
 
 def test_outputs_in_missing_folders_are_made_before_the_launch(tmp_path, capsys):

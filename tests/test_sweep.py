@@ -29,6 +29,7 @@ from catapult_cli.sweep import (
     plan_sweep,
     run_sweep,
     spec_path,
+    summary_lines,
 )
 from physics.scenes.ycatapult import PRESETS, YCatapult
 
@@ -119,6 +120,13 @@ def test_a_second_sweep_on_a_running_sweeps_file_is_refused(tmp_path, capsys):
         proc.kill()
     rows = read_rows(out)  # no point twice
     assert set(rows) == grid_keys(load_spec(spec_path(out)))
+
+
+def test_summary_counts_launches_with_warnings(tmp_path):
+    # The Table I pull (0.3 m) stretches the realistic band 4.1 times, past its law's range.
+    summary = run_sweep(y_spec(bird_mass=[0.02, 0.03]), tmp_path / "warned.csv", progress=False)
+    assert (summary.failures, summary.warned) == (0, 2)
+    assert "failures: 0, launches with warnings: 2" in list(summary_lines(summary))
 
 
 def test_failed_launch_is_a_row_with_its_error(tmp_path):
