@@ -14,7 +14,8 @@ rest goes to the algorithm's constructor). A run directory holds::
 Every ``eval_freq`` steps the policy is evaluated deterministically on one fixed set of targets
 drawn once by a separately seeded environment, and the miss distances (m) are appended to
 ``learning_curve.csv`` against env steps (one step is one full simulation) and training wall
-time (s, evaluations excluded). ``resume=True`` continues from the last checkpoint.
+time (s, evaluations excluded). ``resume=True`` continues from the last checkpoint; Ctrl-C
+saves one first (:class:`TrainingInterrupted`), so a run stopped at any point resumes.
 
 :class:`PolicySolver` is the :class:`~agents.base.InverseSolver` of a trained policy: one
 prediction and the checking simulation per target. :meth:`PolicySolver.policy_guess` gives the
@@ -54,6 +55,7 @@ __all__ = [
     "PolicySolver",
     "TrainConfig",
     "TrainResult",
+    "TrainingInterrupted",
     "eval_targets",
     "load_hyperparams",
     "parse_env_kwargs",
@@ -433,13 +435,17 @@ def train(config: TrainConfig) -> TrainResult:
         save_replay_buffer=True,
         save_vecnormalize=True,
     )
-    model.learn(
-        total_timesteps=max(total - done, 0),
-        callback=[checkpoints, callback],
-        tb_log_name=config.algo,
-        reset_num_timesteps=checkpoint is None,
-        progress_bar=config.progress_bar,
-    )
+    try:
+        model.learn(
+            total_timesteps=max(total - done, 0),
+            callback=[checkpoints, callback],
+            tb_log_name=config.algo,
+            reset_num_timesteps=checkpoint is None,
+            progress_bar=config.progress_bar,
+        )
+    except KeyboardInterrupt:
+        saved = _save_checkpoint(model, out / "checkpoints", config.algo, norm is not None)
+        raise TrainingInterrupted(saved, int(model.num_timesteps)) from None
     model_path = out / f"{config.algo}.zip"
     model.save(model_path)
     if norm is not None:
@@ -455,6 +461,35 @@ def train(config: TrainConfig) -> TrainResult:
     )
     _write_card(out / "card.json", config, entry, result)
     return result
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Training stopped by Ctrl-C, after saving a checkpoint that ``resume=True`` continues.
+
+    Attributes:
+        checkpoint: the saved model (``checkpoints/ALGO_N_steps.zip``, beside its replay buffer
+            and VecNormalize statistics where the run has them). timesteps: N, the env steps
+            done.
+    """
+
+    def __init__(self, checkpoint: Path, timesteps: int) -> None:
+        super().__init__(f"training interrupted after {timesteps} env steps; saved {checkpoint}")
+        self.checkpoint = checkpoint
+        self.timesteps = timesteps
+
+
+def _save_checkpoint(model: BaseAlgorithm, folder: Path, algo: str, normalized: bool) -> Path:
+    """Save the model, its replay buffer and VecNormalize statistics as ``CheckpointCallback``
+    names them, at the steps done, so that :func:`train` resumes from them."""
+    folder.mkdir(parents=True, exist_ok=True)
+    steps = int(model.num_timesteps)
+    path = folder / f"{algo}_{steps}_steps.zip"
+    model.save(path)
+    if getattr(model, "replay_buffer", None) is not None:
+        model.save_replay_buffer(folder / f"{algo}_replay_buffer_{steps}_steps.pkl")
+    if normalized:
+        model.get_vec_normalize_env().save(str(folder / f"{algo}_vecnormalize_{steps}_steps.pkl"))
+    return path
 
 
 def _check_algo(algo: str) -> str:

@@ -513,7 +513,7 @@ def _sweep_spec(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
 
 def run_train(args: argparse.Namespace) -> int:
     """Train an SB3 policy (``agents.rl.train``) and print where it went and what it cost."""
-    from agents.rl import TrainConfig, parse_env_kwargs, train
+    from agents.rl import TrainConfig, TrainingInterrupted, parse_env_kwargs, train
 
     config = TrainConfig(
         algo=args.algo,
@@ -530,7 +530,15 @@ def run_train(args: argparse.Namespace) -> int:
         hyperparams=args.hyperparams,
         progress_bar=not args.no_progress,
     )
-    result = train(config)
+    try:
+        result = train(config)
+    except TrainingInterrupted as stop:
+        print(
+            f"interrupted after {stop.timesteps} env steps; checkpoint {stop.checkpoint}: "
+            f"continue with the same command and --resume",
+            file=sys.stderr,
+        )
+        return 130
     print(f"model: {result.model_path}")
     print(f"{result.timesteps} env steps (simulations), {result.wall_time:.0f} s training")
     if result.last_eval:

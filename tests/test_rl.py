@@ -164,6 +164,37 @@ def test_resume_continues_from_the_last_checkpoint_with_its_replay_buffer(tmp_pa
     assert len(np.load(out / "evaluations.npz")["timesteps"]) == 3
 
 
+def test_ctrl_c_saves_a_checkpoint_and_its_replay_buffer_that_resume_continues(
+    tmp_path, monkeypatch
+):
+    from agents import rl
+
+    step = rl.MissEvalCallback._on_step
+
+    def interrupted(self):
+        if self.num_timesteps >= 70:
+            raise KeyboardInterrupt
+        return step(self)
+
+    monkeypatch.setattr(rl.MissEvalCallback, "_on_step", interrupted)
+    out = tmp_path / "sac"
+    config = short_config("sac", out, 500, every=50)
+    config.checkpoint_freq = 1000  # no checkpoint of its own before the interruption
+    with pytest.raises(rl.TrainingInterrupted) as info:
+        train(config)
+    assert info.value.timesteps == 70
+    assert info.value.checkpoint == out / "checkpoints" / "sac_70_steps.zip"
+    assert (out / "checkpoints" / "sac_replay_buffer_70_steps.pkl").exists()
+    monkeypatch.undo()
+    result = train(short_config("sac", out, 120, every=50, resume=True))
+    assert result.timesteps == 120
+    from stable_baselines3 import SAC
+
+    model = SAC.load(out / "sac.zip", device="cpu")
+    model.load_replay_buffer(out / "checkpoints" / "sac_replay_buffer_120_steps.pkl")
+    assert model.replay_buffer.size() >= 69 + 49  # the interrupted run's transitions kept
+
+
 def test_vecnormalize_statistics_are_saved_resumed_and_loaded(tmp_path):
     entry = {**load_hyperparams("ppo", ENV_ID), **SHORT["ppo"]}
     entry["normalize"] = "dict(norm_obs=False, norm_reward=True)"
