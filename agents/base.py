@@ -23,7 +23,15 @@ import numpy as np
 from physics.launch import LaunchResult
 from physics.validation import check_finite_array, check_positive
 
-__all__ = ["AimProblem", "Found", "InverseSolver", "Launcher", "Solution", "miss_distance"]
+__all__ = [
+    "AimProblem",
+    "Found",
+    "InverseSolver",
+    "Launcher",
+    "Solution",
+    "format_action",
+    "miss_distance",
+]
 
 # Columns of physics.sensitivity.launch_jacobian's Jacobian.
 JACOBIAN_COMPONENTS = ("pull", "angle", "yaw")
@@ -142,6 +150,36 @@ class Solution:
     def hit(self, radius: float) -> bool:
         """Whether the re-simulated landing point lies within ``radius`` (m) of the target."""
         return self.miss is not None and self.miss <= radius
+
+    def __repr__(self) -> str:
+        """The record with its units, angles in degrees (the history left out)."""
+        landing = None if self.landing is None else f"{_metres(self.landing)} m"
+        miss = None if self.miss is None else f"{self.miss:.4g} m"
+        return (
+            f"Solution(method={self.method!r}, target={_metres(self.target)} m, "
+            f"action={format_action(self.action)}, landing={landing}, miss={miss}, "
+            f"simulations={self.simulations}, wall_time={self.wall_time:.3g} s, "
+            f"converged={self.converged}, reachable={self.reachable}, "
+            f"message={self.message!r})"
+        )
+
+
+ANGLES = ("angle", "yaw")  # action components in rad inside, shown in degrees
+
+
+def format_action(action: Mapping[str, float] | None) -> str:
+    """An action with units: ``{pull: 0.1234 m, angle: 43 deg}`` (None as ``None``)."""
+    if action is None:
+        return "None"
+    parts = [
+        f"{k}: {math.degrees(v):.4g} deg" if k in ANGLES else f"{k}: {v:.4g} m"
+        for k, v in action.items()
+    ]
+    return "{" + ", ".join(parts) + "}"
+
+
+def _metres(values: tuple[float, ...]) -> str:
+    return "(" + ", ".join(f"{v:.6g}" for v in values) + ")"
 
 
 class Launcher:

@@ -101,6 +101,13 @@ class Reach:
         """Largest distance (m) of a drawn target from the catapult's base."""
         return max(abs(self.downrange[0]), abs(self.downrange[1]))
 
+    def __repr__(self) -> str:
+        lo, hi = self.downrange
+        return (
+            f"Reach(downrange=({lo:.4g}, {hi:.4g}) m, bearing={math.degrees(self.bearing):.4g} "
+            f"deg, launches={self.launches}, failures={self.failures})"
+        )
+
 
 @functools.cache
 def grid_landings(

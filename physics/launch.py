@@ -64,6 +64,24 @@ class LaunchResult:
     solver: dict[str, float] = field(default_factory=dict)
     trajectory: list[list[float]] = field(default_factory=list)
 
+    def __repr__(self) -> str:
+        """The headline numbers with their units (``to_dict`` has every field)."""
+        parts = [f"scene={self.scene!r}", f"status={self.status!r}"]
+        if self.range is not None:
+            parts.append(f"range={self.range:.4g} m, lateral={self.lateral:.4g} m")
+        if self.release_velocity is not None:
+            speed = float(np.linalg.norm(self.release_velocity))
+            parts.append(f"release_speed={speed:.4g} m/s, launch_angle={self.launch_angle:.4g} deg")
+        if self.stored_energy is not None:
+            parts.append(f"stored_energy={self.stored_energy:.4g} J")
+        if self.efficiency is not None:
+            parts.append(f"efficiency={self.efficiency:.3g}")
+        if self.message:
+            parts.append(f"message={self.message!r}")
+        if self.warnings:
+            parts.append(f"warnings={len(self.warnings)}")
+        return f"LaunchResult({', '.join(parts)})"
+
     def to_dict(self, trajectory: bool = False) -> dict:
         """Plain Python types only (floats, lists, dicts)."""
         out = {k: _plain(v) for k, v in asdict(self).items()}

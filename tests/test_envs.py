@@ -9,6 +9,7 @@ environment the seed's numerics (implicit Euler, dt = 10 ms: about 15 ms a launc
 from __future__ import annotations
 
 import math
+import re
 import subprocess
 import sys
 import warnings
@@ -375,6 +376,7 @@ def test_yawed_target_fan_follows_the_largest_yaw_over_pull_ranges(pull_range):
     # bearing, and one of them must not narrow the fan of the whole box.
     env = y_env(yaw=True, pull_range=pull_range).unwrapped
     assert 0.8 * math.radians(10.0) < env.reachable.bearing < 1.5 * math.radians(10.0)
+    assert re.search(r"m, bearing=\d+\.?\d* deg", repr(env.reachable))
 
 
 def test_absurd_target_ranges_are_refused_and_plausible_ones_kept():

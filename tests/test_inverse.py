@@ -154,6 +154,7 @@ def test_seed_energy_method_is_checked_and_stays_approximate(problem):
     # All of the stored energy to the bird, no drag: it lands short, but not far off.
     assert 0.01 < solution.miss < 3.0
     assert solution.action["angle"] == pytest.approx(math.radians(45.0))
+    assert "angle: 45 deg" in repr(solution) and " m, " in repr(solution)  # units shown
 
 
 def test_seed_energy_method_reports_targets_behind_or_aside_as_unreachable(

@@ -466,6 +466,9 @@ def test_result_json_round_trip(garden):
     assert all(math.isfinite(v) for v in numbers_in(data))
     again = type(r).from_dict(json.loads(r.to_json(trajectory=True)))
     assert again == r
+    shown = repr(r)  # the headline numbers with units, not the trajectory
+    assert f"range={r.range:.4g} m" in shown and " deg" in shown and " J" in shown
+    assert len(shown) < 300
 
 
 def test_cli_launch_json_plot_and_animation(tmp_path, capsys):
