@@ -378,7 +378,7 @@ def _known(value: float | None, spec: str) -> str:
 
 def plot(summaries: Sequence[Summary], path: str | Path) -> None:
     """Log-log: median miss (with the 95th percentile as a bar) against simulations per target
-    and against wall time per target; the dashed line is 1 mm."""
+    and against wall time per target; the dashed line (in the legend) is 1 mm."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
@@ -410,7 +410,7 @@ def plot(summaries: Sequence[Summary], path: str | Path) -> None:
         ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
         ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
         ax.xaxis.set_minor_formatter(NullFormatter())
-        ax.axhline(1e-3, color="grey", linestyle="--", linewidth=0.8)
+        ax.axhline(1e-3, color="grey", linestyle="--", linewidth=0.8, label="1 mm")
         ax.set_xlabel(label)
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("miss (m): median, bar to the 95th percentile")

@@ -42,8 +42,8 @@ box its actions lie between the map's nodes; on its edges, between nodes along t
 go to ``accuracy_fidelity.csv``.
 
 Rows already in a CSV are not measured again: a run into the shipped ``docs/figures`` reads
-their numbers (and CPU times) from the file and says so; ``--out`` with an empty folder
-re-measures everything.
+their numbers (and CPU times) from the file and says so, first and last, with the command that
+measures afresh (``--out`` with an empty folder). ``--fidelity`` always measures.
 
 ``--front`` asks whether the defaults are on the Pareto front over many actions rather than one:
 on the default scenes (the beam's ``"default"``, the Y's ``"realistic"`` and ``"paper"`` with
@@ -63,6 +63,7 @@ import argparse
 import csv
 import math
 import os
+import sys
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -257,17 +258,8 @@ def load_rows(path: Path) -> dict[tuple[str, ...], dict]:
 
 
 def run_all(runs: Iterable[Run], path: Path, repeats: int) -> dict[tuple[str, ...], dict]:
-    """Measure the runs not yet in the CSV at ``path``, appending each row as it finishes; say
-    how many were read from the file instead (with their recorded CPU times)."""
-    runs = list(runs)
+    """Measure the runs not yet in the CSV at ``path``, appending each row as it finishes."""
     done = load_rows(path)
-    reused = sum(run.key in done for run in runs)
-    if reused:
-        print(
-            f"  {reused} of {len(runs)} runs read from {path}, measured earlier (their CPU times "
-            f"are that machine's); to re-measure, pass --out with an empty folder",
-            flush=True,
-        )
     new_file = not path.exists()
     with path.open("a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=FIELDS)
@@ -715,7 +707,7 @@ def front_plot(results: list[tuple[str, list[Candidate], list[float]]], path: Pa
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import NullFormatter
+    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
 
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 4.0), squeeze=False)
     for ax, (name, candidates, changes) in zip(axes[0], results, strict=True):
@@ -734,24 +726,35 @@ def front_plot(results: list[tuple[str, list[Candidate], list[float]]], path: Pa
         default = next(c for c in candidates if c.default)
         for error in (default.max_error, default.median_error):
             ax.plot(default.cpu, error, "k*", ms=13)
-        ax.axhline(0.01, color="0.5", ls="--", lw=1)
-        ax.axhline(max(changes), color="tab:red", ls=":", lw=1)
+        ax.axhline(0.01, color="0.5", ls="--", lw=1, label="1 cm")
+        ax.axhline(max(changes), color="tab:red", ls=":", lw=1, label="largest reference change")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.xaxis.set_minor_formatter(NullFormatter())  # the minor labels overlap
+        # Each panel spans less than a decade of CPU time: labelled ticks at 1, 2 and 5.
+        ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_title(f"{name}, {len(changes)} actions", fontsize=9)
         ax.set_xlabel("mean CPU time per launch (s)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=6, title="nodes; dt shorter to the right", title_fontsize=6)
     axes[0][0].set_ylabel("landing error over the actions (m)")
-    fig.suptitle(
-        "defaults (stars) against dt x 4, 2, 1, 1/2 and edges x 1/2, 1, 2; "
-        "grey: 1 cm, red: the largest reference change",
-        fontsize=9,
-    )
+    fig.suptitle("defaults (stars) against dt x 4, 2, 1, 1/2 and edges x 1/2, 1, 2", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def reuse_notice(path: Path) -> str | None:
+    """What a run reads from ``path`` instead of measuring it, and how to measure afresh."""
+    rows = len(load_rows(path))
+    if not rows:
+        return None
+    return (
+        f"note: {rows} rows of {path} were measured earlier and are read, not measured again: "
+        "their errors and CPU times are those of that run and machine. To measure afresh: "
+        f"python -m benchmarks.accuracy {' '.join(sys.argv[1:])} --out NEW_EMPTY_FOLDER"
+    ).replace("  ", " ")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -767,6 +770,9 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.front:
+        notice = reuse_notice(out / "accuracy_front_runs.csv")
+        if notice:
+            print(notice, flush=True)
         results = [
             front_case(scene, preset, out, args.actions, repeats=args.repeats)
             for scene, preset in FIDELITY_SCENES
@@ -774,7 +780,7 @@ def main(argv: list[str] | None = None) -> None:
         summary = [front_report(*result) for result in results]
         front_plot(results, out / "accuracy_front.png")
         print()
-        print("\n".join(summary))
+        print("\n".join(summary + ([notice] if notice else [])))
         return
     if args.fidelity:
         rows = fidelity_rows(out)
@@ -791,6 +797,9 @@ def main(argv: list[str] | None = None) -> None:
             )
         return
     csv_path = out / ("accuracy_quick_runs.csv" if args.quick else "accuracy_runs.csv")
+    notice = reuse_notice(csv_path)
+    if notice:
+        print(notice, flush=True)
     chosen = [c for c in cases() if not args.case or c.name in args.case]
     done: dict[tuple[str, ...], dict] = {}
     for case in chosen:
@@ -802,7 +811,7 @@ def main(argv: list[str] | None = None) -> None:
         rows = [row for key, row in done.items() if key in keys]
         summary += report(case, rows, out)
     print()
-    print("\n".join(summary))
+    print("\n".join(summary + ([notice] if notice else [])))
 
 
 if __name__ == "__main__":

@@ -133,7 +133,7 @@ def _plot(model, out, tip_path, filename: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(12.5, 4.5))
     picks = np.linspace(0, len(out.states) - 1, 7).astype(int)
     for k in picks:
         x = model.positions(out.states[k])
@@ -143,13 +143,22 @@ def _plot(model, out, tip_path, filename: str) -> None:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("z (m)")
     ax.set_title("Released steel beam (seed section, 1 m)")
-    ax.legend(fontsize=7, loc="lower right")
-    for kind in ("bend", "kinetic", "stretch"):
-        ax_e.plot(out.t, out.energies[kind], label=kind)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    e = out.energies
+    gravity = e["gravity"] - e["gravity"][0]
+    for values, label in (
+        (e["bend"], "bending"),
+        (e["stretch"], "stretching"),
+        (e["kinetic"], "kinetic"),
+        (gravity, "gravity, change since release"),
+    ):
+        ax_e.plot(out.t, values, label=label)
+    total = e["bend"] + e["stretch"] + e["kinetic"] + gravity
+    ax_e.plot(out.t, total, "k", lw=2, label="total: their sum")
     ax_e.set_xlabel("time (s)")
     ax_e.set_ylabel("energy (J)")
     ax_e.set_title("Energy exchange after release")
-    ax_e.legend()
+    ax_e.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
     fig.tight_layout()
     fig.savefig(filename, dpi=120)
     plt.close(fig)
@@ -348,53 +357,87 @@ def _y_figure(rows: int):
     return plt, fig, axes
 
 
-def _frame_axes(ax, title: str, view: int, points: np.ndarray, margin: float) -> None:
-    """Title, unit labels and equal-scale limits around ``points`` (x against coordinate
-    ``view``: 1 is y, 2 is z)."""
+# (horizontal, vertical) coordinates of each view: x downrange, y to the left, z up.
+VIEWS = {"side": (0, 2), "top": (0, 1), "front": (1, 2)}
+# The Y's states in the launch plot: colour, line style and the frame's line width (the band's
+# is half of it), the rest shape widest so that the others drawn over it leave it visible.
+Y_STATES = (("at rest", "0.6", "-", 4.5), ("held", "tab:blue", "-", 2.5))
+Y_SEPARATION = ("at separation", "tab:orange", "--", 2.0)
+
+
+def _frame_axes(ax, title: str, view: str, points: np.ndarray, margin: float) -> None:
+    """Title, unit labels and equal-scale limits around ``points`` in a view of ``VIEWS``."""
+    h, v = VIEWS[view]
     ax.set_title(title)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel(f"{'xyz'[view]} (m)")
+    ax.set_xlabel(f"{'xyz'[h]} (m)")
+    ax.set_ylabel(f"{'xyz'[v]} (m)")
     low, high = points.min(axis=0) - margin, points.max(axis=0) + margin
-    ax.set_xlim(low[0], high[0])
-    ax.set_ylim(min(low[view], 0.0) if view == 2 else low[view], high[view])
+    ax.set_xlim(low[h], high[h])
+    ax.set_ylim(min(low[v], 0.0) if v == 2 else low[v], high[v])
     ax.set_aspect("equal", adjustable="box")
-    if view == 2:
+    if v == 2:
         ax.axhline(0.0, color="0.5", lw=1)
 
 
-def _draw_y(ax, launch, state, view: int, label=None, **style) -> list:
-    """Draw every rod at ``state`` on ``ax``, x against coordinate ``view``; returns the lines."""
+def _draw_y(ax, launch, state, view: str, rods=None, label=None, **style) -> list:
+    """Draw ``rods`` (default: every rod) at ``state`` in a view of ``VIEWS``; returns the
+    lines."""
+    h, v = VIEWS[view]
     x = launch.model.positions(state)
     lines = []
-    for k, rod in enumerate(launch.model.network.rods):
+    for k, rod in enumerate(launch.model.network.rods if rods is None else rods):
         p = x[list(rod.nodes)]
-        lines += ax.plot(p[:, 0], p[:, view], label=label if k == 0 else None, **style)
+        lines += ax.plot(p[:, h], p[:, v], label=label if k == 0 else None, **style)
     return lines
 
 
 def _plot_y_launch(launch, filename: str) -> None:
-    """The structure (top: side and top views) and the flight (bottom) of a Y launch."""
-    r = launch.result
-    plt, fig, axes = _y_figure(2)
-    shapes = [(launch.model.rest_state(), "0.7", "at rest"), (launch.hold, "tab:blue", "at pull")]
+    """The Y (frame and band) at rest, held and at separation in side, top and front views
+    (top row), and the flight from the side and from above (bottom row)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    r, rig = launch.result, launch.rig
+    states = [(launch.model.rest_state(), *Y_STATES[0]), (launch.hold, *Y_STATES[1])]
     if launch.release is not None:
-        shapes.append((launch.release, "tab:orange", "at separation"))
-    structure = np.vstack([launch.model.positions(state) for state, _, _ in shapes])
+        states.append((launch.release, *Y_SEPARATION))
+    structure = np.vstack([launch.model.positions(state[0]) for state in states])
     path = np.array(r.trajectory) if r.trajectory else np.zeros((0, 3))
-    for row, (name, points, margin) in enumerate(
-        (("Structure", structure, 0.05), ("Flight", np.vstack([structure, path]), 0.5))
-    ):
-        for ax, (view, side) in zip(axes[row], ((2, "side"), (1, "top")), strict=True):
-            for state, color, label in shapes:
-                _draw_y(ax, launch, state, view, label=label, color=color, lw=2)
-            if len(path):
-                ax.plot(path[:, 0], path[:, view], "k--", lw=1, label="flight")
-                ax.plot(path[-1, 0], path[-1, view], "rv", ms=8, label="landing")
-            _frame_axes(ax, f"{name}, {side} view", view, points, margin)
-    axes[0, 0].legend(fontsize=8)
+    fig = plt.figure(figsize=(13, 8.6))
+    grid = fig.add_gridspec(2, 6, height_ratios=[1.35, 1.0])
+    near = [fig.add_subplot(grid[0, 2 * k : 2 * k + 2]) for k in range(3)]
+    far = [fig.add_subplot(grid[1, 3 * k : 3 * k + 3]) for k in range(2)]
+    for ax, view in zip(near, ("side", "top", "front"), strict=True):
+        for state, _, colour, style, width in states:
+            _draw_y(ax, launch, state, view, rig.frame, color=colour, ls=style, lw=width)
+            _draw_y(ax, launch, state, view, (rig.string,), color=colour, ls=style, lw=width / 2)
+        title = "the Y, front view (from downrange)" if view == "front" else f"the Y, {view} view"
+        _frame_axes(ax, title, view, structure, 0.03)
+    for ax, view in zip(far, ("side", "top"), strict=True):
+        for state, _, colour, style, width in states:
+            _draw_y(ax, launch, state, view, color=colour, ls=style, lw=width / 2)
+        if len(path):
+            h, v = VIEWS[view]
+            ax.plot(path[:, h], path[:, v], "k--", lw=1)
+            ax.plot(path[-1, h], path[-1, v], "rv", ms=8)
+        _frame_axes(ax, f"flight, {view} view", view, np.vstack([structure, path]), 0.5)
+    handles = [Line2D([], [], color=c, ls=s, lw=w, label=name) for name, c, s, w in Y_STATES]
+    if launch.release is not None:
+        name, c, s, w = Y_SEPARATION
+        handles.append(Line2D([], [], color=c, ls=s, lw=w, label=name))
+    handles += [
+        Line2D([], [], color="k", lw=3, label="frame (thick)"),
+        Line2D([], [], color="k", lw=1.2, label="band (thin)"),
+        Line2D([], [], color="k", ls="--", lw=1, label="flight"),
+        Line2D([], [], color="r", marker="v", ls="", ms=8, label="landing"),
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=9)
     summary = f"range {r.range:.3f} m, lateral {r.lateral:.3f} m" if r.status == "ok" else r.status
     fig.suptitle(f"Y catapult launch: {summary}")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     fig.savefig(filename, dpi=120)
     plt.close(fig)
 
@@ -412,12 +455,13 @@ def _animate_y_launch(launch, filename: str, fps: int = 15) -> None:
     path = np.array(r.trajectory) if r.trajectory else np.zeros((0, 3))
     path = path[np.unique(np.linspace(0, len(path) - 1, min(len(path), 20)).astype(int))]
     structure = np.vstack([launch.model.positions(s) for s in states])
-    _frame_axes(near, "Structure, side view", 2, structure, 0.05)
-    _frame_axes(far, "Flight, side view", 2, np.vstack([structure, path]), 0.5)
+    _frame_axes(near, "Structure, side view", "side", structure, 0.05)
+    _frame_axes(far, "Flight, side view", "side", np.vstack([structure, path]), 0.5)
     if len(path):
-        far.plot(path[:, 0], path[:, 2], "k:", lw=0.8)
-    rods = _draw_y(near, launch, states[0], 2, color="tab:blue", lw=2)
-    rods_far = _draw_y(far, launch, states[0], 2, color="tab:blue", lw=1)
+        far.plot(path[:, 0], path[:, 2], "k:", lw=0.8, label="flight path")
+        far.legend(fontsize=8, loc="upper right")
+    rods = _draw_y(near, launch, states[0], "side", color="tab:blue", lw=2)
+    rods_far = _draw_y(far, launch, states[0], "side", color="tab:blue", lw=1)
     birds = [ax.plot([], [], "ro", ms=5)[0] for ax in (near, far)]
     pouch, t0 = launch.rig.pouch, launch.hold.time
 

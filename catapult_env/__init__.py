@@ -643,15 +643,16 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             reach = target[0] + self.hit_radius * np.array([-1.0, 1.0])
             ax.plot(reach, [0.0, 0.0], color="tab:green", lw=6, alpha=0.5)
-        ax.plot(target[0], target[view], "gx", ms=9, mew=2)
-        ax.plot(0.0, 0.0, "ks", ms=5)  # the catapult's base
+        ax.plot(target[0], target[view], "gx", ms=9, mew=2, label="target")
+        ax.plot(0.0, 0.0, "ks", ms=5, label="catapult")
         trajectory = self._launch.result.trajectory if self._launch is not None else []
         if trajectory:
             path = np.array(trajectory)
-            ax.plot(path[:, 0], path[:, view], "k--", lw=1)
-            ax.plot(path[-1, 0], path[-1, view], "rv", ms=7)
+            ax.plot(path[:, 0], path[:, view], "k--", lw=1, label="flight")
+            ax.plot(path[-1, 0], path[-1, view], "rv", ms=7, label="landing")
         ax.set_aspect("equal", adjustable="datalim")
         ax.margins(0.1)
+        ax.legend(fontsize=7, loc="upper left")
 
     def _caption(self) -> str:
         target = f"target ({self._target[0]:.2f}, {self._target[1]:.2f}) m"
