@@ -164,18 +164,19 @@ class YCatapultEnv(CatapultEnv):
     * ``randomization_scale``: their relative half-range, default 0.2.
     * ``fidelity``: the physics used (``docs/accuracy.md``, measured by
       ``python -m benchmarks.accuracy --fidelity``: largest landing difference from ``"full"``
-      over 16 actions of the default box, and the CPU-time speed-up):
+      over 25 actions spread over the whole default box, its edges included, and the CPU-time
+      speed-up, noisy by some 40 % on a shared machine):
 
       | fidelity       | what it drops                          | realistic     | paper        |
       |----------------|----------------------------------------|---------------|--------------|
       | ``full``       | nothing: the preset's rod simulation   | 0             | 0            |
-      | ``coarse``     | time resolution: twice the preset's dt | 1.4 mm, x1.3  | 1.7 mm, x1.2 |
-      | ``adaptive``   | fixed steps: 0.1 mm local error a step | 5 mm, x1.6    | 2.5 mm, x1.0 |
-      | ``cable``      | the string's bending and twisting      | (no change)   | 0.21 m, x0.6 |
-      | ``launch_map`` | the simulation: a spline of launches   | 0.5 mm, x300  | 1.1 cm, x225 |
+      | ``coarse``     | time resolution: twice the preset's dt | 1.2 mm, x1.8  | 1.6 cm, x1.0 |
+      | ``adaptive``   | fixed steps: 0.1 mm local error a step | 4.7 mm, x1.9  | 2.9 cm, x0.8 |
+      | ``cable``      | the string's bending and twisting      | (no change)   | 0.29 m, x0.6 |
+      | ``launch_map`` | the simulation: a spline of launches   | 0.5 mm, x250  | 8.3 cm, x200 |
 
       ``"launch_map"`` builds, at construction, a map of ``launch_map_points`` squared (cubed
-      with yaw) full launches over the action box (144 launches, about 3 s of CPU time, for the
+      with yaw) full launches over the action box (144 launches, about 5 s of CPU time, for the
       default 12; ``env.launch_map.build_wall_time``), cached in-process per scene and box; with
       ``launch_map_file`` (an npz path) it is saved there, read back by later environments of
       the same scene, box and grid, and a build interrupted midway resumes from it. A step

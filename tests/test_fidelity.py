@@ -5,9 +5,9 @@
   error falls as ``tol^(2/3)`` (steps ~ tol^(1/3), a second-order scheme), and it stays within the
   tolerance's local errors summed over the steps.
 * Each scene level (``with_fidelity``) lands within its stated error of the full model at the
-  worst action and at one more of the grid of 16 actions over the environment's default box on
-  which ``python -m benchmarks.accuracy --fidelity`` measures it (``docs/accuracy.md``; the
-  stated errors are the largest found there, rounded up).
+  worst action and at one more of the grid of 25 actions over the whole of the environment's
+  default box on which ``python -m benchmarks.accuracy --fidelity`` measures it
+  (``docs/accuracy.md``; the stated errors are the largest found there, rounded up).
 * The environments dispatch the levels, and ``"launch_map"`` interpolates full launches: its
   landing point is within the map's error of a full launch, a saved map is loaded instead of
   rebuilt, and an action the map does not trust counts as a failed launch.
@@ -121,15 +121,17 @@ def test_adaptive_options_are_checked():
 # (scene module, preset, level, stated landing error (m), the grid's worst action (m, deg)); each
 # level is also checked at one more action of the grid.
 LEVELS = [
-    (beam, "default", "coarse", 0.025, (0.275, 70.0)),
-    (beam, "default", "adaptive", 0.02, (0.275, 70.0)),
-    (ycatapult, "realistic", "coarse", 0.002, (0.19875, 37.5)),
-    (ycatapult, "realistic", "adaptive", 0.006, (0.26625, 52.5)),
-    (ycatapult, "paper", "coarse", 0.002, (0.19875, 52.5)),
-    (ycatapult, "paper", "adaptive", 0.003, (0.26625, 52.5)),
-    (ycatapult, "paper", "cable", 0.25, (0.26625, 37.5)),
+    (beam, "default", "coarse", 0.035, (0.3, 80.0)),
+    (beam, "default", "adaptive", 0.025, (0.3, 80.0)),
+    (ycatapult, "realistic", "coarse", 0.002, (0.165, 45.0)),
+    (ycatapult, "realistic", "adaptive", 0.005, (0.3, 45.0)),
+    (ycatapult, "paper", "coarse", 0.02, (0.3, 45.0)),
+    (ycatapult, "paper", "adaptive", 0.03, (0.3, 0.0)),
+    (ycatapult, "paper", "cable", 0.3, (0.3, 60.0)),
 ]
-OTHER_ACTION = {beam: (0.175, 30.0), ycatapult: (0.13125, 22.5)}
+# The shortest pull at the lowest angle: a corner of the box, where the adaptive level's loose
+# tolerance shows first (see test_adaptive_steps_complete_where_fixed_steps_do...).
+OTHER_ACTION = {beam: (0.2, 40.0), ycatapult: (0.03, 0.0)}
 
 
 def scene_of(module, params):
