@@ -377,6 +377,30 @@ def load_spec(path: Path) -> SweepSpec:
     return SweepSpec.from_dict(json.loads(Path(path).read_text()))
 
 
+def _saved_plan(out: Path, plan: Plan) -> Plan:
+    """The plan of the spec saved beside ``out`` where it is this sweep's up to rounding (a
+    range such as ``numpy.geomspace`` can differ in its last bit between numpy builds), so
+    that its rows, keyed by the saved values, are found; otherwise ``plan``."""
+    saved = spec_path(out)
+    if not saved.exists():
+        return plan
+    data = json.loads(saved.read_text())
+    if data != plan.spec.to_dict() and _close(data, plan.spec.to_dict()):
+        return plan_sweep(SweepSpec.from_dict(data))
+    return plan
+
+
+def _close(a: Any, b: Any) -> bool:
+    """Equal nests of dicts and lists, floats equal to 1e-12 relative."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and isinstance(b, float):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0)
+    return a == b and type(a) is type(b)
+
+
 def _claim(records: RecordFile, plan: Plan) -> set[tuple[str, ...]]:
     """Tie the held file to this sweep (save or check its spec and header) and return the keys
     of the rows already in it."""
@@ -434,6 +458,7 @@ def run_sweep(
     )
     plan = plan_sweep(spec)
     with RecordFile(out) as records:
+        plan = _saved_plan(out, plan)
         done = _claim(records, plan)
         todo = [p for p in plan.points if tuple(p.inputs.values()) not in done]
         failures = warned = written = 0

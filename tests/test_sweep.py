@@ -122,6 +122,17 @@ def test_a_second_sweep_on_a_running_sweeps_file_is_refused(tmp_path, capsys):
     assert set(rows) == grid_keys(load_spec(spec_path(out)))
 
 
+def test_a_grid_equal_but_for_its_last_bits_resumes_its_file(tmp_path):
+    # np.geomspace can round the last bit differently on another numpy build: the shipped
+    # studies' specs must still be recognised, and their rows reused, not relaunched.
+    out = tmp_path / "rounded.csv"
+    first = run_sweep(y_spec(string_youngs_modulus=[1.5e6, 7924465.962305569]), out, progress=False)
+    again = run_sweep(y_spec(string_youngs_modulus=[1.5e6, 7924465.96230557]), out, progress=False)
+    assert (first.computed, again.computed, again.skipped) == (2, 0, 2)
+    with pytest.raises(ValueError, match="belongs to another sweep"):
+        run_sweep(y_spec(string_youngs_modulus=[1.5e6, 7.9e6]), out, progress=False)
+
+
 def test_summary_counts_launches_with_warnings(tmp_path):
     # The Table I pull (0.3 m) stretches the realistic band 4.1 times, past its law's range.
     summary = run_sweep(y_spec(bird_mass=[0.02, 0.03]), tmp_path / "warned.csv", progress=False)

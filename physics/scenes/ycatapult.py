@@ -75,7 +75,7 @@ with the paper):
 
 Accuracy and speed of the defaults (``python -m benchmarks.launch``): against references with 4
 and 8 times as many edges on every rod and time steps 4 and 8 times shorter, the range is within
-7 mm on both presets, at about 40 ms (paper) and 20-35 ms (realistic) per launch on one core.
+6 mm on both presets, at about 40 ms (paper) and 20-35 ms (realistic) per launch on one core.
 Against 8-times refined references (``python -m benchmarks.accuracy``) the paper action lands
 within 3.4 mm (realistic) and 6.8 mm (paper); the cheaper fidelity levels (``with_fidelity``)
 and their errors are in ``docs/accuracy.md``.
