@@ -1,11 +1,13 @@
-"""The ``catapult`` command.
+"""The ``catapult`` command (``catapult --version``; ``catapult COMMAND --help`` shows every
+option with its default).
 
     catapult demo [--plot FILE] [--pull M] [--nodes N] [--scheme NAME] [--dt S]
-    catapult launch --scene beam --pull M --angle DEG [--set KEY=VALUE ...] [--json] [--plot FILE]
+    catapult launch --scene beam --pull M --angle DEG [--set KEY=VALUE ...] [--target X]
+                    [--json] [--plot FILE] [--html FILE.html]
     catapult launch --scene y [--preset NAME] --pull M --angle DEG [--yaw DEG] [--set KEY=VALUE ...]
-                    [--json] [--plot FILE] [--animate FILE.gif]
-    catapult study beam [--out DIR] [--quick]
-    catapult study paper [--out DIR] [--quick] [--preset paper|realistic]
+                    [--target X[,Y]] [--json] [--plot FILE] [--animate FILE.gif] [--html FILE.html]
+    catapult study beam [--out DIR] [--quick] [--no-progress]
+    catapult study paper [--out DIR] [--quick] [--preset paper|realistic] [--no-progress]
     catapult sweep --scene y|beam [--preset NAME] --param NAME=VALUES [--param ...]
                    [--set KEY=VALUE] [--pull M] [--angle DEG] [--yaw DEG] [--spec FILE.json]
                    --out FILE.csv [--workers N | --scheduler ADDR] [--no-progress]
@@ -21,11 +23,15 @@ it prints a summary and writes a plot of the beam's shapes, the tip's path and t
 
 ``launch --scene y`` runs the Y catapult (``physics.scenes.ycatapult``): ``--angle`` is the pull
 angle above the horizontal and ``--yaw`` turns the pull towards +y (degrees); ``--set`` values are
-SI (angles in rad); the preset ``default`` is the scene's default (``paper``).
+SI (angles in rad); the preset ``default`` is the scene's default (``paper``). ``--html`` writes
+an interactive 3-D animation of the launch (``catapult_cli.html``). Output files are checked (and
+their folders made) before anything is launched.
 
 ``sweep`` launches once per point of the product of the ``--param`` lists (``a,b,c`` or
 ``start:stop:num[:log]``) and appends a row per launch to ``--out`` (``catapult_cli.sweep``);
-``--resume FILE`` continues an interrupted sweep from ``FILE.spec.json``.
+``--resume FILE`` continues an interrupted sweep from ``FILE.spec.json``. ``train`` saves a
+checkpoint on Ctrl-C, which ``--resume`` continues. Bad values are one-line errors (exit 2); a
+file another run is writing stops the command with that run's process id (exit 1).
 """
 
 from __future__ import annotations
