@@ -106,12 +106,7 @@ def launch_figure(
         horizontal_spacing=0.02,
     )
     first = frames[0]
-    moving: list[Any] = []
-    for col in (1, 2):
-        for part in parts:
-            moving.append(_part_trace(go, part, first.positions, col == 1))
-        moving.append(_bird_trace(go, first.bird, col == 1))
-    moving.append(_trail_trace(go, trajectory[: first.flight_samples]))
+    moving = _moving_data(go, parts, first, trajectory)  # the close-up's traces, then the flight's
     for k, trace in enumerate(moving):
         figure.add_trace(trace, row=1, col=1 if k < len(parts) + 1 else 2)
     n_moving = len(moving)
@@ -148,6 +143,8 @@ def launch_figure(
 
 
 def _moving_data(go, parts: Sequence[Part], frame: Frame, trajectory: np.ndarray) -> list:
+    """The traces a frame moves: the parts and the bird close up, then in the flight view with
+    the path flown so far."""
     data = []
     for near in (True, False):
         data += [_part_trace(go, part, frame.positions, near) for part in parts]
@@ -268,11 +265,13 @@ def _box(points: Sequence[np.ndarray], margin: float) -> np.ndarray:
 
 
 def _flight_box(frames: Sequence[Frame], trajectory: np.ndarray, target: Any) -> np.ndarray:
-    points = [frames[-1].positions, trajectory]
+    """The flight view's box: the structure, the flight and the target, with a margin of 5 %
+    of its largest side (at least 5 cm)."""
+    points = np.vstack([frames[-1].positions, trajectory.reshape(-1, 3)])
     if target is not None:
-        points.append(np.array([*target, 0.0]))
-    size = max(float(np.ptp(np.vstack([np.atleast_2d(p) for p in points if len(p)]), 0).max()), 1)
-    return _box([p for p in points if len(p)], margin=0.05 * size)
+        points = np.vstack([points, [*target, 0.0]])
+    size = max(float(np.ptp(points, axis=0).max()), 1.0)
+    return _box([points], margin=0.05 * size)
 
 
 def _scene_layout(box: np.ndarray, camera: dict) -> dict:

@@ -533,8 +533,10 @@ def test_a_failed_flight_is_a_failed_launch_in_scenes_and_envs(monkeypatch):
     assert result.landing_point is None
     seed_beam = beam.BeamCatapult(beam.PRESETS["seed"])
     assert seed_beam.launch(0.2, math.radians(20.0)).status == "failed"
-    with pytest.warns(UserWarning, match="taken as given"):  # its check launches fail too
-        env = gym.make("YCatapult-v0", overrides=COARSE, target_range=(1.0, 20.0))
+    # Parameters of its own, so that no grid of launches is cached: its check launches fail.
+    overrides = {**COARSE, "max_time": 0.9}
+    with pytest.warns(UserWarning, match="taken as given"):
+        env = gym.make("YCatapult-v0", overrides=overrides, target_range=(1.0, 20.0))
     env.reset(seed=0)
     *_, info = env.step(np.zeros(2, dtype=np.float32))
     assert info["failed"] is True and "flight" in info["message"]
