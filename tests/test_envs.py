@@ -191,9 +191,10 @@ def test_failed_solve_gives_penalty_finite_obs_and_a_usable_env():
 
 
 def test_launch_without_release_is_a_failure_with_the_shaped_penalty():
-    env = y_env(
-        overrides={**COARSE, "max_time": 1e-3}, target_range=(1.0, 20.0), reward_type="shaped"
-    )
+    with pytest.warns(UserWarning, match="taken as given"):  # no launch of the check completes
+        env = y_env(
+            overrides={**COARSE, "max_time": 1e-3}, target_range=(1.0, 20.0), reward_type="shaped"
+        )
     env.reset(seed=0)
     obs, reward, *_, info = env.step(np.zeros(2, dtype=np.float32))
     assert info["failed"] is True and info["status"] == "no_release"
