@@ -32,12 +32,18 @@ already there (delete the file to start over). Each case gets a log-log plot
 ``--fidelity`` measures every fidelity level of the environments (``with_fidelity`` of each
 scene, and the launch map) against ``"full"`` on the beam's default preset and the Y's realistic
 and paper presets: each level launches a grid of ``FIDELITY_GRID`` x ``FIDELITY_GRID`` actions
-at the cell centres of the environment's default action box (pull and angle) and reports the
+spread evenly over the whole of the environment's default action box, its edges included (pull
+and angle; the shortest pulls are where a loose adaptive tolerance shows first), and reports the
 largest and the median distance between its landing point and the full model's, and the speed-up
 (the full model's CPU time over the level's, summed over the grid; each launch is the least of
 two, after a warm-up launch). The launch map is built from ``MAP_POINTS`` x ``MAP_POINTS`` full
-launches over the box (its build cost is reported) and evaluated at the same grid (whose actions
-lie between the map's nodes). Rows go to ``accuracy_fidelity.csv``.
+launches over the box (its build cost is reported) and evaluated at the same grid (inside the
+box its actions lie between the map's nodes; on its edges, between nodes along the edge). Rows
+go to ``accuracy_fidelity.csv``.
+
+Rows already in a CSV are not measured again: a run into the shipped ``docs/figures`` reads
+their numbers (and CPU times) from the file and says so, first and last, with the command that
+measures afresh (``--out`` with an empty folder). ``--fidelity`` always measures.
 
 ``--front`` asks whether the defaults are on the Pareto front over many actions rather than one:
 on the default scenes (the beam's ``"default"``, the Y's ``"realistic"`` and ``"paper"`` with
@@ -57,6 +63,7 @@ import argparse
 import csv
 import math
 import os
+import sys
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -443,7 +450,7 @@ def _sweep(row: dict, case: Case) -> tuple[str, str] | None:
     return row["scheme"], "dt"
 
 
-FIDELITY_GRID = 4
+FIDELITY_GRID = 5
 MAP_POINTS = 12
 FIDELITY_SCENES = (("beam", "default"), ("y", "realistic"), ("y", "paper"))
 
@@ -458,11 +465,11 @@ def fidelity_rows(out: Path) -> list[dict]:
     for scene_name, preset in FIDELITY_SCENES:
         env = _env(scene_name, preset)
         bounds = env.bounds
-        centres = (np.arange(FIDELITY_GRID) + 0.5) / FIDELITY_GRID
+        spread = np.linspace(0.0, 1.0, FIDELITY_GRID)
         grid = [
             {"pull": float(pull), "angle": float(angle)}
-            for pull in _within(bounds["pull"], centres)
-            for angle in _within(bounds["angle"], centres)
+            for pull in _within(bounds["pull"], spread)
+            for angle in _within(bounds["angle"], spread)
         ]
         full_scene = env.scene_class(env.params)
         full_scene.launch(**grid[0])  # warm-up: the first launch of a process loads the kernels
@@ -502,7 +509,7 @@ def _env(scene_name: str, preset: str):
     from catapult_env.ycatapult_env import YCatapultEnv
 
     env_class = BeamCatapultEnv if scene_name == "beam" else YCatapultEnv
-    return env_class(preset=preset, target_range=(0.0, 1.0))  # a given range skips the reach grid
+    return env_class(preset=preset)
 
 
 def _within(bounds: tuple[float, float], fractions):
@@ -700,7 +707,7 @@ def front_plot(results: list[tuple[str, list[Candidate], list[float]]], path: Pa
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import NullFormatter
+    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
 
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 4.0), squeeze=False)
     for ax, (name, candidates, changes) in zip(axes[0], results, strict=True):
@@ -719,24 +726,35 @@ def front_plot(results: list[tuple[str, list[Candidate], list[float]]], path: Pa
         default = next(c for c in candidates if c.default)
         for error in (default.max_error, default.median_error):
             ax.plot(default.cpu, error, "k*", ms=13)
-        ax.axhline(0.01, color="0.5", ls="--", lw=1)
-        ax.axhline(max(changes), color="tab:red", ls=":", lw=1)
+        ax.axhline(0.01, color="0.5", ls="--", lw=1, label="1 cm")
+        ax.axhline(max(changes), color="tab:red", ls=":", lw=1, label="largest reference change")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.xaxis.set_minor_formatter(NullFormatter())  # the minor labels overlap
+        # Each panel spans less than a decade of CPU time: labelled ticks at 1, 2 and 5.
+        ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_title(f"{name}, {len(changes)} actions", fontsize=9)
         ax.set_xlabel("mean CPU time per launch (s)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=6, title="nodes; dt shorter to the right", title_fontsize=6)
     axes[0][0].set_ylabel("landing error over the actions (m)")
-    fig.suptitle(
-        "defaults (stars) against dt x 4, 2, 1, 1/2 and edges x 1/2, 1, 2; "
-        "grey: 1 cm, red: the largest reference change",
-        fontsize=9,
-    )
+    fig.suptitle("defaults (stars) against dt x 4, 2, 1, 1/2 and edges x 1/2, 1, 2", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def reuse_notice(path: Path) -> str | None:
+    """What a run reads from ``path`` instead of measuring it, and how to measure afresh."""
+    rows = len(load_rows(path))
+    if not rows:
+        return None
+    return (
+        f"note: {rows} rows of {path} were measured earlier and are read, not measured again: "
+        "their errors and CPU times are those of that run and machine. To measure afresh: "
+        f"python -m benchmarks.accuracy {' '.join(sys.argv[1:])} --out NEW_EMPTY_FOLDER"
+    ).replace("  ", " ")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -752,6 +770,9 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.front:
+        notice = reuse_notice(out / "accuracy_front_runs.csv")
+        if notice:
+            print(notice, flush=True)
         results = [
             front_case(scene, preset, out, args.actions, repeats=args.repeats)
             for scene, preset in FIDELITY_SCENES
@@ -759,7 +780,7 @@ def main(argv: list[str] | None = None) -> None:
         summary = [front_report(*result) for result in results]
         front_plot(results, out / "accuracy_front.png")
         print()
-        print("\n".join(summary))
+        print("\n".join(summary + ([notice] if notice else [])))
         return
     if args.fidelity:
         rows = fidelity_rows(out)
@@ -776,6 +797,9 @@ def main(argv: list[str] | None = None) -> None:
             )
         return
     csv_path = out / ("accuracy_quick_runs.csv" if args.quick else "accuracy_runs.csv")
+    notice = reuse_notice(csv_path)
+    if notice:
+        print(notice, flush=True)
     chosen = [c for c in cases() if not args.case or c.name in args.case]
     done: dict[tuple[str, ...], dict] = {}
     for case in chosen:
@@ -787,7 +811,7 @@ def main(argv: list[str] | None = None) -> None:
         rows = [row for key, row in done.items() if key in keys]
         summary += report(case, rows, out)
     print()
-    print("\n".join(summary))
+    print("\n".join(summary + ([notice] if notice else [])))
 
 
 if __name__ == "__main__":

@@ -1,11 +1,13 @@
-"""The ``catapult`` command.
+"""The ``catapult`` command (``catapult --version``; ``catapult COMMAND --help`` shows every
+option with its default).
 
     catapult demo [--plot FILE] [--pull M] [--nodes N] [--scheme NAME] [--dt S]
-    catapult launch --scene beam --pull M --angle DEG [--set KEY=VALUE ...] [--json] [--plot FILE]
+    catapult launch --scene beam --pull M --angle DEG [--set KEY=VALUE ...] [--target X]
+                    [--json] [--plot FILE] [--html FILE.html]
     catapult launch --scene y [--preset NAME] --pull M --angle DEG [--yaw DEG] [--set KEY=VALUE ...]
-                    [--json] [--plot FILE] [--animate FILE.gif]
-    catapult study beam [--out DIR] [--quick]
-    catapult study paper [--out DIR] [--quick] [--preset paper|realistic]
+                    [--target X[,Y]] [--json] [--plot FILE] [--animate FILE.gif] [--html FILE.html]
+    catapult study beam [--out DIR] [--quick] [--no-progress]
+    catapult study paper [--out DIR] [--quick] [--preset paper|realistic] [--no-progress]
     catapult sweep --scene y|beam [--preset NAME] --param NAME=VALUES [--param ...]
                    [--set KEY=VALUE] [--pull M] [--angle DEG] [--yaw DEG] [--spec FILE.json]
                    --out FILE.csv [--workers N | --scheduler ADDR] [--no-progress]
@@ -21,24 +23,31 @@ it prints a summary and writes a plot of the beam's shapes, the tip's path and t
 
 ``launch --scene y`` runs the Y catapult (``physics.scenes.ycatapult``): ``--angle`` is the pull
 angle above the horizontal and ``--yaw`` turns the pull towards +y (degrees); ``--set`` values are
-SI (angles in rad); the preset ``default`` is the scene's default (``paper``).
+SI (angles in rad); the preset ``default`` is the scene's default (``paper``). ``--html`` writes
+an interactive 3-D animation of the launch (``catapult_cli.html``). Output files are checked (and
+their folders made) before anything is launched.
 
 ``sweep`` launches once per point of the product of the ``--param`` lists (``a,b,c`` or
 ``start:stop:num[:log]``) and appends a row per launch to ``--out`` (``catapult_cli.sweep``);
-``--resume FILE`` continues an interrupted sweep from ``FILE.spec.json``.
+``--resume FILE`` continues an interrupted sweep from ``FILE.spec.json``. ``train`` saves a
+checkpoint on Ctrl-C, which ``--resume`` continues. Bad values are one-line errors (exit 2); a
+file another run is writing stops the command with that run's process id (exit 1).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from agents.records import FileInUseError
 from physics import Model, Rectangle, RodNetwork, integrate, solve_static
 from physics.materials import SEED_STEEL
 from physics.validation import check_int_at_least, check_positive, check_range
@@ -61,7 +70,39 @@ def build_upright_beam(n_nodes: int) -> tuple[Model, int]:
     return Model(net), rod.nodes[-1]
 
 
+def output_file(option: str, path: str | None) -> Path | None:
+    """An output file named by ``option``, checked before anything is computed: its folder is
+    made if missing; a path that is a folder, or a folder that cannot be made or written, is a
+    ValueError naming the option."""
+    if not path:
+        return None
+    file = Path(path)
+    if file.is_dir():
+        raise ValueError(f"{option} {path} is a folder: give a file name")
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{option} {path}: cannot make its folder ({exc.strerror})") from None
+    if not os.access(file.parent, os.W_OK):
+        raise ValueError(f"{option} {path}: its folder {file.parent} is not writable")
+    return file
+
+
+def output_folder(option: str, path: str) -> Path:
+    """An output folder named by ``option``, made (with its parents) before anything is
+    computed; ValueError naming the option if it cannot be."""
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{option} {path}: cannot make the folder ({exc.strerror})") from None
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"{option} {path} is not writable")
+    return folder
+
+
 def run_demo(args: argparse.Namespace) -> int:
+    plot = output_file("--plot", args.plot)
     pull = check_range("pull", args.pull, 0.0, 0.5, lo_inclusive=False)
     n_nodes = check_int_at_least("nodes", args.nodes, 3)
     dt = check_positive("dt", args.dt)
@@ -86,9 +127,9 @@ def run_demo(args: argparse.Namespace) -> int:
         f"{out.n_steps} steps, {out.n_newton / out.n_steps:.2f} Newton iterations per step, "
         f"{wall:.2f} s wall time"
     )
-    if args.plot:
-        _plot(model, out, tip_path, args.plot)
-        print(f"plot written to {args.plot}")
+    if plot:
+        _plot(model, out, tip_path, plot)
+        print(f"plot written to {plot}")
     return 0
 
 
@@ -98,7 +139,7 @@ def _plot(model, out, tip_path, filename: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(12.5, 4.5))
     picks = np.linspace(0, len(out.states) - 1, 7).astype(int)
     for k in picks:
         x = model.positions(out.states[k])
@@ -108,13 +149,22 @@ def _plot(model, out, tip_path, filename: str) -> None:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("z (m)")
     ax.set_title("Released steel beam (seed section, 1 m)")
-    ax.legend(fontsize=7, loc="lower right")
-    for kind in ("bend", "kinetic", "stretch"):
-        ax_e.plot(out.t, out.energies[kind], label=kind)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    e = out.energies
+    gravity = e["gravity"] - e["gravity"][0]
+    for values, label in (
+        (e["bend"], "bending"),
+        (e["stretch"], "stretching"),
+        (e["kinetic"], "kinetic"),
+        (gravity, "gravity, change since release"),
+    ):
+        ax_e.plot(out.t, values, label=label)
+    total = e["bend"] + e["stretch"] + e["kinetic"] + gravity
+    ax_e.plot(out.t, total, "k", lw=2, label="total: their sum")
     ax_e.set_xlabel("time (s)")
     ax_e.set_ylabel("energy (J)")
     ax_e.set_title("Energy exchange after release")
-    ax_e.legend()
+    ax_e.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
     fig.tight_layout()
     fig.savefig(filename, dpi=120)
     plt.close(fig)
@@ -143,29 +193,97 @@ def _parse_value(raw: str):
 
 
 def run_launch(args: argparse.Namespace) -> int:
+    """One launch of either scene: the summary (or JSON), then the files asked for."""
+    outputs = {
+        "plot": output_file("--plot", args.plot),
+        "animate": output_file("--animate", args.animate),
+        "html": output_file("--html", args.html),
+    }
+    target = parse_target(args.target, lateral=args.scene == "y")
     if args.scene == "y":
-        return run_y_launch(args)
-    from physics.scenes.beam import PRESETS, BeamCatapult
-
-    if args.scene != "beam":
-        raise ValueError(f"scene must be one of ['beam', 'y'], got {args.scene!r}")
-    if args.yaw is not None or args.animate:
-        raise ValueError("--yaw and --animate apply to --scene y only")
-    if args.preset not in PRESETS:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
-    params = PRESETS[args.preset].with_values(**parse_settings(args.set))
-    angle = np.radians(check_range("angle", args.angle, 0.0, 80.0))
-    launch = BeamCatapult(params).simulate(args.pull, angle)
+        launch, parts, bird, writers = _y_launch(args)
+    else:
+        if args.yaw is not None or args.animate:
+            raise ValueError("--yaw and --animate apply to --scene y only")
+        launch, parts, bird, writers = _beam_launch(args)
     result = launch.result
     if args.json:
         print(result.to_json(indent=2))
     else:
-        _print_launch(result)
-    if args.plot:
-        _plot_beam_launch(launch, args.plot)
-        if not args.json:
-            print(f"plot written to {args.plot}")
+        (_print_y_launch if args.scene == "y" else _print_launch)(result)
+        if target is not None and result.status == "ok":
+            miss = math.hypot(result.range - target[0], result.lateral - target[1])
+            print(f"target ({target[0]:g}, {target[1]:g}) m: missed by {miss:.3f} m")
+    writers["html"] = partial(_write_html, parts=parts, bird=bird, target=target)
+    for name, path in outputs.items():
+        if path is not None:
+            writers[name](launch, path)
+            if not args.json:
+                print(f"{name} written to {path}")
     return 0 if result.status == "ok" else 1
+
+
+def parse_target(text: str | None, lateral: bool) -> np.ndarray | None:
+    """``--target X`` or ``X,Y`` (m) as (x, y); the beam is planar, so its targets have y = 0."""
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--target expects X or X,Y in m, got {text!r}") from None
+    if len(values) not in (1, 2) or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"--target expects X or X,Y in m (finite), got {text!r}")
+    if len(values) == 2 and values[1] != 0.0 and not lateral:
+        raise ValueError("--target: the beam is planar, its targets lie on the x axis (X only)")
+    return np.array([values[0], values[1] if len(values) == 2 else 0.0])
+
+
+def _beam_launch(args: argparse.Namespace):
+    from catapult_cli.html import Part
+    from physics.scenes.beam import MAX_CLAMP_ANGLE_DEG, PRESETS, BeamCatapult
+
+    if args.preset not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
+    params = PRESETS[args.preset].with_values(**parse_settings(args.set))
+    angle = np.radians(check_range("angle", args.angle, 0.0, MAX_CLAMP_ANGLE_DEG))
+    launch = BeamCatapult(params).simulate(args.pull, angle)
+    beam = tuple(launch.model.network.rods[0].nodes)
+    return launch, [Part("beam", (beam,))], beam[-1], {"plot": _plot_beam_launch}
+
+
+def _y_launch(args: argparse.Namespace):
+    from catapult_cli.html import Part
+    from physics.scenes.ycatapult import (
+        DEFAULT_PRESET,
+        MAX_ANGLE_DEG,
+        MAX_YAW_DEG,
+        PRESETS,
+        YCatapult,
+    )
+
+    name = DEFAULT_PRESET if args.preset == "default" else args.preset
+    if name not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
+    params = PRESETS[name].with_values(**parse_settings(args.set))
+    angle = np.radians(check_range("angle", args.angle, 0.0, MAX_ANGLE_DEG))
+    yaw = 0.0 if args.yaw is None else args.yaw
+    yaw = np.radians(check_range("yaw", yaw, -MAX_YAW_DEG, MAX_YAW_DEG))
+    launch = YCatapult(params).simulate(args.pull, angle, yaw)
+    rig = launch.rig
+    parts = [
+        Part("frame", tuple(tuple(rod.nodes) for rod in rig.frame)),
+        Part("band", (tuple(rig.string.nodes),)),
+    ]
+    return launch, parts, rig.pouch, {"plot": _plot_y_launch, "animate": _animate_y_launch}
+
+
+def _write_html(launch, path: Path, *, parts, bird: int, target) -> None:
+    from catapult_cli.html import write_launch_html
+
+    r = launch.result
+    landed = f"range {r.range:.3f} m, lateral {r.lateral:.3f} m" if r.status == "ok" else r.status
+    title = f"{'Y' if launch.result.scene == 'y' else 'Beam'} catapult launch: {landed}"
+    write_launch_html(launch, parts, bird, path, target, title)
 
 
 def _print_launch(r) -> None:
@@ -214,36 +332,6 @@ def _plot_beam_launch(launch, filename: str) -> None:
     plt.close(fig)
 
 
-def run_y_launch(args: argparse.Namespace) -> int:
-    from physics.scenes.ycatapult import (
-        DEFAULT_PRESET,
-        MAX_ANGLE_DEG,
-        MAX_YAW_DEG,
-        PRESETS,
-        YCatapult,
-    )
-
-    name = DEFAULT_PRESET if args.preset == "default" else args.preset
-    if name not in PRESETS:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
-    params = PRESETS[name].with_values(**parse_settings(args.set))
-    angle = np.radians(check_range("angle", args.angle, 0.0, MAX_ANGLE_DEG))
-    yaw = 0.0 if args.yaw is None else args.yaw
-    yaw = np.radians(check_range("yaw", yaw, -MAX_YAW_DEG, MAX_YAW_DEG))
-    launch = YCatapult(params).simulate(args.pull, angle, yaw)
-    result = launch.result
-    if args.json:
-        print(result.to_json(indent=2))
-    else:
-        _print_y_launch(result)
-    for filename, write in ((args.plot, _plot_y_launch), (args.animate, _animate_y_launch)):
-        if filename:
-            write(launch, filename)
-            if not args.json:
-                print(f"written to {filename}")
-    return 0 if result.status == "ok" else 1
-
-
 def _print_y_launch(r) -> None:
     print(f"status: {r.status} {r.message}".rstrip())
     if r.status != "ok":
@@ -275,53 +363,87 @@ def _y_figure(rows: int):
     return plt, fig, axes
 
 
-def _frame_axes(ax, title: str, view: int, points: np.ndarray, margin: float) -> None:
-    """Title, unit labels and equal-scale limits around ``points`` (x against coordinate
-    ``view``: 1 is y, 2 is z)."""
+# (horizontal, vertical) coordinates of each view: x downrange, y to the left, z up.
+VIEWS = {"side": (0, 2), "top": (0, 1), "front": (1, 2)}
+# The Y's states in the launch plot: colour, line style and the frame's line width (the band's
+# is half of it), the rest shape widest so that the others drawn over it leave it visible.
+Y_STATES = (("at rest", "0.6", "-", 4.5), ("held", "tab:blue", "-", 2.5))
+Y_SEPARATION = ("at separation", "tab:orange", "--", 2.0)
+
+
+def _frame_axes(ax, title: str, view: str, points: np.ndarray, margin: float) -> None:
+    """Title, unit labels and equal-scale limits around ``points`` in a view of ``VIEWS``."""
+    h, v = VIEWS[view]
     ax.set_title(title)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel(f"{'xyz'[view]} (m)")
+    ax.set_xlabel(f"{'xyz'[h]} (m)")
+    ax.set_ylabel(f"{'xyz'[v]} (m)")
     low, high = points.min(axis=0) - margin, points.max(axis=0) + margin
-    ax.set_xlim(low[0], high[0])
-    ax.set_ylim(min(low[view], 0.0) if view == 2 else low[view], high[view])
+    ax.set_xlim(low[h], high[h])
+    ax.set_ylim(min(low[v], 0.0) if v == 2 else low[v], high[v])
     ax.set_aspect("equal", adjustable="box")
-    if view == 2:
+    if v == 2:
         ax.axhline(0.0, color="0.5", lw=1)
 
 
-def _draw_y(ax, launch, state, view: int, label=None, **style) -> list:
-    """Draw every rod at ``state`` on ``ax``, x against coordinate ``view``; returns the lines."""
+def _draw_y(ax, launch, state, view: str, rods=None, label=None, **style) -> list:
+    """Draw ``rods`` (default: every rod) at ``state`` in a view of ``VIEWS``; returns the
+    lines."""
+    h, v = VIEWS[view]
     x = launch.model.positions(state)
     lines = []
-    for k, rod in enumerate(launch.model.network.rods):
+    for k, rod in enumerate(launch.model.network.rods if rods is None else rods):
         p = x[list(rod.nodes)]
-        lines += ax.plot(p[:, 0], p[:, view], label=label if k == 0 else None, **style)
+        lines += ax.plot(p[:, h], p[:, v], label=label if k == 0 else None, **style)
     return lines
 
 
 def _plot_y_launch(launch, filename: str) -> None:
-    """The structure (top: side and top views) and the flight (bottom) of a Y launch."""
-    r = launch.result
-    plt, fig, axes = _y_figure(2)
-    shapes = [(launch.model.rest_state(), "0.7", "at rest"), (launch.hold, "tab:blue", "at pull")]
+    """The Y (frame and band) at rest, held and at separation in side, top and front views
+    (top row), and the flight from the side and from above (bottom row)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    r, rig = launch.result, launch.rig
+    states = [(launch.model.rest_state(), *Y_STATES[0]), (launch.hold, *Y_STATES[1])]
     if launch.release is not None:
-        shapes.append((launch.release, "tab:orange", "at separation"))
-    structure = np.vstack([launch.model.positions(state) for state, _, _ in shapes])
+        states.append((launch.release, *Y_SEPARATION))
+    structure = np.vstack([launch.model.positions(state[0]) for state in states])
     path = np.array(r.trajectory) if r.trajectory else np.zeros((0, 3))
-    for row, (name, points, margin) in enumerate(
-        (("Structure", structure, 0.05), ("Flight", np.vstack([structure, path]), 0.5))
-    ):
-        for ax, (view, side) in zip(axes[row], ((2, "side"), (1, "top")), strict=True):
-            for state, color, label in shapes:
-                _draw_y(ax, launch, state, view, label=label, color=color, lw=2)
-            if len(path):
-                ax.plot(path[:, 0], path[:, view], "k--", lw=1, label="flight")
-                ax.plot(path[-1, 0], path[-1, view], "rv", ms=8, label="landing")
-            _frame_axes(ax, f"{name}, {side} view", view, points, margin)
-    axes[0, 0].legend(fontsize=8)
+    fig = plt.figure(figsize=(13, 8.6))
+    grid = fig.add_gridspec(2, 6, height_ratios=[1.35, 1.0])
+    near = [fig.add_subplot(grid[0, 2 * k : 2 * k + 2]) for k in range(3)]
+    far = [fig.add_subplot(grid[1, 3 * k : 3 * k + 3]) for k in range(2)]
+    for ax, view in zip(near, ("side", "top", "front"), strict=True):
+        for state, _, colour, style, width in states:
+            _draw_y(ax, launch, state, view, rig.frame, color=colour, ls=style, lw=width)
+            _draw_y(ax, launch, state, view, (rig.string,), color=colour, ls=style, lw=width / 2)
+        title = "the Y, front view (from downrange)" if view == "front" else f"the Y, {view} view"
+        _frame_axes(ax, title, view, structure, 0.03)
+    for ax, view in zip(far, ("side", "top"), strict=True):
+        for state, _, colour, style, width in states:
+            _draw_y(ax, launch, state, view, color=colour, ls=style, lw=width / 2)
+        if len(path):
+            h, v = VIEWS[view]
+            ax.plot(path[:, h], path[:, v], "k--", lw=1)
+            ax.plot(path[-1, h], path[-1, v], "rv", ms=8)
+        _frame_axes(ax, f"flight, {view} view", view, np.vstack([structure, path]), 0.5)
+    handles = [Line2D([], [], color=c, ls=s, lw=w, label=name) for name, c, s, w in Y_STATES]
+    if launch.release is not None:
+        name, c, s, w = Y_SEPARATION
+        handles.append(Line2D([], [], color=c, ls=s, lw=w, label=name))
+    handles += [
+        Line2D([], [], color="k", lw=3, label="frame (thick)"),
+        Line2D([], [], color="k", lw=1.2, label="band (thin)"),
+        Line2D([], [], color="k", ls="--", lw=1, label="flight"),
+        Line2D([], [], color="r", marker="v", ls="", ms=8, label="landing"),
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=9)
     summary = f"range {r.range:.3f} m, lateral {r.lateral:.3f} m" if r.status == "ok" else r.status
     fig.suptitle(f"Y catapult launch: {summary}")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     fig.savefig(filename, dpi=120)
     plt.close(fig)
 
@@ -339,12 +461,13 @@ def _animate_y_launch(launch, filename: str, fps: int = 15) -> None:
     path = np.array(r.trajectory) if r.trajectory else np.zeros((0, 3))
     path = path[np.unique(np.linspace(0, len(path) - 1, min(len(path), 20)).astype(int))]
     structure = np.vstack([launch.model.positions(s) for s in states])
-    _frame_axes(near, "Structure, side view", 2, structure, 0.05)
-    _frame_axes(far, "Flight, side view", 2, np.vstack([structure, path]), 0.5)
+    _frame_axes(near, "Structure, side view", "side", structure, 0.05)
+    _frame_axes(far, "Flight, side view", "side", np.vstack([structure, path]), 0.5)
     if len(path):
-        far.plot(path[:, 0], path[:, 2], "k:", lw=0.8)
-    rods = _draw_y(near, launch, states[0], 2, color="tab:blue", lw=2)
-    rods_far = _draw_y(far, launch, states[0], 2, color="tab:blue", lw=1)
+        far.plot(path[:, 0], path[:, 2], "k:", lw=0.8, label="flight path")
+        far.legend(fontsize=8, loc="upper right")
+    rods = _draw_y(near, launch, states[0], "side", color="tab:blue", lw=2)
+    rods_far = _draw_y(far, launch, states[0], "side", color="tab:blue", lw=1)
     birds = [ax.plot([], [], "ro", ms=5)[0] for ax in (near, far)]
     pouch, t0 = launch.rig.pouch, launch.hold.time
 
@@ -367,20 +490,21 @@ def _animate_y_launch(launch, filename: str, fps: int = 15) -> None:
 
 
 def run_study(args: argparse.Namespace) -> int:
+    """A parametric study into ``--out``: a progress bar, then a short summary and the files."""
+    out = output_folder("--out", args.out)
+    progress = not args.no_progress
     if args.name == "paper":
-        from catapult_cli.paper_study import run_paper_study
+        from catapult_cli.paper_study import run_paper_study, summary_lines
 
-        summary = run_paper_study(args.out, quick=args.quick, preset=args.preset or "paper")
-    elif args.name == "beam":
+        preset = args.preset or "paper"
+        summary = run_paper_study(out, quick=args.quick, preset=preset, progress=progress)
+    else:
         if args.preset is not None:
             raise ValueError("--preset applies to the paper study only")
-        from catapult_cli.beam_study import run_beam_study
+        from catapult_cli.beam_study import run_beam_study, summary_lines
 
-        summary = run_beam_study(args.out, quick=args.quick)
-    else:
-        raise ValueError(f"study must be one of ['beam', 'paper'], got {args.name!r}")
-    for key, value in summary.items():
-        print(f"{key}: {value}")
+        summary = run_beam_study(out, quick=args.quick, progress=progress)
+    print("\n".join(summary_lines(summary)))
     return 0
 
 
@@ -439,7 +563,7 @@ def _sweep_spec(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
 
 def run_train(args: argparse.Namespace) -> int:
     """Train an SB3 policy (``agents.rl.train``) and print where it went and what it cost."""
-    from agents.rl import TrainConfig, parse_env_kwargs, train
+    from agents.rl import TrainConfig, TrainingInterrupted, parse_env_kwargs, train
 
     config = TrainConfig(
         algo=args.algo,
@@ -456,7 +580,15 @@ def run_train(args: argparse.Namespace) -> int:
         hyperparams=args.hyperparams,
         progress_bar=not args.no_progress,
     )
-    result = train(config)
+    try:
+        result = train(config)
+    except TrainingInterrupted as stop:
+        print(
+            f"interrupted after {stop.timesteps} env steps; checkpoint {stop.checkpoint}: "
+            f"continue with the same command and --resume",
+            file=sys.stderr,
+        )
+        return 130
     print(f"model: {result.model_path}")
     print(f"{result.timesteps} env steps (simulations), {result.wall_time:.0f} s training")
     if result.last_eval:
@@ -467,22 +599,50 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
+ALGO_HELP = (
+    "the stable-baselines3 algorithm: sac (off-policy, entropy-regularised; the shipped policy), "
+    "td3 (off-policy, deterministic actor with target smoothing) or ppo (on-policy); "
+    "hyperparameters from agents/hyperparams/ALGO.yml"
+)
+
+
 def _add_train_parser(sub) -> None:
-    train = sub.add_parser("train", help="train an SB3 policy (PPO, SAC, TD3) on an env")
-    train.add_argument("--algo", required=True, choices=["ppo", "sac", "td3"])
+    train = sub.add_parser(
+        "train",
+        help="train an SB3 policy (PPO, SAC, TD3) on an env",
+        description="Train a policy; Ctrl-C saves a checkpoint that --resume continues from.",
+        formatter_class=HelpFormatter,
+    )
+    train.add_argument("--algo", required=True, choices=["ppo", "sac", "td3"], help=ALGO_HELP)
     train.add_argument("--timesteps", type=int, help="env steps (default: the YAML n_timesteps)")
     train.add_argument("--out", required=True, help="run directory")
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seeds the algorithm, its networks and the training targets; seed + 1 draws the "
+        "evaluation targets",
+    )
     train.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     train.add_argument("--env-id", default="YCatapult-v0", help="Gymnasium id")
     train.add_argument(
-        "--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="env arguments (YAML)"
+        "--env-kwargs",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env arguments, values read as YAML (e.g. yaw=true pull_range=[0.03,0.2])",
     )
-    train.add_argument("--hyperparams", help="YAML file (default agents/hyperparams/ALGO.yml)")
+    train.add_argument(
+        "--hyperparams", help="YAML file (default: agents/hyperparams/ALGO.yml, rl-zoo3 layout)"
+    )
     train.add_argument("--eval-freq", type=int, default=1000, help="env steps between evals")
     train.add_argument("--eval-targets", type=int, default=50, help="targets per evaluation")
-    train.add_argument("--checkpoint-freq", type=int, default=5000, help="env steps")
-    train.add_argument("--max-minutes", type=float, help="stop after this much training time")
+    train.add_argument(
+        "--checkpoint-freq", type=int, default=5000, help="env steps between checkpoints"
+    )
+    train.add_argument(
+        "--max-minutes", type=float, help="stop after this much training time (default: none)"
+    )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(run=run_train)
 
@@ -496,17 +656,17 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from agents.evaluate import held_out_targets, make_method, report
     from agents.rl import parse_env_kwargs
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder("--out", args.out)
+    n_targets = check_int_at_least("targets", args.targets, 1)
     problem = AimProblem.from_env(gym.make(args.env_id, **parse_env_kwargs(args.env_kwargs)))
     specs = [m for group in args.methods for m in group.split(",") if m]
     methods = [make_method(spec, problem, out) for spec in specs]
-    targets = held_out_targets(problem, check_int_at_least("targets", args.targets, 1), args.seed)
+    targets = held_out_targets(problem, n_targets, args.seed)
+    from catapult_cli.progress import ProgressBar
 
-    def progress(name: str, done: int, total: int) -> None:
-        print(f"\r{name}: {done}/{total}", end="" if done < total else "\n", file=sys.stderr)
-
-    _, text = report(problem, methods, targets, out, None if args.no_progress else progress)
+    bar = ProgressBar("evaluate", "solve", enabled=not args.no_progress)
+    with bar:
+        _, text = report(problem, methods, targets, out, bar.update)
     print(text, end="")
     print(f"wrote {out / 'table.md'}, {out / 'comparison.png'}; rows in {out / 'results.jsonl'}")
     return 0
@@ -515,44 +675,107 @@ def run_evaluate(args: argparse.Namespace) -> int:
 def _add_evaluate_parser(sub) -> None:
     from agents.evaluate import DEFAULT_METHODS, HELD_OUT_SEED, METHOD_NAMES
 
-    evaluate = sub.add_parser("evaluate", help="compare aiming methods on held-out targets")
+    evaluate = sub.add_parser(
+        "evaluate",
+        help="compare aiming methods on held-out targets",
+        formatter_class=HelpFormatter,
+    )
     evaluate.add_argument("--out", required=True, help="directory of results (resumable)")
     evaluate.add_argument(
         "--methods",
         nargs="+",
         default=[",".join(DEFAULT_METHODS)],
-        help=f"comma- or space-separated: {', '.join(METHOD_NAMES)}; policies as KIND:MODEL.zip",
+        help=f"comma- or space-separated, of {', '.join(METHOD_NAMES)}; policies as "
+        "KIND:MODEL.zip, e.g. sac:agents/policies/ycatapult_sac.zip (default: "
+        f"{' '.join(DEFAULT_METHODS)})",
     )
     evaluate.add_argument("--targets", type=int, default=200, help="held-out targets")
-    evaluate.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="of the target set")
+    evaluate.add_argument(
+        "--seed", type=int, default=HELD_OUT_SEED, help="seed of the held-out target set"
+    )
     evaluate.add_argument("--env-id", default="YCatapult-v0", help="Gymnasium id")
     evaluate.add_argument(
-        "--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="env arguments (YAML)"
+        "--env-kwargs",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env arguments, values read as YAML",
     )
-    evaluate.add_argument("--no-progress", action="store_true", help="no progress on stderr")
+    evaluate.add_argument("--no-progress", action="store_true", help="no progress bar")
     evaluate.set_defaults(run=run_evaluate)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="catapult", description="Elastic catapult simulator")
-    sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="release a pulled steel beam and plot it")
-    demo.add_argument("--plot", default="demo.png", help="output PNG (default demo.png)")
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Adds each option's default to its help where it has one (and the help does not say
+    it), and keeps descriptions and epilogs as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        silent = default is None or default is False or default == []
+        silent = silent or default is argparse.SUPPRESS
+        if silent or "default" in text:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def version() -> str:
+    """The installed package's version."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("elastic-catapult")
+    except PackageNotFoundError:
+        return "unknown (not installed: pip install -e .)"
+
+
+def settings_epilog() -> str:
+    """The ``--set`` keys of both scenes, for the help of ``launch`` and ``sweep``."""
+    import textwrap
+    from dataclasses import fields
+
+    from physics.scenes.beam import BeamParams
+    from physics.scenes.ycatapult import YParams
+
+    lines = ["--set KEY=VALUE keys (SI units, angles in rad):"]
+    for scene, params in (("beam", BeamParams), ("y", YParams)):
+        names = ", ".join(f.name for f in fields(params))
+        lines += textwrap.wrap(
+            f"{scene}: {names}", 79, initial_indent="  ", subsequent_indent="    "
+        )
+    return "\n".join(lines)
+
+
+def _add_demo_parser(sub) -> None:
+    demo = sub.add_parser(
+        "demo", help="release a pulled steel beam and plot it", formatter_class=HelpFormatter
+    )
+    demo.add_argument("--plot", default="demo.png", help="output PNG")
     demo.add_argument("--pull", type=float, default=0.3, help="tip pull-back (m), in (0, 0.5]")
     demo.add_argument("--nodes", type=int, default=50, help="nodes on the beam (>= 3)")
     demo.add_argument(
         "--scheme",
         default="implicit_midpoint",
         choices=["implicit_euler", "implicit_midpoint", "newmark"],
+        help="time integrator",
     )
     demo.add_argument("--dt", type=float, default=1e-4, help="time step (s)")
     demo.set_defaults(run=run_demo)
-    launch = sub.add_parser("launch", help="simulate one launch")
-    launch.add_argument("--scene", default="beam", help="scene name (beam, y)")
+
+
+def _add_launch_parser(sub) -> None:
+    launch = sub.add_parser(
+        "launch",
+        help="simulate one launch",
+        formatter_class=HelpFormatter,
+        epilog=settings_epilog(),
+    )
+    launch.add_argument("--scene", default="beam", choices=["beam", "y"], help="the catapult")
     launch.add_argument(
         "--preset",
         default="default",
-        help="parameter preset (beam: default, seed; y: paper = default, realistic)",
+        help="parameter preset: beam default or seed; y default (= paper) or realistic",
     )
     launch.add_argument("--pull", type=float, required=True, help="pull distance (m)")
     launch.add_argument(
@@ -564,21 +787,47 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a scene parameter (repeatable)",
+        help="override a scene parameter (repeatable; keys below)",
+    )
+    launch.add_argument(
+        "--target", metavar="X[,Y]", help="a target on the ground (m): the miss is printed"
     )
     launch.add_argument("--json", action="store_true", help="print the result as JSON")
-    launch.add_argument("--plot", help="write a PNG of the launch")
+    launch.add_argument("--plot", metavar="FILE.png", help="write a PNG of the launch")
     launch.add_argument("--animate", metavar="FILE.gif", help="y: write a GIF of the launch")
+    launch.add_argument(
+        "--html",
+        metavar="FILE.html",
+        help="write an interactive 3-D animation of the launch (one self-contained file)",
+    )
     launch.set_defaults(run=run_launch)
-    study = sub.add_parser("study", help="regenerate a parametric study (CSV + PNG)")
-    study.add_argument("name", help="study name (beam, paper)")
+
+
+def _add_study_parser(sub) -> None:
+    study = sub.add_parser(
+        "study", help="regenerate a parametric study (CSV + PNG)", formatter_class=HelpFormatter
+    )
+    study.add_argument("name", choices=["beam", "paper"], help="the beam or the paper (Y) study")
     study.add_argument("--out", default="docs/figures", help="output folder")
     study.add_argument("--quick", action="store_true", help="coarse grids (seconds)")
-    study.add_argument("--preset", help="Y catapult preset of the paper study (paper, realistic)")
+    study.add_argument(
+        "--preset", help="paper study: the Y preset, paper or realistic (default: paper)"
+    )
+    study.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     study.set_defaults(run=run_study)
-    sweep = sub.add_parser("sweep", help="launch over a grid of parameters into a CSV file")
-    sweep.add_argument("--scene", help="scene name (y, beam)")
-    sweep.add_argument("--preset", help="parameter preset (default: the scene's default)")
+
+
+def _add_sweep_parser(sub) -> None:
+    sweep = sub.add_parser(
+        "sweep",
+        help="launch over a grid of parameters into a CSV file",
+        formatter_class=HelpFormatter,
+        epilog=settings_epilog(),
+    )
+    sweep.add_argument("--scene", choices=["y", "beam"], help="the catapult")
+    sweep.add_argument(
+        "--preset", help="parameter preset (default: the scene's, y paper and beam default)"
+    )
     sweep.add_argument(
         "--param",
         action="append",
@@ -588,27 +837,50 @@ def main(argv: list[str] | None = None) -> int:
         "start:stop:num[:log] (repeatable; the grid is the product)",
     )
     sweep.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="fix a scene parameter"
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="fix a scene parameter (repeatable; keys below)",
     )
-    sweep.add_argument("--pull", type=float, help="fixed pull (m)")
+    sweep.add_argument("--pull", type=float, help="fixed pull (m; default: y 0.3, beam 0.2)")
     sweep.add_argument(
-        "--angle", type=float, help="fixed clamp angle (beam) or pull angle (y), deg"
+        "--angle",
+        type=float,
+        help="fixed clamp angle (beam) or pull angle (y), deg (default: y 45, beam 0)",
     )
-    sweep.add_argument("--yaw", type=float, help="y: fixed yaw (deg)")
+    sweep.add_argument("--yaw", type=float, help="y: fixed yaw (deg; default 0)")
     sweep.add_argument("--spec", help="a JSON spec (scene, preset, overrides, actions, vary)")
     sweep.add_argument("--out", help="output CSV (the spec is saved as OUT.spec.json)")
     sweep.add_argument("--resume", metavar="FILE", help="continue the sweep writing FILE")
-    sweep.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    sweep.add_argument(
+        "--workers", type=int, help=f"local worker processes (default: all {os.cpu_count()} cores)"
+    )
     sweep.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler, e.g. tcp://host:8786")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     sweep.set_defaults(run=run_sweep_command)
-    _add_train_parser(sub)
-    _add_evaluate_parser(sub)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="catapult", description="Elastic catapult simulator")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (
+        _add_demo_parser,
+        _add_launch_parser,
+        _add_study_parser,
+        _add_sweep_parser,
+        _add_train_parser,
+        _add_evaluate_parser,
+    ):
+        add(sub)
     args = parser.parse_args(argv)
     try:
         return args.run(args)
     except ValueError as exc:
         parser.exit(2, f"catapult: error: {exc}\n")
+    except FileInUseError as exc:
+        parser.exit(1, f"catapult: {exc}\n")
 
 
 if __name__ == "__main__":

@@ -9,17 +9,19 @@ scene's parameters (``YParams``, ``BeamParams``; SI units, angles in rad) or an 
 ``yaw`` (deg). Unset actions default to the Y catapult's Table I action (0.3 m at 45 degrees, yaw
 0) and, for the beam, the beam studies' 0.2 m pull on an upright clamp.
 
-:func:`run_sweep` checks every point before it launches any (a bad name, with the valid ones, or
-a value out of range raises ValueError), saves the resolved spec beside the output as
-``FILE.spec.json`` and writes one CSV row per launch: the inputs (every action, then the varied
-parameters), then every :class:`~physics.launch.LaunchResult` field but the trajectory, vectors
-as ``_x``, ``_y``, ``_z`` columns, dicts and lists as JSON, and ``wall_time`` (s) measured
-around the launch. A launch that fails keeps its row: the scene's status ("failed",
-"no_release") and message, or status "error" with the exception. Rows are appended and flushed
-one by one by the parent process only, so a sweep stopped at any moment (Ctrl-C, SIGKILL, a lost
-worker) resumes from its file: rows are keyed by their input cells, finished points are skipped,
-and a half-written last line is dropped. Cells hold one line each (newlines in messages become
-spaces); floats are written with ``repr``, which reads back exactly.
+:func:`run_sweep` checks every point before it launches any (a bad name, with the valid ones, or a
+value out of range raises ValueError), holds the output (an :class:`agents.records.RecordFile`: a
+second sweep on the same file while this one runs stops at once with
+:class:`~agents.records.FileInUseError`, naming this process), saves the resolved spec beside the
+output as ``FILE.spec.json`` and writes one CSV row per launch: the inputs (every action, then the
+varied parameters), then every :class:`~physics.launch.LaunchResult` field but the trajectory,
+vectors as ``_x``, ``_y``, ``_z`` columns, dicts and lists as JSON, and ``wall_time`` (s) measured
+around the launch. A launch that fails keeps its row: the scene's status ("failed", "no_release")
+and message, or status "error" with the exception. Rows are appended and flushed one by one by the
+parent process only, so a sweep stopped at any moment (Ctrl-C, SIGKILL, a lost worker) resumes from
+its file: rows are keyed by their input cells, finished points are skipped, and a half-written last
+line is dropped. Cells hold one line each (newlines in messages become spaces); floats are written
+with ``repr``, which reads back exactly.
 
 Launches run on a local process pool (every core by default) or, given a
 ``dask.distributed.Client``, on its cluster, whose workers must be able to import this package.
@@ -29,13 +31,13 @@ Both run the same function on the same inputs, so their rows are identical but f
 from __future__ import annotations
 
 import csv
+import io
 import itertools
 import json
 import math
 import multiprocessing
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Iterable, Iterator
@@ -48,6 +50,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple, get_args, get_type_hints
 
 import numpy as np
 
+from agents.records import RecordFile
+from catapult_cli.progress import ProgressBar
 from physics.launch import LaunchResult
 from physics.scenes import beam, ycatapult
 from physics.validation import check_int_at_least, check_range
@@ -64,7 +68,6 @@ RESULT_COLUMNS = tuple(
 )
 FAILED_STATUSES = ("failed", "error")
 PARENT_POLL_S = 0.5  # how often a pool worker checks that the sweep process is alive
-PROGRESS_EVERY_S = 0.2  # shortest interval between redraws of the progress line
 
 
 class _Scene(NamedTuple):
@@ -147,13 +150,15 @@ class Plan:
 @dataclass(frozen=True)
 class SweepSummary:
     """What :func:`run_sweep` did: rows computed now, rows found in the file and skipped, the
-    computed rows whose status is "failed" or "error", and the wall time (s)."""
+    computed rows whose status is "failed" or "error", the computed rows with warnings, and
+    the wall time (s)."""
 
     out: Path
     total: int
     computed: int
     skipped: int
     failures: int
+    warned: int
     wall_time: float
 
     @property
@@ -290,7 +295,7 @@ def _check_action(info: _Scene, params: Any, actions: dict[str, float]) -> None:
         ycatapult.YCatapult(params).pull_target(actions["pull"], *_radians(actions))
     else:  # as BeamCatapult.simulate checks them
         check_range("angle (deg)", actions["angle"], 0.0, beam.MAX_CLAMP_ANGLE_DEG)
-        check_range("pull", actions["pull"], 0.0, 0.8 * params.length)
+        check_range("pull", actions["pull"], 0.0, 0.8 * params.length, lo_inclusive=False)
 
 
 def _radians(actions: dict[str, float]) -> list[float]:
@@ -372,33 +377,58 @@ def load_spec(path: Path) -> SweepSpec:
     return SweepSpec.from_dict(json.loads(Path(path).read_text()))
 
 
-def _claim(out: Path, plan: Plan) -> set[tuple[str, ...]]:
-    """Tie ``out`` to this sweep (save or check its spec and header) and return the keys of the
-    rows already in it, after dropping a half-written last line."""
+def _saved_plan(out: Path, plan: Plan) -> Plan:
+    """The plan of the spec saved beside ``out`` where it is this sweep's up to rounding (a
+    range such as ``numpy.geomspace`` can differ in its last bit between numpy builds), so
+    that its rows, keyed by the saved values, are found; otherwise ``plan``."""
+    saved = spec_path(out)
+    if not saved.exists():
+        return plan
+    data = json.loads(saved.read_text())
+    if data != plan.spec.to_dict() and _close(data, plan.spec.to_dict()):
+        return plan_sweep(SweepSpec.from_dict(data))
+    return plan
+
+
+def _close(a: Any, b: Any) -> bool:
+    """Equal nests of dicts and lists, floats equal to 1e-12 relative."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and isinstance(b, float):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0)
+    return a == b and type(a) is type(b)
+
+
+def _claim(records: RecordFile, plan: Plan) -> set[tuple[str, ...]]:
+    """Tie the held file to this sweep (save or check its spec and header) and return the keys
+    of the rows already in it."""
+    out = records.path
     saved = spec_path(out)
     spec = plan.spec.to_dict()
     if saved.exists() and json.loads(saved.read_text()) != spec:
         raise ValueError(f"{out} belongs to another sweep (see {saved}); choose another output")
-    data = out.read_bytes() if out.exists() else b""
-    end = data.rfind(b"\n") + 1  # a last line without its newline was cut short
-    rows = csv.reader(data[:end].decode("utf-8").splitlines())
+    rows = csv.reader(records.lines)
     header = next(rows, None)
     if header is not None and tuple(header) != plan.columns:
         raise ValueError(f"{out} has other columns than this sweep; choose another output")
-    out.parent.mkdir(parents=True, exist_ok=True)
     if not saved.exists():
         tmp = saved.with_suffix(".tmp")
         tmp.write_text(json.dumps(spec, indent=2) + "\n")
         tmp.replace(saved)
     if header is None:
-        with out.open("w", newline="", encoding="utf-8") as f:
-            csv.writer(f, lineterminator="\n").writerow(plan.columns)
+        records.append(_csv_line(plan.columns))
         return set()
-    if end < len(data):
-        with out.open("r+b") as f:
-            f.truncate(end)
     n = len(plan.input_columns)
     return {tuple(row[:n]) for row in rows}
+
+
+def _csv_line(cells: Iterable[str]) -> str:
+    """One CSV row as a line (cells hold no newlines)."""
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="").writerow(cells)
+    return buffer.getvalue()
 
 
 # ----------------------------------------------------------------------------- running
@@ -408,7 +438,7 @@ def run_sweep(
     *,
     workers: int | None = None,
     client: Client | None = None,
-    progress: bool = True,
+    progress: bool | ProgressBar = True,
 ) -> SweepSummary:
     """Run (or resume) a sweep into the CSV file ``out``.
 
@@ -416,7 +446,8 @@ def run_sweep(
     ``dask.distributed.Client``, on its cluster. Every point is checked first (ValueError, see
     :func:`plan_sweep`); points already in ``out`` are skipped. If the sweep stops early (Ctrl-C
     raises KeyboardInterrupt, a lost worker RuntimeError), the rows so far are kept and a rerun
-    resumes it.
+    resumes it. ``progress``: a bar on stderr (True), none (False), or a
+    :class:`~catapult_cli.progress.ProgressBar` to advance (a study's, across its sweeps).
     """
     started = time.perf_counter()
     out = Path(out)
@@ -426,32 +457,40 @@ def run_sweep(
         "workers", (os.cpu_count() or 1) if workers is None else workers, 1
     )
     plan = plan_sweep(spec)
-    done = _claim(out, plan)
-    todo = [p for p in plan.points if tuple(p.inputs.values()) not in done]
-    failures = 0
-    bar = _Progress(len(todo), enabled=progress and bool(todo))
-    tasks = [(plan.spec.scene, p.params, p.actions) for p in todo]
-    inputs = [p.inputs for p in todo]
-    rows = _dask_rows(client, tasks) if client is not None else _local_rows(n_workers, tasks)
-    with out.open("a", newline="", encoding="utf-8") as f, closing(rows), bar:
-        writer = csv.writer(f, lineterminator="\n")
+    with RecordFile(out) as records:
+        plan = _saved_plan(out, plan)
+        done = _claim(records, plan)
+        todo = [p for p in plan.points if tuple(p.inputs.values()) not in done]
+        failures = warned = written = 0
+        own = not isinstance(progress, ProgressBar)
+        bar = ProgressBar("sweep", "launch", bool(progress) and bool(todo)) if own else progress
+        bar.expect(len(todo))
+        tasks = [(plan.spec.scene, p.params, p.actions) for p in todo]
+        inputs = [p.inputs for p in todo]
+        rows = _dask_rows(client, tasks) if client is not None else _local_rows(n_workers, tasks)
         try:
-            for index, cells in rows:
-                writer.writerow([*inputs[index].values(), *cells.values()])
-                f.flush()
-                failures += cells["status"] in FAILED_STATUSES
-                bar.update(failures)
+            with closing(rows):
+                for index, cells in rows:
+                    records.append(_csv_line([*inputs[index].values(), *cells.values()]))
+                    written += 1
+                    failures += cells["status"] in FAILED_STATUSES
+                    warned += cells["warnings"] not in ("", "[]")
+                    bar.advance(f"{failures} failed, {warned} with warnings" if own else "")
         except Exception as exc:
             raise RuntimeError(
-                f"sweep stopped after {bar.count} of {len(todo)} launches ({exc!r}); the rows "
+                f"sweep stopped after {written} of {len(todo)} launches ({exc!r}); the rows "
                 f"are in {out}: run it again or `catapult sweep --resume {out}` to resume"
             ) from exc
+        finally:
+            if own:
+                bar.close()
     return SweepSummary(
         out=out,
         total=len(plan.points),
         computed=len(todo),
         skipped=len(plan.points) - len(todo),
         failures=failures,
+        warned=warned,
         wall_time=time.perf_counter() - started,
     )
 
@@ -498,42 +537,9 @@ def _exit_with_parent(parent: int) -> None:
     os._exit(1)
 
 
-class _Progress:
-    """A one-line progress bar on stderr: rows done, failures, launches/s, time left."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.enabled, self.stream = total, enabled, sys.stderr
-        self.count, self.failures = 0, 0
-        self.started = self.drawn = time.perf_counter()
-
-    def __enter__(self) -> _Progress:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.enabled:
-            self._draw()
-            self.stream.write("\n")
-
-    def update(self, failures: int) -> None:
-        self.count, self.failures = self.count + 1, failures
-        if self.enabled and time.perf_counter() - self.drawn >= PROGRESS_EVERY_S:
-            self._draw()
-
-    def _draw(self) -> None:
-        self.drawn = time.perf_counter()
-        rate = self.count / max(self.drawn - self.started, 1e-9)
-        left = (self.total - self.count) / rate if rate > 0.0 else math.inf
-        filled = round(20 * self.count / self.total)
-        self.stream.write(
-            f"\rsweep [{'#' * filled}{'.' * (20 - filled)}] {self.count}/{self.total}, "
-            f"{self.failures} failed, {rate:.1f} launches/s, {left:.0f} s left "
-        )
-        self.stream.flush()
-
-
 def summary_lines(summary: SweepSummary) -> Iterable[str]:
     """The summary as ``key: value`` lines."""
     yield f"rows: {summary.total} ({summary.computed} computed, {summary.skipped} skipped)"
-    yield f"failures: {summary.failures}"
+    yield f"failures: {summary.failures}, launches with warnings: {summary.warned}"
     yield f"wall time: {summary.wall_time:.2f} s ({summary.launches_per_second:.1f} launches/s)"
     yield f"written to: {summary.out}"

@@ -154,6 +154,19 @@ def test_seed_energy_method_is_checked_and_stays_approximate(problem):
     # All of the stored energy to the bird, no drag: it lands short, but not far off.
     assert 0.01 < solution.miss < 3.0
     assert solution.action["angle"] == pytest.approx(math.radians(45.0))
+    assert "angle: 45 deg" in repr(solution) and " m, " in repr(solution)  # units shown
+
+
+def test_seed_energy_method_reports_targets_behind_or_aside_as_unreachable(
+    problem, yaw_problem
+):
+    # Its projectile flies forwards: a target behind the catapult has no pull (the method
+    # used to aim at the distance and land 2.33 m on the other side of the base).
+    cases = ((problem, [-2.33]), (yaw_problem, [-2.0, 0.5]), (yaw_problem, [3.0, 3.0]))
+    for where, target in cases:
+        solution = SeedEnergySolver().solve(where, target)
+        assert not solution.reachable and not solution.converged, solution.message
+        assert solution.action is None and solution.simulations == 0
 
 
 def test_hybrid_refines_an_initial_guess_within_its_budget(problem, launch_map):
@@ -287,6 +300,33 @@ def test_run_resumes_and_policies_plug_in_by_name(problem, tmp_path):
         run(problem, [policy], targets + 1.0, tmp_path)
     with pytest.raises(ValueError, match="unknown method"):
         make_method("cmaes", problem, tmp_path)
+
+
+def test_a_row_cut_short_is_recomputed_once_and_the_file_stays_readable(problem, tmp_path):
+    dummy = _Counting()
+    policy = Method("dummy", dummy)
+    targets = held_out_targets(problem, 3)
+    run(problem, [policy], targets, tmp_path)
+    results = tmp_path / "results.jsonl"
+    data = results.read_bytes()
+    results.write_bytes(data[: len(data) - 25])  # the last row cut short by an interruption
+    rows = run(problem, [policy], targets, tmp_path)
+    assert dummy.solves == 4 and len(rows) == 3
+    lines = results.read_text().splitlines()
+    assert len(lines) == 3 and [json.loads(line)["index"] for line in lines] == [0, 1, 2]
+    assert run(problem, [policy], targets, tmp_path) == rows and dummy.solves == 4
+
+
+def test_a_second_writer_is_refused_naming_the_first(problem, tmp_path):
+    import os
+
+    from agents.records import FileInUseError, RecordFile
+
+    methods, targets = [Method("dummy", _Counting())], held_out_targets(problem, 2)
+    with RecordFile(tmp_path / "results.jsonl"):
+        with pytest.raises(FileInUseError, match=f"process {os.getpid()} on"):
+            run(problem, methods, targets, tmp_path)
+    assert len(run(problem, methods, targets, tmp_path)) == 2  # released
 
 
 def test_cli_evaluates_resumably_and_writes_table_and_plot(tmp_path, capsys):

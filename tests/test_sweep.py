@@ -29,6 +29,7 @@ from catapult_cli.sweep import (
     plan_sweep,
     run_sweep,
     spec_path,
+    summary_lines,
 )
 from physics.scenes.ycatapult import PRESETS, YCatapult
 
@@ -102,6 +103,41 @@ def test_killed_sweep_resumes_without_losing_or_recomputing_rows(tmp_path, capsy
     assert set(rows) == grid_keys(spec)
     assert after.count(b"\n") == total + 1
     assert all(row["status"] == "ok" for row in rows.values())
+
+
+def test_a_second_sweep_on_a_running_sweeps_file_is_refused(tmp_path, capsys):
+    out = tmp_path / "shared.csv"
+    command = [sys.executable, "-m", "catapult_cli.main", "sweep", "--scene", "y"]
+    command += ["--preset", "realistic", *COARSE_SET, "--param", "pull=0.1:0.4:8"]
+    command += ["--param", "angle=20:60:5", "--out", str(out), "--workers", "1", "--no-progress"]
+    proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        wait_for_rows(out, proc, 2)
+        assert main(["sweep", "--resume", str(out), "--no-progress"]) == 1
+        assert f"being written by process {proc.pid} on" in capsys.readouterr().err
+        assert proc.wait(timeout=120) == 0
+    finally:
+        proc.kill()
+    rows = read_rows(out)  # no point twice
+    assert set(rows) == grid_keys(load_spec(spec_path(out)))
+
+
+def test_a_grid_equal_but_for_its_last_bits_resumes_its_file(tmp_path):
+    # np.geomspace can round the last bit differently on another numpy build: the shipped
+    # studies' specs must still be recognised, and their rows reused, not relaunched.
+    out = tmp_path / "rounded.csv"
+    first = run_sweep(y_spec(string_youngs_modulus=[1.5e6, 7924465.962305569]), out, progress=False)
+    again = run_sweep(y_spec(string_youngs_modulus=[1.5e6, 7924465.96230557]), out, progress=False)
+    assert (first.computed, again.computed, again.skipped) == (2, 0, 2)
+    with pytest.raises(ValueError, match="belongs to another sweep"):
+        run_sweep(y_spec(string_youngs_modulus=[1.5e6, 7.9e6]), out, progress=False)
+
+
+def test_summary_counts_launches_with_warnings(tmp_path):
+    # The Table I pull (0.3 m) stretches the realistic band 4.1 times, past its law's range.
+    summary = run_sweep(y_spec(bird_mass=[0.02, 0.03]), tmp_path / "warned.csv", progress=False)
+    assert (summary.failures, summary.warned) == (0, 2)
+    assert "failures: 0, launches with warnings: 2" in list(summary_lines(summary))
 
 
 def test_failed_launch_is_a_row_with_its_error(tmp_path):
