@@ -29,10 +29,8 @@ from physics import (
     integrate,
     solve_static,
 )
-from physics.banded import BandMatrix
 from physics.materials import STEEL, Material
-from physics.model import Evaluation
-from physics.newton import newton_solve
+from physics.newton import _converged
 
 EPS = np.finfo(float).eps
 SOFT = Material("issue strip", youngs_modulus=1e9, density=1000.0, poisson_ratio=0.3)
@@ -126,45 +124,26 @@ def test_a_bad_starting_point_does_not_loosen_the_test():
 
 
 # --------------------------------------------------------------------------- the solver itself
-def scalar_problem(residual, derivative):
-    """``evaluate`` of a one-DOF problem for :func:`newton_solve`."""
-
-    def evaluate(y, jacobian):
-        if jacobian is not None:
-            jacobian.ab[:] = 0.0
-            jacobian.ab[jacobian.offset, 0] = derivative(y[0])
-        r = np.array([residual(y[0])])
-        return Evaluation(r, 0.0, jacobian, np.zeros((1, 2)), np.zeros((0, 3)), np.zeros(0),
-                          np.zeros(0))  # fmt: skip
-
-    return evaluate
-
-
 def test_diverging_newton_is_reported():
-    """Newton on arctan from |y0| > 1.39 overshoots further every step."""
-    evaluate = scalar_problem(math.atan, lambda y: 1.0 / (1.0 + y * y))
-    res = newton_solve(
-        evaluate, np.array([2.0]), BandMatrix(1, 0), tolerance=lambda y, ev: (1e-12, 0.0),
-        length_scale=1.0,
-    )  # fmt: skip
-    assert not res.converged
-    assert "diverging" in res.message
+    """A rod pushed along its axis at 1000 times its Euler load in one increment: the
+    corrections grow, and the solve says so instead of wandering to max_iter."""
+    model, tip = clamped(CIRCLE, STEEL, planar=True, n=21)
+    load = 1000 * math.pi**2 * STEEL.youngs_modulus * CIRCLE.I1 / 4
+    loads = Loads(forces={tip: np.array([-load, -1e-3 * load])})
+    with pytest.raises(ConvergenceError, match="diverging"):
+        solve_static(model, loads=loads, max_cuts=0)
 
 
-def test_small_residual_with_a_large_correction_is_not_converged():
-    """A soft spring (1e-6 N/m) 1 mm from its solution: the residual 1e-9 N is within the
-    tolerance, the 1 mm correction is not."""
-    stiffness, error = 1e-6, 1e-3
-    evaluate = scalar_problem(
-        lambda y: stiffness * (y + y**3), lambda y: stiffness * (1.0 + 3.0 * y * y)
-    )
-    res = newton_solve(
-        evaluate, np.array([error]), BandMatrix(1, 0), tolerance=lambda y, ev: (1e-8, 0.0),
-        length_scale=1.0,
-    )  # fmt: skip
-    assert res.converged
-    assert res.iterations >= 2
-    assert abs(res.y[0]) < 1e-12
+def test_a_small_residual_with_a_large_correction_is_not_converged():
+    """The test on the correction: a residual within tolerance does not make an iterate
+    converged while the Newton correction at it is larger than xtol; at the residual's
+    round-off level a correction that stopped contracting is round-off too."""
+    x_tol, r_tol, round_off = 1e-12, 1e-6, 1e-9
+    assert not _converged(1e-8, 1e-6, np.inf, x_tol, r_tol, round_off)  # soft-mode error
+    assert _converged(1e-8, 1e-13, 1e-6, x_tol, r_tol, round_off)
+    assert not _converged(1e-5, 1e-13, 1e-6, x_tol, r_tol, round_off)  # residual too large
+    assert _converged(1e-10, 1e-11, 1.5e-11, x_tol, r_tol, round_off)  # stagnated at round-off
+    assert not _converged(1e-10, 1e-11, 1e-9, x_tol, r_tol, round_off)  # still contracting
 
 
 # --------------------------------------------------------------------------- dynamics
