@@ -81,6 +81,7 @@ ADAPTIVE_TOLERANCES = (1e-4, 1e-5, 1e-6, 1e-7)
 REFERENCE_FACTORS = (2, 4, 8)
 QUICK = {"dt": (4.0, 1.0), "nodes": (0.5,), "adaptive": (1e-6,), "reference": (2, 4)}
 TIGHT_NEWTON = {"newton_rtol": 1e-9, "newton_xtol": 1e-13}  # tighter than the defaults
+REFERENCE_RETRY_INCREMENTS = 8  # a failed reference's pull is rerun with more load steps
 SEED_NUMERICS = {"scheme": "implicit_euler", "dt": 0.01, "n_nodes": 50}
 ERROR_FLOOR = 1e-7  # m (m/s): errors below it are drawn at it on the log axes
 FIELDS = (
@@ -210,21 +211,30 @@ def reference_runs(case: Case, factors: Iterable[int]) -> list[Run]:
 
 def measure(run: Run, repeats: int) -> dict:
     """Launch a run (timed, after a warm-up when it is cheap) and record its outcome. A
-    reference whose tight Newton solves fail (the paper preset's cable goes slack in the pull,
-    and whether its singular Jacobian is met depends on the iterates) is rerun with the
-    default tolerances, and says so in ``newton_rtol``."""
+    reference that fails is rerun with ``REFERENCE_RETRY_INCREMENTS`` times the pull's load
+    steps (the paper Y's 481-node string at 16 times the edges: the first of the preset's 5
+    steps diverges), then also with the default Newton tolerances (the paper preset's cable
+    goes slack in the pull, and whether its singular Jacobian is met depends on the iterates);
+    the row says so in ``message`` and ``newton_rtol``."""
     params = run.params
     scene = run.case.scene(params)
     started = time.process_time()
     result = scene.launch(**run.case.action)
+    retried = ""
     if run.kind == "reference" and result.status != "ok":
         default = run.case.params
-        params = params.with_values(
-            newton_rtol=default.newton_rtol, newton_xtol=default.newton_xtol
-        )
-        scene = run.case.scene(params)
-        started = time.process_time()
-        result = scene.launch(**run.case.action)
+        increments = REFERENCE_RETRY_INCREMENTS * params.pull_increments
+        for changes in (
+            {"pull_increments": increments},
+            {"newton_rtol": default.newton_rtol, "newton_xtol": default.newton_xtol},
+        ):
+            params = params.with_values(**changes)
+            scene = run.case.scene(params)
+            started = time.process_time()
+            result = scene.launch(**run.case.action)
+            retried = f"rerun with {increments} pull increments"
+            if result.status == "ok":
+                break
     cpus = [time.process_time() - started]
     if cpus[0] < 1.0:
         for _ in range(repeats):
@@ -234,7 +244,7 @@ def measure(run: Run, repeats: int) -> dict:
     row = dict(zip(FIELDS, (*run.key, result.status), strict=False))
     row["dt_used_s"] = f"{result.solver.get('dt', params.dt):g}"  # a Y launch may refine it
     row["newton_rtol"] = f"{params.newton_rtol:g}"
-    row["message"] = result.message
+    row["message"] = "; ".join(m for m in (retried, result.message) if m)
     row["cpu_s"] = f"{min(cpus):.5g}"
     row["steps"] = str(result.solver.get("steps", ""))
     if result.status == "ok":
@@ -750,10 +760,16 @@ def reuse_notice(path: Path) -> str | None:
     rows = len(load_rows(path))
     if not rows:
         return None
+    args, skip = [], False
+    for arg in sys.argv[1:]:  # the same command with its --out replaced
+        if skip or arg == "--out" or arg.startswith("--out="):
+            skip = arg == "--out"
+            continue
+        args.append(arg)
     return (
         f"note: {rows} rows of {path} were measured earlier and are read, not measured again: "
         "their errors and CPU times are those of that run and machine. To measure afresh: "
-        f"python -m benchmarks.accuracy {' '.join(sys.argv[1:])} --out NEW_EMPTY_FOLDER"
+        f"python -m benchmarks.accuracy {' '.join([*args, '--out', 'NEW_EMPTY_FOLDER'])}"
     ).replace("  ", " ")
 
 

@@ -122,11 +122,11 @@ def test_adaptive_options_are_checked():
 # level is also checked at one more action of the grid.
 LEVELS = [
     (beam, "default", "coarse", 0.035, (0.3, 80.0)),
-    (beam, "default", "adaptive", 0.025, (0.3, 80.0)),
-    (ycatapult, "realistic", "coarse", 0.002, (0.165, 45.0)),
-    (ycatapult, "realistic", "adaptive", 0.005, (0.3, 45.0)),
-    (ycatapult, "paper", "coarse", 0.02, (0.3, 45.0)),
-    (ycatapult, "paper", "adaptive", 0.03, (0.3, 0.0)),
+    (beam, "default", "adaptive", 0.015, (0.3, 80.0)),
+    (ycatapult, "realistic", "coarse", 0.002, (0.3, 60.0)),
+    (ycatapult, "realistic", "adaptive", 0.004, (0.0975, 45.0)),
+    (ycatapult, "paper", "coarse", 0.01, (0.3, 45.0)),
+    (ycatapult, "paper", "adaptive", 0.004, (0.3, 60.0)),
     (ycatapult, "paper", "cable", 0.3, (0.3, 60.0)),
 ]
 # The shortest pull at the lowest angle: a corner of the box, where the adaptive level's loose
