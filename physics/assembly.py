@@ -20,6 +20,7 @@ from numba.extending import overload
 
 from physics.banded import impose_fixed
 from physics.bending import (
+    _row,
     bend_twist_measures,
     bend_twist_stencil,
     bend_twist_terms,
@@ -59,7 +60,7 @@ def _joints_planar(
     """Joint springs of a planar model (``physics/joints.py``): energy ``1/2 dk^T H dk`` of
     the curvature changes ``dk`` of each joint's stencils; returns their energy (J)."""
     energy = 0.0
-    work = np.empty((8, 4))
+    work = np.empty((4, 4))
     for g in range(joint_ptr.shape[0] - 1):
         s0, n = joint_ptr[g], joint_ptr[g + 1] - joint_ptr[g]
         h = joint_h[joint_h_ptr[g] : joint_h_ptr[g + 1]].reshape((n, n))
@@ -69,9 +70,9 @@ def _joints_planar(
         for i in range(n):
             s = s0 + i
             kappa = planar_curvature_terms(
-                x[st_nodes[s, 0]],
-                x[st_nodes[s, 1]],
-                x[st_nodes[s, 2]],
+                (x[st_nodes[s, 0], 0], x[st_nodes[s, 0], 1]),
+                (x[st_nodes[s, 1], 0], x[st_nodes[s, 1], 1]),
+                (x[st_nodes[s, 2], 0], x[st_nodes[s, 2], 1]),
                 grads[i],
                 hessians[i],
                 work,
@@ -113,7 +114,6 @@ def _joints_3d(
     offset,
     want_jac,
     acc,
-    w,
 ):
     """Joint springs of a 3-D model (``physics/joints.py``): energy ``1/2 dw^T H dw`` of the
     changes ``dw`` of each joint's stencil measures (kappa1, kappa2, twist); returns it (J)."""
@@ -130,16 +130,15 @@ def _joints_3d(
             s = s0 + i
             ea, eb = st_edges[s, 0], st_edges[s, 1]
             k1, k2 = bend_twist_measures(
-                x[st_nodes[s, 0]],
-                x[st_nodes[s, 1]],
-                x[st_nodes[s, 2]],
-                m1[ea],
-                m2[ea],
-                m1[eb],
-                m2[eb],
+                _row(x, st_nodes[s, 0]),
+                _row(x, st_nodes[s, 1]),
+                _row(x, st_nodes[s, 2]),
+                _row(m1, ea),
+                _row(m2, ea),
+                _row(m1, eb),
+                _row(m2, eb),
                 st_signs[s, 0],
                 st_signs[s, 1],
-                w,
             )
             tau = st_signs[s, 1] * theta[eb] - st_signs[s, 0] * theta[ea] + twist[s]
             dw[3 * i] = k1 - kappa_bar[s, 0]
@@ -152,13 +151,13 @@ def _joints_3d(
             ea, eb = st_edges[s, 0], st_edges[s, 1]
             c1, c2, ct = coef[3 * i], coef[3 * i + 1], coef[3 * i + 2]
             bend_twist_terms(
-                x[st_nodes[s, 0]],
-                x[st_nodes[s, 1]],
-                x[st_nodes[s, 2]],
-                m1[ea],
-                m2[ea],
-                m1[eb],
-                m2[eb],
+                _row(x, st_nodes[s, 0]),
+                _row(x, st_nodes[s, 1]),
+                _row(x, st_nodes[s, 2]),
+                _row(m1, ea),
+                _row(m2, ea),
+                _row(m1, eb),
+                _row(m2, eb),
                 st_signs[s, 0],
                 st_signs[s, 1],
                 c1,
@@ -169,7 +168,6 @@ def _joints_3d(
                 grads[3 * i + 2],
                 hess,
                 acc,
-                w,
                 want_jac,
             )
             for p in range(11):
@@ -211,14 +209,16 @@ def _stretch_all(
     total = 0.0
     for j in range(stretch_dofs.shape[0]):
         en = stretch_edge(
-            x[edge_nodes[j, 0]],
-            x[edge_nodes[j, 1]],
+            x,
+            edge_nodes[j, 0],
+            edge_nodes[j, 1],
             rest_length[j],
             axial[j],
             tension_only[j],
             neo_hookean[j],
             g,
             h,
+            want_jac,
         )
         total += en
         _scatter(r, ab, offset, want_jac, stretch_dofs[j], g, h)
@@ -233,8 +233,8 @@ def stretch_energies(x, edge_nodes, rest_length, axial, tension_only, neo_hookea
     h = np.empty((2 * d, 2 * d))
     for j in range(out.shape[0]):
         out[j] = stretch_edge(
-            x[edge_nodes[j, 0]], x[edge_nodes[j, 1]], rest_length[j], axial[j],
-            tension_only[j], neo_hookean[j], g, h,
+            x, edge_nodes[j, 0], edge_nodes[j, 1], rest_length[j], axial[j], tension_only[j],
+            neo_hookean[j], g, h, False,
         )  # fmt: skip
 
 
@@ -339,13 +339,13 @@ def assemble_planar(
     )
     g = np.empty(6)
     h = np.empty((6, 6))
-    work = np.empty((8, 4))
+    work = np.empty((4, 4))
     e_bend = 0.0
     for k in range(joint_ptr[0]):
         e_bend += planar_bend_stencil(
-            x[st_nodes[k, 0]],
-            x[st_nodes[k, 1]],
-            x[st_nodes[k, 2]],
+            (x[st_nodes[k, 0], 0], x[st_nodes[k, 0], 1]),
+            (x[st_nodes[k, 1], 0], x[st_nodes[k, 1], 1]),
+            (x[st_nodes[k, 2], 0], x[st_nodes[k, 2], 1]),
             bend_k[k],
             kappa_bar[k],
             g,
@@ -534,7 +534,6 @@ def assemble_3d(
     g2 = np.empty(11)
     gt = np.empty(11)
     acc = np.empty((7, 3, 3))
-    w = np.empty((16, 3))
     e_bend = 0.0
     e_twist = 0.0
     for k in range(joint_ptr[0]):
@@ -542,13 +541,13 @@ def assemble_3d(
         sa, sb = st_signs[k, 0], st_signs[k, 1]
         tau = sb * theta[eb] - sa * theta[ea] + twist[k]
         eb_k, et_k = bend_twist_stencil(
-            x[st_nodes[k, 0]],
-            x[st_nodes[k, 1]],
-            x[st_nodes[k, 2]],
-            m1[ea],
-            m2[ea],
-            m1[eb],
-            m2[eb],
+            _row(x, st_nodes[k, 0]),
+            _row(x, st_nodes[k, 1]),
+            _row(x, st_nodes[k, 2]),
+            _row(m1, ea),
+            _row(m2, ea),
+            _row(m1, eb),
+            _row(m2, eb),
             sa,
             sb,
             tau,
@@ -564,7 +563,6 @@ def assemble_3d(
             g2,
             gt,
             acc,
-            w,
             want_jac,
         )
         e_bend += eb_k
@@ -590,7 +588,6 @@ def assemble_3d(
         offset,
         want_jac,
         acc,
-        w,
     )
     scalars[1] = e_bend
     scalars[2] = e_twist

@@ -376,6 +376,7 @@ def integrate(
                 ) from None
             continue
         out.n_newton += res.iterations
+        out.work += res.work
         if control is not None:
             h, accepted = control.next_step(current, new, step)
             if not accepted:
@@ -504,6 +505,7 @@ class _Recorder:
         self.n_steps = 0
         self.n_rejected = 0
         self.n_newton = 0
+        self.work = np.zeros(4, dtype=np.int64)
         self.result: DynamicsResult | None = None
 
     def store(self, state: RodState) -> None:
@@ -526,4 +528,5 @@ class _Recorder:
             n_rejected=self.n_rejected,
             n_newton=self.n_newton,
             wall_time=_time.perf_counter() - started,
+            extras={"newton_work": self.work.copy()},
         )

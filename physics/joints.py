@@ -197,14 +197,16 @@ def _rotation_slope(model, stencil: tuple):
     x = model.x0
     arm = x[n2] - x[n1]
     if model.planar:
-        gk, hk, work = np.empty(6), np.empty((6, 6)), np.empty((8, 4))
+        gk, hk, work = np.empty(6), np.empty((6, 6)), np.empty((4, 4))
         bending.planar_curvature_terms(x[n0], x[n1], x[n2], gk, hk, work, False)
         return float(gk[4:6] @ np.array([-arm[1], arm[0]]))
     (_, m1e, m2e), (tb, m1f, m2f) = _rest_frame(model, ea), _rest_frame(model, eb)
     g = np.empty((3, 11))
+    points = [tuple(map(float, x[n])) for n in (n0, n1, n2)]
+    directors = [tuple(map(float, d)) for d in (m1e, m2e, m1f, m2f)]
     bending.bend_twist_terms(
-        x[n0], x[n1], x[n2], m1e, m2e, m1f, m2f, sa, sb, 0.0, 0.0, 0.0,
-        g[0], g[1], g[2], np.empty((11, 11)), np.empty((7, 3, 3)), np.empty((16, 3)), False,
+        *points, *directors, sa, sb, 0.0, 0.0, 0.0, g[0], g[1], g[2], np.empty((11, 11)),
+        np.empty((7, 3, 3)), False,
     )  # fmt: skip
     axes = np.eye(3)
     moved = np.column_stack([np.cross(axes[k], arm) for k in range(3)])  # d x_far / d rho

@@ -81,7 +81,8 @@ class NewtonSystem:
 
 @dataclass(frozen=True)
 class NewtonResult:
-    """Outcome of one Newton solve (residuals in N)."""
+    """Outcome of one Newton solve (residuals in N); ``work`` counts its residual-only
+    evaluations, evaluations with the Jacobian, factorisations and back substitutions."""
 
     y: np.ndarray
     evaluation: Evaluation
@@ -89,6 +90,7 @@ class NewtonResult:
     residual_norm: float
     converged: bool
     message: str
+    work: tuple[int, int, int, int] = (0, 0, 0, 0)
 
 
 def newton_solve(
@@ -155,11 +157,12 @@ def newton_solve(
     settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks)
     band = (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints)
     n_fixed = len(model.fixed_dofs)
+    work = np.zeros(4, dtype=np.int64)
     ys, rs, dys = np.empty((2, n)), np.empty((2, n)), np.empty((2, n))
     ys[0] = y0
     frames = (model.new_frames(), model.new_frames())
     scalars, reactions = np.empty((2, 4)), np.empty((2, n_fixed))
-    code, iterations, r_norm, multiplier, cur, potential = _newton(
+    code, iterations, r_norm, multiplier, cur, potential, factored = _newton(
         model.kernel_geometry(),
         model.frames_of(system.source),
         kernel_system,
@@ -169,11 +172,11 @@ def newton_solve(
         settings,
         LAPACK,
         band,
-        (ys, rs, dys, frames, scalars, reactions, np.empty(n)),
+        (ys, rs, dys, frames, scalars, reactions, np.empty(n), work),
     )
     if active:
         control.multiplier = multiplier
-    jacobian.factored = True
+    jacobian.factored = factored
     out = frames[cur]
     evaluation = Evaluation(
         rs[cur].copy(),
@@ -187,7 +190,9 @@ def newton_solve(
         math.sqrt(scalars[cur, 3]),
         reactions[cur].copy(),
     )
-    return NewtonResult(ys[cur].copy(), evaluation, iterations, r_norm, code == 0, MESSAGES[code])
+    return NewtonResult(
+        ys[cur].copy(), evaluation, iterations, r_norm, code == 0, MESSAGES[code], tuple(work)
+    )
 
 
 _EMPTY = np.zeros(0)
@@ -210,7 +215,8 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
             buffers):  # fmt: skip
     """The iteration of :func:`newton_solve` on double buffers (``k`` and ``1 - k``: the
     current iterate and the trial). Returns ``(code, iterations, residual norm, multiplier,
-    buffer of the result, its potential)``; ``code`` indexes :data:`MESSAGES`."""
+    buffer of the result, its potential, whether the band holds valid factors)``; ``code``
+    indexes :data:`MESSAGES`."""
     x_tol, max_iter, max_backtracks = settings
     ys, rs, dys = buffers[0], buffers[1], buffers[2]
     k = 0
@@ -218,24 +224,24 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
                                       buffers, k, True)  # fmt: skip
     r_norm = _norm(rs[k])
     if not np.isfinite(r_norm):
-        return 1, 0, r_norm, multiplier, k, potential
+        return 1, 0, r_norm, multiplier, k, potential, False
     ok, d_lam = _correction(controls, lapack, band, buffers, k, True)
     if not ok:
-        return 2, 0, r_norm, multiplier, k, potential
+        return 2, 0, r_norm, multiplier, k, potential, False
     prev_dy = np.inf
     growths = 0
     for it in range(max_iter + 1):
         dy_max = np.abs(dys[k]).max()
         if not np.isfinite(dy_max + d_lam):
-            return 3, it, r_norm, multiplier, k, potential
+            return 3, it, r_norm, multiplier, k, potential, True
         r_tol, round_off = _tolerance(scales, system, buffers, k)
         if _converged(r_norm, dy_max, prev_dy, x_tol, r_tol, round_off):
-            return 0, it, r_norm, multiplier, k, potential
+            return 0, it, r_norm, multiplier, k, potential, True
         if it == max_iter:
             break
         growths = growths + 1 if dy_max > prev_dy else 0
         if growths == 2:
-            return 4, it, r_norm, multiplier, k, potential
+            return 4, it, r_norm, multiplier, k, potential, True
         lean = it == 0 or dy_max <= 0.5 * prev_dy  # contracting: the factors may serve again
         prev_dy = dy_max
         # the full step, halved while it leads to a non-finite residual or a singular Jacobian
@@ -258,7 +264,7 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
                     break
             alpha *= 0.5
         if not accepted:
-            return 5, it, r_norm, lam0, k, potential
+            return 5, it, r_norm, lam0, k, potential, False
         k, d_lam = trial, d_lam_new
         r_norm = _norm(rs[k])
         if simplified and not _chord_pays(np.abs(dys[k]).max(), prev_dy, x_tol):
@@ -267,8 +273,8 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
                                               band, buffers, k, True)  # fmt: skip
             ok, d_lam = _correction(controls, lapack, band, buffers, k, True)
             if not ok:
-                return 7, it + 1, r_norm, multiplier, k, potential
-    return 6, max_iter, r_norm, multiplier, k, potential
+                return 7, it + 1, r_norm, multiplier, k, potential, False
+    return 6, max_iter, r_norm, multiplier, k, potential, True
 
 
 @njit(cache=True)
@@ -282,6 +288,7 @@ def _evaluate(geometry, source, system, controls, multiplier, band, buffers, k, 
             dead[i] = base[i] + multiplier * pattern[i]
     ab, offset, half_width = band[0], band[1], band[2]
     ys, rs, frames, scalars, reactions = buffers[0], buffers[1], buffers[3], buffers[4], buffers[5]
+    buffers[7][1 if want_jac else 0] += 1
     potential = evaluate_kernel(geometry, source, system, ys[k], want_jac, ab, offset,
                                 half_width, rs[k], frames[k], scalars[k], reactions[k])  # fmt: skip
     return potential, multiplier
@@ -295,9 +302,12 @@ def _correction(controls, lapack, band, buffers, k, factorise):
     ``ok`` False where the matrix is singular."""
     active, pattern, direction, target, _ = controls
     ab, _, half_width, ipiv, ints = band
-    ys, rs, dys, bvec = buffers[0], buffers[1], buffers[2], buffers[6]
-    if factorise and band_factor(lapack, ab, half_width, ipiv, ints) != 0:
-        return False, 0.0
+    ys, rs, dys, bvec, work = buffers[0], buffers[1], buffers[2], buffers[6], buffers[7]
+    if factorise:
+        work[2] += 1
+        if band_factor(lapack, ab, half_width, ipiv, ints) != 0:
+            return False, 0.0
+    work[3] += 1 if not active else 2
     dy = dys[k]
     for i in range(dy.shape[0]):
         dy[i] = -rs[k, i]

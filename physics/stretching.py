@@ -21,18 +21,21 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
-def stretch_edge(xa, xb, rest_length, axial_stiffness, tension_only, neo_hookean, grad, hess):
-    """Energy (J) of one edge; fills its gradient (2d) and Hessian (2d x 2d), order (xa, xb)."""
-    d = xa.shape[0]
+@njit(cache=True, inline="always")
+def stretch_edge(x, a, b, rest_length, axial_stiffness, tension_only, neo_hookean, grad, hess,
+                 want_hess):  # fmt: skip
+    """Energy (J) of the edge from node ``a`` to node ``b`` of positions ``x`` (n, d); fills
+    its gradient (2d) and, if ``want_hess``, Hessian (2d x 2d), order (x_a, x_b)."""
+    d = x.shape[1]
     length = 0.0
     for p in range(d):
-        length += (xb[p] - xa[p]) ** 2
+        length += (x[b, p] - x[a, p]) ** 2
     length = np.sqrt(length)
     lam = length / rest_length
     if tension_only and lam <= 1.0:
         grad[:] = 0.0
-        hess[:, :] = 0.0
+        if want_hess:
+            hess[:, :] = 0.0
         return 0.0
     ea = axial_stiffness
     if neo_hookean:
@@ -43,15 +46,19 @@ def stretch_edge(xa, xb, rest_length, axial_stiffness, tension_only, neo_hookean
         energy = 0.5 * ea * rest_length * (lam - 1.0) ** 2
         force = ea * (lam - 1.0)
         stiffness = ea / rest_length
-    a = force / length
     for p in range(d):
-        tp = (xb[p] - xa[p]) / length
+        tp = (x[b, p] - x[a, p]) / length
         grad[p] = -force * tp
         grad[d + p] = force * tp
+    if not want_hess:
+        return energy
+    f_over_l = force / length
+    for p in range(d):
+        tp = (x[b, p] - x[a, p]) / length
         for r in range(d):
-            h = (stiffness - a) * tp * (xb[r] - xa[r]) / length
+            h = (stiffness - f_over_l) * tp * (x[b, r] - x[a, r]) / length
             if p == r:
-                h += a
+                h += f_over_l
             hess[p, r] = h
             hess[d + p, d + r] = h
             hess[p, d + r] = -h
