@@ -137,7 +137,7 @@ class ImplicitEuler(TimeStepper):
         q = result.y.copy()
         v = (q - state.q) / dt
         v[self.model.fixed] = 0.0
-        return self._new_state(state, q, v, (v - state.v) / dt, result.evaluation, dt)
+        return self._new_state(state, q, v, (v - state.v) / dt, result.frames, dt)
 
 
 class ImplicitMidpoint(ImplicitEuler):
@@ -200,7 +200,7 @@ class Newmark(TimeStepper):
         v = state.v + 0.5 * dt * (a0 + a1)
         v[self.model.fixed] = 0.0
         a1[self.model.fixed] = 0.0
-        return self._new_state(state, q, v, a1, result.evaluation, dt)
+        return self._new_state(state, q, v, a1, result.frames, dt)
 
 
 STEPPERS: dict[str, type[TimeStepper]] = {

@@ -7,7 +7,6 @@ its front.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,7 +31,7 @@ class NewtonOptions:
     """
 
     rtol: float = 1e-6
-    xtol: float = 1e-12
+    xtol: float = 1e-10
     max_iter: int = 30
     max_backtracks: int = 8
 
@@ -81,11 +80,22 @@ class NewtonSystem:
 
 @dataclass(frozen=True)
 class NewtonResult:
-    """Outcome of one Newton solve (residuals in N); ``work`` counts its residual-only
-    evaluations, evaluations with the Jacobian, factorisations and back substitutions."""
+    """Outcome of one Newton solve.
+
+    Attributes:
+        y: the solution: the converged iterate plus its last correction (or, on failure, the
+            last iterate).
+        frames: tangents, directors, reference twists and edge angles at ``y`` (an
+            :class:`~physics.model.Evaluation` of :meth:`~physics.model.Model.frames_at`).
+        iterations: Newton steps taken.
+        residual_norm: at the converged (or last) iterate (N).
+        converged, message: the outcome.
+        work: residual-only evaluations, evaluations with the Jacobian, factorisations and
+            back substitutions.
+    """
 
     y: np.ndarray
-    evaluation: Evaluation
+    frames: Evaluation
     iterations: int
     residual_norm: float
     converged: bool
@@ -109,7 +119,8 @@ def newton_solve(
     level (:func:`_tolerance`), and the Newton correction *at*
     ``y``, the estimate of ``y``'s own error, is at most ``xtol`` times the structure's size in
     every component, or, with the residual at its round-off level, stops contracting
-    (:func:`_converged`). ``y`` itself is returned. Neither test involves the starting point,
+    (:func:`_converged`). ``y`` plus that correction is returned. Neither test involves the
+    starting point,
     and the correction test sees errors in soft modes that the residual of stiff springs hides
     below its round-off.
 
@@ -125,7 +136,7 @@ def newton_solve(
     correction is the simplified one, with the factors of the last Jacobian (a back
     substitution); such chord steps go on while they pay (:func:`_chord_pays`), else the
     Jacobian is assembled again. Afterwards ``jacobian`` holds the LU factors of a Jacobian near
-    the solution (the returned evaluation has ``jacobian=None``).
+    the solution.
 
     With a ``control`` the pulling force is an unknown too (a bordered system); its
     ``multiplier`` is updated in place.
@@ -177,21 +188,15 @@ def newton_solve(
     if active:
         control.multiplier = multiplier
     jacobian.factored = factored
-    out = frames[cur]
-    evaluation = Evaluation(
-        rs[cur].copy(),
-        potential,
-        None,
-        out[0].copy(),
-        out[1].copy(),
-        out[2].copy(),
-        out[3].copy(),
-        scalars[cur, :3].copy(),
-        math.sqrt(scalars[cur, 3]),
-        reactions[cur].copy(),
-    )
+    y = ys[cur].copy()
     return NewtonResult(
-        ys[cur].copy(), evaluation, iterations, r_norm, code == 0, MESSAGES[code], tuple(work)
+        y,
+        model.frames_at(y, system.source),
+        iterations,
+        r_norm,
+        code == 0,
+        MESSAGES[code],
+        tuple(work),
     )
 
 
@@ -236,7 +241,8 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
             return 3, it, r_norm, multiplier, k, potential, True
         r_tol, round_off = _tolerance(scales, system, buffers, k)
         if _converged(r_norm, dy_max, prev_dy, x_tol, r_tol, round_off):
-            return 0, it, r_norm, multiplier, k, potential, True
+            ys[k] += dys[k]  # the correction is computed: apply it (its error is second order)
+            return 0, it, r_norm, multiplier + d_lam, k, potential, True
         if it == max_iter:
             break
         growths = growths + 1 if dy_max > prev_dy else 0

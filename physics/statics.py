@@ -197,7 +197,7 @@ def _pull_control(model: Model, state: RodState, pull: Pull | None) -> LoadContr
 
 
 def _accept(model: Model, res, time: float) -> RodState:
-    ev = res.evaluation
+    ev = res.frames
     return RodState(
         time=time,
         q=res.y.copy(),
