@@ -137,7 +137,7 @@ class ImplicitEuler(TimeStepper):
         q = result.y.copy()
         v = (q - state.q) / dt
         v[self.model.fixed] = 0.0
-        return self._new_state(state, q, v, (v - state.v) / dt, result.evaluation, dt)
+        return self._new_state(state, q, v, (v - state.v) / dt, result.frames, dt)
 
 
 class ImplicitMidpoint(ImplicitEuler):
@@ -200,7 +200,7 @@ class Newmark(TimeStepper):
         v = state.v + 0.5 * dt * (a0 + a1)
         v[self.model.fixed] = 0.0
         a1[self.model.fixed] = 0.0
-        return self._new_state(state, q, v, a1, result.evaluation, dt)
+        return self._new_state(state, q, v, a1, result.frames, dt)
 
 
 STEPPERS: dict[str, type[TimeStepper]] = {
@@ -376,6 +376,7 @@ def integrate(
                 ) from None
             continue
         out.n_newton += res.iterations
+        out.work += res.work
         if control is not None:
             h, accepted = control.next_step(current, new, step)
             if not accepted:
@@ -504,6 +505,7 @@ class _Recorder:
         self.n_steps = 0
         self.n_rejected = 0
         self.n_newton = 0
+        self.work = np.zeros(4, dtype=np.int64)
         self.result: DynamicsResult | None = None
 
     def store(self, state: RodState) -> None:
@@ -526,4 +528,5 @@ class _Recorder:
             n_rejected=self.n_rejected,
             n_newton=self.n_newton,
             wall_time=_time.perf_counter() - started,
+            extras={"newton_work": self.work.copy()},
         )
