@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from physics.banded import SingularMatrixError
 from physics.errors import ConvergenceError
 from physics.model import Model
 from physics.newton import (
@@ -98,7 +99,7 @@ def solve_static(
         if previous is not None:
             guess += (step / (lam - previous[0])) * (current.q - previous[1])
         accepted_force = path.pull_force
-        res = path.solve(current, guess, lam + step, jac, options)
+        res = path.solve(current, guess, lam + step, jac, options, tangent=previous is None)
         iterations += res.iterations
         if res.converged:
             previous = (lam, current.q.copy())
@@ -168,19 +169,44 @@ class _LoadPath:
             dead = dead + self.control.multiplier * self.control.pattern
         return dead
 
-    def solve(self, current: RodState, y0: np.ndarray, lam: float, jac, options):
-        """Newton solve of the equilibrium at factor ``lam`` from the guess ``y0``."""
+    def solve(self, current: RodState, y0: np.ndarray, lam: float, jac, options, tangent: bool):
+        """Newton solve of the equilibrium at factor ``lam`` from the guess ``y0``.
+
+        With ``tangent`` (no secant yet) the guess for moved prescribed nodes is the linear
+        response at ``current`` (:meth:`_tangent_guess`): moved alone, a prescribed node
+        stretches its edges far, and Newton from there may diverge (a mesh 16 times finer
+        than the Y catapult's did at its first load step).
+        """
         model = self.model
+        base = (1.0 - lam) * self.f_start + lam * self.f_end
+        moments = {e: lam * m for e, m in self.moments.items()}
+        moved = np.zeros(model.n_dofs)
         for n, target in self.targets.items():
             dofs = model.node_dofs[n]
             y0[dofs] = self.starts[n] + lam * (target - self.starts[n])
-            model.prescribe(current, n, y0[dofs])
+            moved[dofs] = y0[dofs] - current.q[dofs]
+        if tangent and moved.any():
+            y0 = self._tangent_guess(current, moved, base, moments, jac)
+        for n in self.targets:
+            model.prescribe(current, n, y0[model.node_dofs[n]])
         if self.control is not None:
             self.control.target = self.pull_start + lam * self.pull.distance
-        moments = {e: lam * m for e, m in self.moments.items()}
-        base = (1.0 - lam) * self.f_start + lam * self.f_end
         system = NewtonSystem(current, dead_load=base, end_moments=moments)
         return newton_solve(model, system, y0, jac, options=options, control=self.control)
+
+    def _tangent_guess(self, current, moved, dead, moments, jac) -> np.ndarray:
+        """``current`` moved by one Newton step of the problem linearised there, with the
+        prescribed DOFs displaced by ``moved``: ``J dy = -(r + K_fp moved)``, ``K_fp moved`` a
+        directional difference of the residual over a step small enough to stay linear."""
+        model = self.model
+        ev = model.evaluate(current.q, current, dead_load=dead, end_moments=moments, jacobian=jac)
+        h = 1e-6 * float(model.rest_length.min()) / float(np.abs(moved).max())
+        nudged = model.evaluate(current.q + h * moved, current, dead_load=dead, end_moments=moments)
+        coupling = (nudged.residual - ev.residual) / h
+        try:
+            return current.q + jac.solve(-(ev.residual + coupling)) + moved
+        except SingularMatrixError:  # no tangent to follow: move the prescribed nodes alone
+            return current.q + moved
 
 
 def _pull_control(model: Model, state: RodState, pull: Pull | None) -> LoadControl | None:
