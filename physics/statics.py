@@ -99,8 +99,12 @@ def solve_static(
         if previous is not None:
             guess += (step / (lam - previous[0])) * (current.q - previous[1])
         accepted_force = path.pull_force
-        res = path.solve(current, guess, lam + step, jac, options, tangent=previous is None)
+        res = path.solve(current.copy(), guess, lam + step, jac, options, tangent=False)
         iterations += res.iterations
+        if not res.converged and previous is None and path.targets:
+            path.pull_force = accepted_force  # again, from the linear response at the start
+            res = path.solve(current.copy(), current.q.copy(), lam + step, jac, options, True)
+            iterations += res.iterations
         if res.converged:
             previous = (lam, current.q.copy())
             current = _accept(model, res, current.time)
@@ -172,10 +176,13 @@ class _LoadPath:
     def solve(self, current: RodState, y0: np.ndarray, lam: float, jac, options, tangent: bool):
         """Newton solve of the equilibrium at factor ``lam`` from the guess ``y0``.
 
-        With ``tangent`` (no secant yet) the guess for moved prescribed nodes is the linear
-        response at ``current`` (:meth:`_tangent_guess`): moved alone, a prescribed node
-        stretches its edges far, and Newton from there may diverge (a mesh 16 times finer
-        than the Y catapult's did at its first load step).
+        With ``tangent`` the guess is the linear response at ``current`` to the moved
+        prescribed nodes (:meth:`_tangent_guess`), the retry of a first load step that failed:
+        moved alone, a prescribed node stretches its edges far, and Newton from there may
+        diverge (a mesh 16 times finer than the Y catapult's did). It is not the first try:
+        where the prescribed motion has a component that linear theory takes up by stretching
+        (a cantilever's tip moved sideways and down), the linear response is far too
+        compressed and leads Newton to another equilibrium.
         """
         model = self.model
         base = (1.0 - lam) * self.f_start + lam * self.f_end
