@@ -24,11 +24,12 @@ the form shared by statics (``c = 0``) and every implicit time stepper.
 
 from __future__ import annotations
 
+import copy
 from typing import NamedTuple
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import reverse_cuthill_mckee
+from scipy.sparse.csgraph import breadth_first_order, reverse_cuthill_mckee
 
 from physics import bending, frames
 from physics.assembly import evaluate_once, stretch_energies
@@ -64,6 +65,56 @@ class Evaluation(NamedTuple):
     elastic: np.ndarray = np.zeros(3)
     inertia: float = 0.0
     reactions: np.ndarray = np.zeros(0)
+
+
+def _narrow_band_ordering(graph, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """New index of every DOF: the narrowest band among reverse Cuthill-McKee orderings from
+    scipy's start and from the ends of breadth-first sweeps (pseudo-peripheral DOFs).
+
+    The banded LU costs ``n`` times the half-width squared, and a rod network with a loop (the
+    Y catapult's string closes one between the arm tips) is ordered narrower from some starts
+    than from others.
+    """
+    n = graph.shape[0]
+
+    def width(order):
+        index = np.empty(n, dtype=np.int64)
+        index[order] = np.arange(n)
+        return int(np.max(np.abs(index[rows] - index[cols]))), index
+
+    best = width(reverse_cuthill_mckee(graph, symmetric_mode=True))
+    starts = {0, n - 1, int(np.argmin(np.diff(graph.indptr)))}
+    for start in list(starts):  # the far end of a sweep from each start
+        levels = breadth_first_order(graph, start, directed=False, return_predecessors=False)
+        starts.add(int(levels[-1]))
+    for start in starts:
+        best = min(best, width(_cuthill_mckee(graph, start)[::-1]), key=lambda b: b[0])
+    return best[1]
+
+
+def _cuthill_mckee(graph, start: int) -> np.ndarray:
+    """Cuthill-McKee order of a connected-or-not graph (CSR) from ``start``: breadth first,
+    neighbours by increasing degree, other components after."""
+    n = graph.shape[0]
+    degree = np.diff(graph.indptr)
+    seen = np.zeros(n, dtype=bool)
+    order = []
+    for root in [start, *np.argsort(degree, kind="stable")]:
+        if seen[root]:
+            continue
+        seen[root] = True
+        queue = [int(root)]
+        head = 0
+        while head < len(queue):
+            v = queue[head]
+            head += 1
+            nbrs = graph.indices[graph.indptr[v] : graph.indptr[v + 1]]
+            nbrs = nbrs[~seen[nbrs]]
+            nbrs = nbrs[np.argsort(degree[nbrs], kind="stable")]
+            seen[nbrs] = True
+            queue.extend(int(w) for w in nbrs)
+        order.extend(queue)
+    return np.array(order, dtype=np.int64)
 
 
 class Model:
@@ -308,9 +359,7 @@ class Model:
         cols.append(np.arange(n_dofs))
         r, c = np.concatenate(rows), np.concatenate(cols)
         graph = coo_matrix((np.ones(len(r)), (r, c)), shape=(n_dofs, n_dofs)).tocsr()
-        order = reverse_cuthill_mckee(graph, symmetric_mode=True)
-        new_index = np.empty(n_dofs, dtype=np.int64)
-        new_index[order] = np.arange(n_dofs)
+        new_index = _narrow_band_ordering(graph, r, c)
         self.n_dofs = n_dofs
         self.node_dofs = new_index[natural_node]
         self.edge_dofs = new_index[natural_edge] if not self.planar else np.zeros(0, np.int64)
@@ -412,6 +461,17 @@ class Model:
         )
 
     # ------------------------------------------------------------------ constraints
+    def copy(self) -> Model:
+        """A model sharing this one's network, DOFs and springs, with its own constraints and
+        masses (which :meth:`prescribe`, :meth:`release` and :meth:`set_point_mass` change):
+        a fresh start from a template without building the model again."""
+        new = copy.copy(self)
+        for name in ("fixed", "node_mass", "mass", "gravity_vector"):
+            setattr(new, name, getattr(self, name).copy())
+        new._prescribed = dict(self._prescribed)
+        new.point_masses = dict(self.point_masses)
+        return new
+
     def rest_state(self) -> RodState:
         """The stress-free initial configuration at rest."""
         return self._rest_state.copy()

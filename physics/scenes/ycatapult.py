@@ -389,6 +389,7 @@ class YCatapult:
 
     def __init__(self, params: YParams | None = None) -> None:
         self.params = params or YParams()
+        self._template: tuple[Model, Rig] | None = None
 
     def launch(self, pull: float, angle: float, yaw: float = 0.0) -> LaunchResult:
         """Pull the pouch back by ``pull`` (m) at ``angle`` (rad) above the horizontal, turned
@@ -500,7 +501,14 @@ class YCatapult:
         return np.array([0.0, 0.0, self.params.tip_height])
 
     def build(self) -> tuple[Model, Rig]:
-        """The rod network as a model, with the string prestretched."""
+        """The rod network as a model, with the string prestretched: a copy of the scene's
+        template (:meth:`physics.model.Model.copy`), built on first use."""
+        if self._template is None:
+            self._template = self._build()
+        model, rig = self._template
+        return model.copy(), rig
+
+    def _build(self) -> tuple[Model, Rig]:
         p = self.params
         net = RodNetwork(planar=False)
         frame_section = HollowCircle(p.frame_r_out, p.frame_r_in)
