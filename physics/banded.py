@@ -98,6 +98,7 @@ class BandMatrix:
         self.ipiv = np.zeros(n, dtype=np.int32)
         self.ints = np.zeros(8, dtype=np.int32)
         self.factored = False
+        self.workspace: dict = {}  # scratch arrays of the solvers that use this matrix
 
     def clear(self) -> None:
         self.ab[:] = 0.0

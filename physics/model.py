@@ -428,6 +428,7 @@ class Model:
         self._dof_support = np.full(self.n_dofs, -1, dtype=np.int64)  # -1: a twist angle
         self._dof_support[self.node_dofs] = support[:, None] * self.dim + np.arange(self.dim)
         self._n_supports = self.n_nodes * self.dim
+        self._support_sums = np.zeros(self._n_supports)  # scratch of the convergence test
         self._position_dofs = self.node_dofs.ravel()
         edge_k = self.axial_stiffness / self.rest_length
         bend = np.max(np.atleast_2d(self.bend_stiffness.T).T, axis=1, initial=0.0)

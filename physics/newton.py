@@ -8,6 +8,7 @@ its front.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -85,22 +86,28 @@ class NewtonResult:
     Attributes:
         y: the solution: the converged iterate plus its last correction (or, on failure, the
             last iterate).
-        frames: tangents, directors, reference twists and edge angles at ``y`` (an
-            :class:`~physics.model.Evaluation` of :meth:`~physics.model.Model.frames_at`).
         iterations: Newton steps taken.
         residual_norm: at the converged (or last) iterate (N).
         converged, message: the outcome.
         work: residual-only evaluations, evaluations with the Jacobian, factorisations and
             back substitutions.
+        frames: tangents, directors, reference twists and edge angles at ``y`` (an
+            :class:`~physics.model.Evaluation` of :meth:`~physics.model.Model.frames_at`,
+            computed when first asked for).
     """
 
     y: np.ndarray
-    frames: Evaluation
     iterations: int
     residual_norm: float
     converged: bool
     message: str
-    work: tuple[int, int, int, int] = (0, 0, 0, 0)
+    work: tuple[int, int, int, int]
+    _model: Model = field(repr=False, compare=False)
+    _source: RodState = field(repr=False, compare=False)
+
+    @cached_property
+    def frames(self) -> Evaluation:
+        return self._model.frames_at(self.y, self._source)
 
 
 def newton_solve(
@@ -141,7 +148,6 @@ def newton_solve(
     With a ``control`` the pulling force is an unknown too (a bordered system); its
     ``multiplier`` is updated in place.
     """
-    n = model.n_dofs
     y_tilde = y0 if system.y_tilde is None else system.y_tilde
     base = model.gravity_vector if system.dead_load is None else system.dead_load
     active = control is not None
@@ -158,7 +164,7 @@ def newton_solve(
         options.rtol,
         model._free_dofs,
         model._fixed_support,
-        np.zeros(model._n_supports),
+        model._support_sums,
         model._position_dofs,
         model._round_off_stiffness,
         model._mass_norm,
@@ -167,13 +173,9 @@ def newton_solve(
     controls = (active, pattern, direction, control.target if active else 0.0, base)
     settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks)
     band = (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints)
-    n_fixed = len(model.fixed_dofs)
-    work = np.zeros(4, dtype=np.int64)
-    ys, rs, dys = np.empty((2, n)), np.empty((2, n)), np.empty((2, n))
-    ys[0] = y0
-    frames = (model.new_frames(), model.new_frames())
-    scalars, reactions = np.empty((2, 4)), np.empty((2, n_fixed))
-    code, iterations, r_norm, multiplier, cur, potential, factored = _newton(
+    buffers = _workspace(model, jacobian)
+    buffers[0][0] = y0
+    code, iterations, r_norm, multiplier, cur, _, factored = _newton(
         model.kernel_geometry(),
         model.frames_of(system.source),
         kernel_system,
@@ -183,21 +185,44 @@ def newton_solve(
         settings,
         LAPACK,
         band,
-        (ys, rs, dys, frames, scalars, reactions, np.empty(n), work),
+        buffers,
     )
     if active:
         control.multiplier = multiplier
     jacobian.factored = factored
-    y = ys[cur].copy()
+    work = buffers[7]
     return NewtonResult(
-        y,
-        model.frames_at(y, system.source),
+        buffers[0][cur].copy(),
         iterations,
         r_norm,
         code == 0,
         MESSAGES[code],
-        tuple(work),
+        (int(work[0]), int(work[1]), int(work[2]), int(work[3])),
+        model,
+        system.source,
     )
+
+
+def _workspace(model: Model, jacobian: BandMatrix) -> tuple:
+    """The buffers of :func:`_newton` for this matrix and the model's fixed DOFs, kept on
+    ``jacobian`` between solves (a solve allocates nothing); the work counts start at 0."""
+    n, n_fixed = model.n_dofs, len(model.fixed_dofs)
+    cache = jacobian.workspace
+    key = ("newton", n, n_fixed, model.planar)
+    if key not in cache:
+        cache[key] = (
+            np.empty((2, n)),  # iterates
+            np.empty((2, n)),  # residuals
+            np.empty((2, n)),  # corrections
+            (model.new_frames(), model.new_frames()),
+            np.empty((2, 4)),  # energies and inertial force
+            np.empty((2, n_fixed)),  # reactions
+            np.empty(n),  # the bordered system's second solution
+            np.zeros(4, dtype=np.int64),  # work counts
+        )
+    buffers = cache[key]
+    buffers[7][:] = 0
+    return buffers
 
 
 _EMPTY = np.zeros(0)
