@@ -1,21 +1,31 @@
 """Ballistic flight of the bird after it leaves the catapult: no rod, just a point mass.
 
 In vacuum the trajectory is closed form. With quadratic air drag
-``m a = -m g z_hat - (1/2) rho C_d A |v| v`` it is integrated by :func:`scipy.integrate.solve_ivp`,
-the landing being a terminal event on the height above the ground.
+``m a = -m g z_hat - (1/2) rho C_d A |v| v`` it is integrated by a compiled Dormand-Prince 5(4)
+pair (the tableau, step-size control and dense output of :class:`scipy.integrate.RK45`), the
+landing located on the step's dense output. :func:`integrate_drag_flight` also carries
+variational equations of the flow beside it (:mod:`physics.sensitivity`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from numba import njit
+from scipy.integrate import RK45
 
 from physics.errors import SolverError
 from physics.model import STANDARD_GRAVITY
-from physics.validation import check_finite_array, check_nonnegative, check_positive
+from physics.validation import (
+    check_finite,
+    check_finite_array,
+    check_int_at_least,
+    check_nonnegative,
+    check_positive,
+)
 
 
 @dataclass(frozen=True)
@@ -71,16 +81,20 @@ def fly(
     gravity: float = STANDARD_GRAVITY,
     samples: int = 60,
 ) -> Flight:
-    """Fly a point mass from ``position`` (m) with ``velocity`` (m/s) until it lands at ``ground``.
+    """Fly a point mass from ``position`` (m) with ``velocity`` (m/s) until it lands at ``ground``
+    (m), sampling its trajectory at ``samples`` evenly spaced times.
 
-    Without ``drag`` (or with a zero drag coefficient) the vacuum closed form is used. The
-    release must be at or above the ground; a bird released on the ground moving down lands at
-    once.
+    Without ``drag`` (or with a zero drag coefficient) the vacuum closed form is used, else
+    :func:`integrate_drag_flight`. The release must be at or above the ground; a bird released
+    on the ground moving down lands at once. A drag flight that fails raises
+    :class:`~physics.errors.SolverError`.
     """
     p0 = check_finite_array("release position", position, (3,))
     v0 = check_finite_array("release velocity", velocity, (3,))
     check_positive("mass", mass)
     g = check_positive("gravity", gravity)
+    ground = check_finite("ground", ground)
+    samples = check_int_at_least("samples", samples, 2)
     h = p0[2] - ground
     if h < -1e-12:
         raise ValueError(f"release position z must be at or above the ground ({ground} m)")
@@ -111,7 +125,7 @@ def drag_flight_time_bound(velocity, height: float, gravity: float, k: float) ->
     v = np.asarray(velocity, float)
     rise = max(float(v[2]), 0.0)
     apex = height + rise * rise / (2.0 * gravity)
-    top_speed = max(float(np.linalg.norm(v)), math.sqrt(gravity / k))
+    top_speed = max(math.hypot(*v), math.sqrt(gravity / k))
     rate = k * top_speed
     return rise / gravity + apex * rate / gravity + 1.0 / rate
 
@@ -128,33 +142,334 @@ def _vacuum(p0, v0, height, g, samples) -> Flight:
     return Flight(landing, tf, vel, t, pos)
 
 
-def _with_drag(p0, v0, ground, g, k, samples) -> Flight:
-    def rhs(_t, y):
-        v = y[3:]
-        a = -k * np.linalg.norm(v) * v
-        a[2] -= g
-        return np.concatenate([v, a])
+# ------------------------------------------------------------------------------- drag flight
+FLIGHT_RTOL = 1e-10  # relative tolerance of the drag flight's steps
+FLIGHT_ATOL = 1e-12  # absolute tolerance (m, m/s)
+ROOT_TOLERANCE = 1e-13  # s: the landing time located on the dense output
+TIME_BOUND_MARGIN = 1.5  # the flight may last this many times drag_flight_time_bound
 
-    def hit_ground(_t, y):
-        return y[2] - ground
+# Dormand-Prince 5(4), as scipy.integrate.RK45: stage weights A, solution weights B, error
+# weights E (over the six stages and the first-same-as-last seventh) and the weights P of the
+# quartic dense output. The flow is autonomous, so the stages' times are not needed.
+_A = np.ascontiguousarray(RK45.A, dtype=np.float64)
+_B = np.ascontiguousarray(RK45.B, dtype=np.float64)
+_E = np.ascontiguousarray(RK45.E, dtype=np.float64)
+_P = np.ascontiguousarray(RK45.P, dtype=np.float64)
+_ERROR_EXPONENT = -1.0 / (RK45.error_estimator_order + 1)
+_SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0  # step-size control, as scipy's
+_LANDED, _OUT_OF_TIME, _STEP_TOO_SMALL = 0, 1, 2
 
-    hit_ground.terminal = True
-    hit_ground.direction = -1
-    t_max = 1.5 * drag_flight_time_bound(v0, p0[2] - ground, g, k)  # a margin over the bound
-    sol = solve_ivp(
-        rhs,
-        (0.0, t_max),
-        np.concatenate([p0, v0]),
-        events=hit_ground,
-        rtol=1e-10,
-        atol=1e-12,
-        dense_output=True,
+
+class DragFlight(NamedTuple):
+    """A flight integrated by :func:`integrate_drag_flight`.
+
+    Attributes:
+        time: the landing time (s).
+        state: the state at the landing (as the initial state: flight, then variational
+            columns), its height exactly the ground's.
+        t: ``samples`` sample times (s), evenly spaced from 0 to ``time``.
+        states: (samples, n) the states at ``t``, on the steps' dense output; the last is
+            ``state``.
+        steps: the number of accepted steps.
+    """
+
+    time: float
+    state: np.ndarray
+    t: np.ndarray
+    states: np.ndarray
+    steps: int
+
+
+def integrate_drag_flight(
+    state,
+    k: float,
+    *,
+    ground: float = 0.0,
+    gravity: float = STANDARD_GRAVITY,
+    samples: int = 0,
+    rtol: float = FLIGHT_RTOL,
+    atol: float = FLIGHT_ATOL,
+) -> DragFlight:
+    """Integrate ``x'' = -g z_hat - k |v| v`` from ``state = [x, v]`` (m, m/s) until the height
+    ``x_z`` falls to ``ground`` (m); ``k`` (1/m) is :meth:`Drag.factor`.
+
+    ``state`` may carry ``m`` variational columns after its six entries, ``[dx; dv]`` (6 x m,
+    row-major), integrated beside the flight by ``d/dt (dx, dv) = (dv, A dv)`` with ``A = -k
+    (|v| I + v v^T / |v|)`` the drag's velocity Jacobian; they are error-controlled like the
+    flight. Steps are Dormand-Prince 5(4) with scipy's step-size control at ``rtol`` and
+    ``atol``; the landing is the first downward crossing of the ground, located on the crossing
+    step's quartic dense output to :data:`ROOT_TOLERANCE`. A release on the ground that is not
+    rising lands at once.
+
+    Raises:
+        ValueError: a non-finite or misshapen state, a release below the ground, a
+            non-positive ``k``, ``gravity``, ``rtol`` or ``atol``, or negative ``samples``.
+        SolverError: the flight did not reach the ground within :data:`TIME_BOUND_MARGIN`
+            times :func:`drag_flight_time_bound`, or a step fell to round-off.
+    """
+    y0 = check_finite_array("flight state", state, (None,))
+    if y0.size < 6 or (y0.size - 6) % 6:
+        raise ValueError(f"flight state must hold 6 + 6 m entries, got {y0.size}")
+    ground = check_finite("ground", ground)
+    if y0[2] < ground:
+        raise ValueError(f"flight state: release z must be at or above the ground ({ground} m)")
+    return _drag_flight(
+        y0,
+        check_positive("drag factor k", k),
+        ground,
+        check_positive("gravity", gravity),
+        check_int_at_least("samples", samples, 0),
+        check_positive("rtol", rtol),
+        check_positive("atol", atol),
     )
-    if sol.status != 1 or not len(sol.t_events[0]):
-        raise SolverError(f"drag flight did not reach the ground: {sol.message}")
-    tf = float(sol.t_events[0][0])
-    end = sol.y_events[0][0]
-    t = np.linspace(0.0, tf, samples)
-    pos = sol.sol(t)[:3].T
-    pos[-1] = end[:3]
-    return Flight(end[:3].copy(), tf, end[3:].copy(), t, pos)
+
+
+def _with_drag(p0, v0, ground, g, k, samples) -> Flight:
+    # a release up to fly's round-off allowance below the ground starts on it
+    flight = _drag_flight(
+        np.concatenate([p0, v0]), k, min(ground, p0[2]), g, samples, FLIGHT_RTOL, FLIGHT_ATOL
+    )
+    end, positions = flight.state, flight.states[:, :3].copy()
+    return Flight(end[:3].copy(), flight.time, end[3:6].copy(), flight.t, positions)
+
+
+def _drag_flight(y0, k, ground, g, samples, rtol, atol) -> DragFlight:
+    """:func:`integrate_drag_flight` on checked arguments."""
+    height = y0[2] - ground
+    if height <= 0.0 and y0[5] <= 0.0:  # on the ground and not rising: lands at once
+        return DragFlight(0.0, y0.copy(), np.zeros(samples), np.tile(y0, (samples, 1)), 0)
+    t_max = TIME_BOUND_MARGIN * drag_flight_time_bound(y0[3:6], height, g, k)
+    status, t_end, end, t, states, steps = _integrate(
+        y0, float(k), float(g), float(ground), float(t_max), float(rtol), float(atol), samples
+    )
+    if status == _OUT_OF_TIME:
+        raise SolverError(
+            f"drag flight did not reach the ground within {t_max:.6g} s "
+            f"({TIME_BOUND_MARGIN} times its time bound); it was {end[2] - ground:.6g} m up"
+        )
+    if status == _STEP_TOO_SMALL:
+        raise SolverError(
+            f"drag flight: the step size fell to round-off at t = {t_end:.6g} s "
+            f"(rtol {rtol:g}, atol {atol:g})"
+        )
+    return DragFlight(t_end, end, t, states, steps)
+
+
+@njit(cache=True)
+def _flow(y, k, g, out):
+    """``out = dy/dt`` of the flight ``y = [x, v]`` and of its variational columns."""
+    vx, vy, vz = y[3], y[4], y[5]
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    out[0], out[1], out[2] = vx, vy, vz
+    out[3] = -k * speed * vx
+    out[4] = -k * speed * vy
+    out[5] = -g - k * speed * vz
+    m = (y.size - 6) // 6
+    for j in range(m):
+        dvx, dvy, dvz = y[6 + 3 * m + j], y[6 + 4 * m + j], y[6 + 5 * m + j]
+        out[6 + j], out[6 + m + j], out[6 + 2 * m + j] = dvx, dvy, dvz
+        # A dv = -k (|v| dv + v (v . dv) / |v|): both terms vanish with v
+        along = (vx * dvx + vy * dvy + vz * dvz) / speed if speed > 0.0 else 0.0
+        out[6 + 3 * m + j] = -k * (speed * dvx + vx * along)
+        out[6 + 4 * m + j] = -k * (speed * dvy + vy * along)
+        out[6 + 5 * m + j] = -k * (speed * dvz + vz * along)
+
+
+@njit(cache=True)
+def _initial_step(y0, f0, k, g, t_bound, rtol, atol, work):
+    """scipy's ``select_initial_step`` (Hairer, Norsett and Wanner, II.4) for an order-4
+    error estimate; ``work`` is scratch."""
+    n = y0.size
+    d0 = d1 = 0.0
+    for i in range(n):
+        scale = atol + abs(y0[i]) * rtol
+        d0 += (y0[i] / scale) ** 2
+        d1 += (f0[i] / scale) ** 2
+    d0, d1 = math.sqrt(d0 / n), math.sqrt(d1 / n)
+    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    h0 = min(h0, t_bound)
+    for i in range(n):
+        work[i] = y0[i] + h0 * f0[i]
+    f1 = np.empty(n)
+    _flow(work, k, g, f1)
+    d2 = 0.0
+    for i in range(n):
+        d2 += ((f1[i] - f0[i]) / (atol + abs(y0[i]) * rtol)) ** 2
+    d2 = math.sqrt(d2 / n) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (-_ERROR_EXPONENT)
+    return min(100.0 * h0, h1, t_bound)
+
+
+@njit(cache=True)
+def _rk_step(y, h, k, g, stages, y_new, work):
+    """One Dormand-Prince step of length ``h`` from ``y``, whose slope is ``stages[0]``; fills
+    ``stages[1:]`` (the last is the slope at ``y_new``) and ``y_new``."""
+    n_stages = _B.size
+    for s in range(1, n_stages):
+        for i in range(y.size):
+            total = 0.0
+            for j in range(s):
+                total += _A[s, j] * stages[j, i]
+            work[i] = y[i] + h * total
+        _flow(work, k, g, stages[s])
+    for i in range(y.size):
+        total = 0.0
+        for j in range(n_stages):
+            total += _B[j] * stages[j, i]
+        y_new[i] = y[i] + h * total
+    _flow(y_new, k, g, stages[n_stages])
+
+
+@njit(cache=True)
+def _error_norm(y, y_new, h, stages, rtol, atol):
+    """RMS norm of the step's error estimate ``h sum_j E_j k_j`` over the scale ``atol + rtol
+    max(|y|, |y_new|)``."""
+    total = 0.0
+    for i in range(y.size):
+        error = 0.0
+        for j in range(_E.size):
+            error += _E[j] * stages[j, i]
+        scale = atol + rtol * max(abs(y[i]), abs(y_new[i]))
+        total += (h * error / scale) ** 2
+    return math.sqrt(total / y.size)
+
+
+@njit(cache=True)
+def _dense_block(y, stages, block):
+    """The step's dense output from ``y``: ``block = [y, stages^T P]`` (n x 5)."""
+    for i in range(y.size):
+        block[i, 0] = y[i]
+        for c in range(4):
+            total = 0.0
+            for j in range(stages.shape[0]):
+                total += stages[j, i] * _P[j, c]
+            block[i, 1 + c] = total
+
+
+@njit(cache=True)
+def _dense(block, h, x, out):
+    """The quartic dense output ``y + h sum_c q_c x^(c+1)`` of ``block = [y, q]`` at ``x`` in
+    [0, 1] (the step's start to its end)."""
+    for i in range(out.size):
+        y, q0, q1, q2, q3 = block[i, 0], block[i, 1], block[i, 2], block[i, 3], block[i, 4]
+        out[i] = y + h * x * (q0 + x * (q1 + x * (q2 + x * q3)))
+
+
+@njit(cache=True)
+def _dense_root(block, h, i, offset, lo, hi):
+    """``x`` in [lo, hi] where component ``i`` of the dense output equals ``offset``, given
+    that it is above at ``lo`` and not above at ``hi``: Newton's method on the polynomial,
+    falling back on bisection whenever a step would leave the bracket."""
+    y, c0, c1, c2, c3 = block[i, 0] - offset, block[i, 1], block[i, 2], block[i, 3], block[i, 4]
+    f_lo = y + h * lo * (c0 + lo * (c1 + lo * (c2 + lo * c3)))
+    f_hi = y + h * hi * (c0 + hi * (c1 + hi * (c2 + hi * c3)))
+    x = lo + (hi - lo) * f_lo / (f_lo - f_hi) if f_lo > f_hi else 0.5 * (lo + hi)
+    for _ in range(100):
+        f = y + h * x * (c0 + x * (c1 + x * (c2 + x * c3)))
+        if f == 0.0:
+            return x
+        if f > 0.0:
+            lo = x
+        else:
+            hi = x
+        slope = h * (c0 + x * (2.0 * c1 + x * (3.0 * c2 + x * 4.0 * c3)))
+        x_next = x - f / slope if slope != 0.0 else lo
+        if not lo < x_next < hi:
+            x_next = 0.5 * (lo + hi)
+        if abs(x_next - x) * abs(h) <= ROOT_TOLERANCE or hi - lo <= 4e-16:
+            return x_next
+        x = x_next
+    return x
+
+
+@njit(cache=True)
+def _landing(block, h, ground):
+    """``x`` in (0, 1] of the step's downward crossing of the ground. A step from the ground
+    (only the first, of a rising release) crosses it after its apex: the search starts there."""
+    lo = 0.0
+    if block[2, 0] <= ground:
+        lo = _dense_root(block, h, 5, 0.0, 0.0, 1.0)  # the apex: v_z falls through 0
+    return _dense_root(block, h, 2, ground, lo, 1.0)
+
+
+@njit(cache=True)
+def _integrate(y0, k, g, ground, t_max, rtol, atol, samples):
+    """Dormand-Prince steps from ``y0`` at t = 0 until the height falls through ``ground`` or
+    ``t_max`` (s) passes. Returns the status, the time and state at the end, ``samples`` times
+    evenly from 0 to the landing with their states on the dense output, and the step count."""
+    n = y0.size
+    n_stages = _B.size
+    stages = np.empty((n_stages + 1, n))
+    work, y, y_new = np.empty(n), y0.copy(), np.empty(n)
+    _flow(y, k, g, stages[0])
+    h_abs = _initial_step(y, stages[0], k, g, t_max, rtol, atol, work)
+    # every accepted step's start and length, and its dense output, for the samples
+    spans = np.empty((64 if samples else 0, 2))
+    blocks = np.empty((spans.shape[0], n, 5))
+    scratch = np.empty((n, 5))
+    t, steps = 0.0, 0
+    while True:
+        min_step = 10.0 * (np.nextafter(t, np.inf) - t)
+        h_abs = max(h_abs, min_step)
+        rejected = False
+        while True:
+            if not h_abs >= min_step:  # (a NaN step too)
+                return _STEP_TOO_SMALL, t, y, np.empty(0), np.empty((0, n)), steps
+            t_new = min(t + h_abs, t_max)
+            h = t_new - t
+            h_abs = h
+            _rk_step(y, h, k, g, stages, y_new, work)
+            error = _error_norm(y, y_new, h, stages, rtol, atol)
+            if error < 1.0:
+                factor = _MAX_FACTOR
+                if error > 0.0:
+                    factor = min(_MAX_FACTOR, _SAFETY * error**_ERROR_EXPONENT)
+                if rejected:
+                    factor = min(1.0, factor)
+                h_abs *= factor
+                break
+            factor = _SAFETY * error**_ERROR_EXPONENT if math.isfinite(error) else 0.0
+            h_abs *= max(_MIN_FACTOR, factor)
+            rejected = True
+        if samples and steps == spans.shape[0]:
+            grown_spans, grown_blocks = np.empty((2 * steps, 2)), np.empty((2 * steps, n, 5))
+            grown_spans[:steps], grown_blocks[:steps] = spans, blocks
+            spans, blocks = grown_spans, grown_blocks
+        block = blocks[steps] if samples else scratch
+        _dense_block(y, stages, block)
+        if samples:
+            spans[steps, 0], spans[steps, 1] = t, h
+        steps += 1
+        if y_new[2] <= ground:  # every step but a rising release's first starts above it
+            x = _landing(block, h, ground)
+            _dense(block, h, x, y_new)
+            y_new[2] = ground
+            t += x * h
+            break
+        t = t_new
+        y[:] = y_new
+        stages[0] = stages[n_stages]
+        if t >= t_max:
+            return _OUT_OF_TIME, t, y, np.empty(0), np.empty((0, n)), steps
+    times, states = _samples(spans, blocks, steps, t, y_new, samples)
+    return _LANDED, t, y_new, times, states, steps
+
+
+@njit(cache=True)
+def _samples(spans, blocks, steps, t_end, y_end, samples):
+    """``samples`` times evenly from 0 to ``t_end`` (s) and the states there, on the dense
+    output of the ``steps`` recorded steps, ending at ``y_end``."""
+    times, states = np.empty(samples), np.empty((samples, y_end.size))
+    row = 0
+    for s in range(samples - 1):
+        times[s] = s * (t_end / (samples - 1))
+        while spans[row, 0] + spans[row, 1] < times[s] and row < steps - 1:
+            row += 1
+        t_old, h = spans[row, 0], spans[row, 1]
+        _dense(blocks[row], h, (times[s] - t_old) / h, states[s])
+    if samples:
+        times[samples - 1], states[samples - 1] = t_end, y_end
+    return times, states

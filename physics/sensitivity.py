@@ -50,8 +50,9 @@ counterpart. Each of the three action directions is one column of a sensitivity 
    at the step's end the event stops there and ``dt*/da = 0`` (the computed map's derivative).
 5. Flight. In vacuum the landing point is closed form; with drag the variational equations
    ``d/dt (dp, dv) = (dv, A dv)``, ``A = -k (|v| I + v v^T / |v|)``, are integrated beside the
-   flight with the tolerances of :func:`physics.flight.fly`: exact derivatives of the flow, with
-   no difference step to choose; the landing time moves by ``-dz / v_z``.
+   flight by the integrator and at the tolerances of :func:`physics.flight.fly`
+   (:func:`physics.flight.integrate_drag_flight`): exact derivatives of the flow, with no
+   difference step to choose; the landing time moves by ``-dz / v_z``.
 6. Time-step refinement. The launch is ``scene.simulate``'s; its release is integrated again with
    the returned run's step (``result.solver["dt"]``) and tolerances while the sensitivities are
    propagated, and must reproduce the returned release state exactly.
@@ -72,12 +73,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.linalg.blas import dgbmv
 
 from physics.dynamics import Event, TimeStepper
 from physics.errors import LaunchError, NotDifferentiableError, SolverError
-from physics.flight import Drag, vacuum_time_of_flight
+from physics.flight import Drag, integrate_drag_flight, vacuum_time_of_flight
 from physics.launch import LaunchResult
 from physics.model import Model
 from physics.scenes.ycatapult import Rig, YCatapult, YParams
@@ -105,7 +105,6 @@ ACTIONS = ("pull", "angle", "yaw")
 # over the step); the paper preset's strongly curved map needs the smaller step: 2e-3 at 1e-4,
 # 2e-5 at 1e-5 (truncation, falling as step^2).
 FD_STEPS = (1e-5, 1e-5, 1e-5)
-FLIGHT_RTOL, FLIGHT_ATOL = 1e-10, 1e-12  # as physics.flight.fly
 SUPPORTED_SCHEMES = ("implicit_euler", "implicit_midpoint", "newmark")
 
 
@@ -492,27 +491,8 @@ def _vacuum_landing_jacobian(pos, vel, d_pos, d_vel, g) -> np.ndarray:
 def _drag_landing_jacobian(pos, vel, d_pos, d_vel, g, k) -> np.ndarray:
     """The flight with quadratic drag (``k``, 1/m) and its variational equations, to z = 0."""
     n_cols = d_pos.shape[1]
-
-    def rhs(_t, y):
-        v = y[3:6]
-        speed = float(np.linalg.norm(v))
-        acc = -k * speed * v
-        acc[2] -= g
-        dp = y[6:].reshape(6, n_cols)
-        a_mat = -k * (speed * np.eye(3) + np.outer(v, v) / speed)
-        return np.concatenate([v, acc, dp[3:].ravel(), (a_mat @ dp[3:]).ravel()])
-
-    def hit_ground(_t, y):
-        return y[2]
-
-    hit_ground.terminal = True
-    hit_ground.direction = -1
-    y0 = np.concatenate([pos, vel, np.vstack([d_pos, d_vel]).ravel()])
-    t_max = 2.0 * vacuum_time_of_flight(vel[2], pos[2], g) + 1.0  # as physics.flight.fly
-    sol = solve_ivp(rhs, (0.0, t_max), y0, events=hit_ground, rtol=FLIGHT_RTOL, atol=FLIGHT_ATOL)
-    if sol.status != 1:
-        raise SolverError(f"drag flight sensitivity did not reach the ground: {sol.message}")
-    end = sol.y_events[0][0]
+    state = np.concatenate([pos, vel, np.vstack([d_pos, d_vel]).ravel()])
+    end = integrate_drag_flight(state, k, gravity=g).state
     dp = end[6:].reshape(6, n_cols)[:3]
     d_tf = -dp[2] / end[5]
     return dp[:2] + np.outer(end[3:5], d_tf)

@@ -22,6 +22,15 @@ def _as_real(field: str, value: object, requirement: str) -> float:
     return float(value)
 
 
+def check_finite(field: str, value: float) -> float:
+    """Return ``float(value)`` if it is a finite real number."""
+    requirement = "a finite real number"
+    x = _as_real(field, value, requirement)
+    if not math.isfinite(x):
+        raise ValueError(f"{field} must be {requirement}, got {x!r}")
+    return x
+
+
 def check_positive(field: str, value: float) -> float:
     """Return ``float(value)`` if it is finite and strictly positive."""
     requirement = "a positive finite number"
@@ -115,8 +124,9 @@ def check_finite_array(
             )
     if arr.ndim == 0 and not np.isfinite(arr):
         raise ValueError(f"{field} must be finite (no NaN or inf), got {float(arr)!r}")
-    bad = np.argwhere(~np.isfinite(arr))
-    if bad.size:
+    finite = np.isfinite(arr)
+    if not finite.all():
+        bad = np.argwhere(~finite)
         index = tuple(int(i) for i in bad[0])
         where = f"entry {index[0]}" if arr.ndim == 1 else f"entry {index}" if index else "value"
         raise ValueError(
