@@ -307,7 +307,7 @@ def _initial_step(y0, f0, k, g, t_bound, rtol, atol, work):
 def _rk_step(y, h, k, g, stages, y_new, work):
     """One Dormand-Prince step of length ``h`` from ``y``, whose slope is ``stages[0]``; fills
     ``stages[1:]`` (the last is the slope at ``y_new``) and ``y_new``."""
-    n_stages = _B.size
+    n_stages = stages.shape[0] - 1
     for s in range(1, n_stages):
         for i in range(y.size):
             total = 0.0
@@ -435,9 +435,7 @@ def _integrate(y0, k, g, ground, t_max, rtol, atol, samples):
             h_abs *= max(_MIN_FACTOR, factor)
             rejected = True
         if samples and steps == spans.shape[0]:
-            grown_spans, grown_blocks = np.empty((2 * steps, 2)), np.empty((2 * steps, n, 5))
-            grown_spans[:steps], grown_blocks[:steps] = spans, blocks
-            spans, blocks = grown_spans, grown_blocks
+            spans, blocks = _grown(spans), _grown(blocks)
         block = blocks[steps] if samples else scratch
         _dense_block(y, stages, block)
         if samples:
@@ -450,12 +448,23 @@ def _integrate(y0, k, g, ground, t_max, rtol, atol, samples):
             t += x * h
             break
         t = t_new
-        y[:] = y_new
-        stages[0] = stages[n_stages]
+        for i in range(n):  # (loops: slice copies would compile their shape checks' messages)
+            y[i] = y_new[i]
+            stages[0, i] = stages[n_stages, i]
         if t >= t_max:
             return _OUT_OF_TIME, t, y, np.empty(0), np.empty((0, n)), steps
     times, states = _samples(spans, blocks, steps, t, y_new, samples)
     return _LANDED, t, y_new, times, states, steps
+
+
+@njit(cache=True)
+def _grown(a):
+    """``a`` with twice as many rows, the new ones unset."""
+    flat = a.ravel()
+    grown = np.empty(2 * flat.size)
+    for i in range(flat.size):
+        grown[i] = flat[i]
+    return grown.reshape((2 * a.shape[0],) + a.shape[1:])
 
 
 @njit(cache=True)
@@ -471,5 +480,7 @@ def _samples(spans, blocks, steps, t_end, y_end, samples):
         t_old, h = spans[row, 0], spans[row, 1]
         _dense(blocks[row], h, (times[s] - t_old) / h, states[s])
     if samples:
-        times[samples - 1], states[samples - 1] = t_end, y_end
+        times[samples - 1] = t_end
+        for i in range(y_end.size):
+            states[samples - 1, i] = y_end[i]
     return times, states
