@@ -339,23 +339,26 @@ def _error_norm(y, y_new, h, stages, rtol, atol):
 
 @njit(cache=True)
 def _dense_block(y, stages, block):
-    """The step's dense output from ``y``: ``block = [y, stages^T P]`` (n x 5)."""
-    for i in range(y.size):
-        block[i, 0] = y[i]
+    """The step's dense output from ``y``: ``block = [y, q_0, q_1, q_2, q_3]`` (5 n) with
+    ``q_c = stages^T P[:, c]``."""
+    n = y.size
+    for i in range(n):
+        block[i] = y[i]
         for c in range(4):
             total = 0.0
             for j in range(stages.shape[0]):
                 total += stages[j, i] * _P[j, c]
-            block[i, 1 + c] = total
+            block[(c + 1) * n + i] = total
 
 
 @njit(cache=True)
 def _dense(block, h, x, out):
-    """The quartic dense output ``y + h sum_c q_c x^(c+1)`` of ``block = [y, q]`` at ``x`` in
-    [0, 1] (the step's start to its end)."""
-    for i in range(out.size):
-        y, q0, q1, q2, q3 = block[i, 0], block[i, 1], block[i, 2], block[i, 3], block[i, 4]
-        out[i] = y + h * x * (q0 + x * (q1 + x * (q2 + x * q3)))
+    """The quartic dense output ``y + h sum_c q_c x^(c+1)`` of ``block`` at ``x`` in [0, 1]
+    (the step's start to its end)."""
+    n = out.size
+    for i in range(n):
+        q0, q1, q2, q3 = block[n + i], block[2 * n + i], block[3 * n + i], block[4 * n + i]
+        out[i] = block[i] + h * x * (q0 + x * (q1 + x * (q2 + x * q3)))
 
 
 @njit(cache=True)
@@ -363,7 +366,9 @@ def _dense_root(block, h, i, offset, lo, hi):
     """``x`` in [lo, hi] where component ``i`` of the dense output equals ``offset``, given
     that it is above at ``lo`` and not above at ``hi``: Newton's method on the polynomial,
     falling back on bisection whenever a step would leave the bracket."""
-    y, c0, c1, c2, c3 = block[i, 0] - offset, block[i, 1], block[i, 2], block[i, 3], block[i, 4]
+    n = block.size // 5
+    y, c0, c1 = block[i] - offset, block[n + i], block[2 * n + i]
+    c2, c3 = block[3 * n + i], block[4 * n + i]
     f_lo = y + h * lo * (c0 + lo * (c1 + lo * (c2 + lo * c3)))
     f_hi = y + h * hi * (c0 + hi * (c1 + hi * (c2 + hi * c3)))
     x = lo + (hi - lo) * f_lo / (f_lo - f_hi) if f_lo > f_hi else 0.5 * (lo + hi)
@@ -390,7 +395,7 @@ def _landing(block, h, ground):
     """``x`` in (0, 1] of the step's downward crossing of the ground. A step from the ground
     (only the first, of a rising release) crosses it after its apex: the search starts there."""
     lo = 0.0
-    if block[2, 0] <= ground:
+    if block[2] <= ground:
         lo = _dense_root(block, h, 5, 0.0, 0.0, 1.0)  # the apex: v_z falls through 0
     return _dense_root(block, h, 2, ground, lo, 1.0)
 
@@ -408,8 +413,8 @@ def _integrate(y0, k, g, ground, t_max, rtol, atol, samples):
     h_abs = _initial_step(y, stages[0], k, g, t_max, rtol, atol, work)
     # every accepted step's start and length, and its dense output, for the samples
     spans = np.empty((64 if samples else 0, 2))
-    blocks = np.empty((spans.shape[0], n, 5))
-    scratch = np.empty((n, 5))
+    blocks = np.empty((spans.shape[0], 5 * n))
+    scratch = np.empty(5 * n)
     t, steps = 0.0, 0
     while True:
         min_step = 10.0 * (np.nextafter(t, np.inf) - t)
@@ -460,11 +465,11 @@ def _integrate(y0, k, g, ground, t_max, rtol, atol, samples):
 @njit(cache=True)
 def _grown(a):
     """``a`` with twice as many rows, the new ones unset."""
-    flat = a.ravel()
-    grown = np.empty(2 * flat.size)
-    for i in range(flat.size):
-        grown[i] = flat[i]
-    return grown.reshape((2 * a.shape[0],) + a.shape[1:])
+    grown = np.empty((2 * a.shape[0], a.shape[1]))
+    for r in range(a.shape[0]):
+        for c in range(a.shape[1]):
+            grown[r, c] = a[r, c]
+    return grown
 
 
 @njit(cache=True)
