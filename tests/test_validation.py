@@ -95,3 +95,14 @@ def test_a_scalar_nan_is_not_finite():
 
     with pytest.raises(ValueError, match="target"):
         check_finite_array("target", np.float64("nan"))
+
+
+def test_check_finite_takes_finite_reals_only():
+    from physics.validation import check_finite, check_finite_array
+
+    assert check_finite("ground", np.int64(-2)) == -2.0
+    for bad in (np.nan, -np.inf, True, "1.0", 1j):
+        with pytest.raises(ValueError, match="ground must be a finite real number"):
+            check_finite("ground", bad)
+    with pytest.raises(ValueError, match=r"state must be finite .*entry \(1, 0\) is inf"):
+        check_finite_array("state", [[0.0, 1.0], [np.inf, 2.0]])
