@@ -166,7 +166,7 @@ def _eye_add(m, blk, c):
         m[blk, i, i] += c
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _assemble_edge_blocks(acc, out):
     """Node-space 9 x 9 Hessian from its edge-space blocks ``acc[0:4]`` = ee, ef, fe, ff
     (e = x1 - x0, f = x2 - x1)."""
@@ -184,7 +184,7 @@ def _assemble_edge_blocks(acc, out):
             out[6 + i, 6 + j] = ff
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _edge_theta_column(acc, blk, out, col):
     """Node-space column for a mixed (edge vector, theta) second derivative, from the
     (edge e, edge f) vectors in ``acc[blk, 0]`` and ``acc[blk, 1]``."""
@@ -198,7 +198,7 @@ def _edge_theta_column(acc, blk, out, col):
         out[col, 6 + i] = out[6 + i, col]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, c, grad, acc, want_hess):
     """One material curvature ``kappa = kb . (sde + sdf) / 2``: gradient and second derivatives.
 
@@ -260,7 +260,7 @@ def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, c, grad, acc, wa
             acc[5 + col, 1, i] += c * (kq * tt[i] + cross_f[i] / chi) / nf
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc, want_hess):
     """Gradient of the twist; adds (if ``want_hess``) ``c`` times its Jacobian to the
     edge-block accumulators."""
@@ -285,7 +285,7 @@ def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc, want_hess):
     _outer_add(acc, 2, -cef, kb, tt)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _second_derivatives(acc, hess):
     """The stencil's weighted second-derivative matrix (11 x 11) from its accumulators."""
     _assemble_edge_blocks(acc, hess)
@@ -324,7 +324,7 @@ def _curvatures(kb, m1e, m2e, m1f, m2f, sa, sb):
     return kappa1, kappa2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _derivatives(geometry, m1e, m2e, m1f, m2f, sa, sb, c1, c2, ct, g1, g2, gt, hess, acc,
                  want_hess):  # fmt: skip
     """Gradients ``g1, g2, gt`` (11 each) of kappa1, kappa2 and the twist and, if

@@ -249,13 +249,15 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
     indexes :data:`MESSAGES`."""
     x_tol, max_iter, max_backtracks = settings
     ys, rs, dys = buffers[0], buffers[1], buffers[2]
-    k = 0
+    # run-time values: literals would compile the functions they reach a second time
+    full = max_iter >= 0
+    k = max_iter * 0
     potential, multiplier = _evaluate(geometry, source, system, controls, multiplier, band,
-                                      buffers, k, True)  # fmt: skip
+                                      buffers, k, full)  # fmt: skip
     r_norm = _norm(rs[k])
     if not np.isfinite(r_norm):
         return 1, 0, r_norm, multiplier, k, potential, False
-    ok, d_lam = _correction(controls, lapack, band, buffers, k, True)
+    ok, d_lam = _correction(controls, lapack, band, buffers, k, full)
     if not ok:
         return 2, 0, r_norm, multiplier, k, potential, False
     prev_dy = np.inf
@@ -301,8 +303,8 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
         if simplified and not _chord_pays(np.abs(dys[k]).max(), prev_dy, x_tol):
             # the old factors contract too slowly: Newton again
             potential, multiplier = _evaluate(geometry, source, system, controls, multiplier,
-                                              band, buffers, k, True)  # fmt: skip
-            ok, d_lam = _correction(controls, lapack, band, buffers, k, True)
+                                              band, buffers, k, full)  # fmt: skip
+            ok, d_lam = _correction(controls, lapack, band, buffers, k, full)
             if not ok:
                 return 7, it + 1, r_norm, multiplier, k, potential, False
     return 6, max_iter, r_norm, multiplier, k, potential, True
