@@ -105,7 +105,8 @@ def solve_static(
             path.pull_force = accepted_force  # again, from the linear response at the start
             res = path.solve(current.copy(), current.q.copy(), lam + step, jac, options, True)
             iterations += res.iterations
-        if res.converged:
+        on_path = previous is None or _stayed_on_path(res.y, guess, current.q)
+        if res.converged and on_path:
             previous = (lam, current.q.copy())
             current = _accept(model, res, current.time)
             lam += step
@@ -214,6 +215,17 @@ class _LoadPath:
             return current.q + jac.solve(-(ev.residual + coupling)) + moved
         except SingularMatrixError:  # no tangent to follow: move the prescribed nodes alone
             return current.q + moved
+
+
+def _stayed_on_path(y: np.ndarray, guess: np.ndarray, start: np.ndarray) -> bool:
+    """Whether a load step's equilibrium ``y`` is the one its (secant) predictor aimed at:
+    Newton moved it from the ``guess`` by at most twice the predicted motion from the
+    ``start``. A soft
+    structure has more than one equilibrium for a load; a step so long that the corrector
+    travels further than the predictor may land on another branch (the paper Y at 30 degree
+    arms stored 3.4 J instead of 2.1 J with its 5 pull steps), and is halved instead."""
+    predicted = float(np.abs(guess - start).max())
+    return float(np.abs(y - guess).max()) <= 2.0 * predicted
 
 
 def _pull_control(model: Model, state: RodState, pull: Pull | None) -> LoadControl | None:
