@@ -544,3 +544,16 @@ def test_a_failed_flight_is_a_failed_launch_in_scenes_and_envs(monkeypatch):
     env.reset(seed=0)
     *_, info = env.step(np.zeros(2, dtype=np.float32))
     assert info["failed"] is True and info["message"].startswith("SolverError")
+
+
+def test_the_hold_does_not_depend_on_the_pull_steps():
+    """A soft frame has more than one equilibrium for a pull: the load stepping must follow
+    the one reached continuously from rest, whatever its number of steps (the paper preset at
+    30 degree arms jumped to another with 5 steps and stored 60 % more)."""
+    params = PRESETS["paper"].with_values(y_angle=math.radians(30))
+    energies = []
+    for steps in (5, 40):
+        scene = YCatapult(params.with_values(pull_increments=steps))
+        model, _, held = scene.hold(0.3, math.radians(45))
+        energies.append(model.elastic_energy(held.state))
+    assert energies[0] == pytest.approx(energies[1], rel=1e-6)
