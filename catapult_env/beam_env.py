@@ -139,21 +139,20 @@ class BeamCatapultEnv(CatapultEnv):
     * ``domain_randomization``: randomise the bird's mass and the beam's Young's modulus
       (default False).
     * ``randomization_scale``: their relative half-range, default 0.2.
-    * ``fidelity``: the physics used (``docs/accuracy.md``, measured by
-      ``python -m benchmarks.accuracy --fidelity``: largest landing difference from ``"full"``
-      over 25 actions spread over the whole default box, its edges included, and the CPU-time
-      speed-up). The beam is planar already (two coordinates per node, no twist) in every
-      level.
+    * ``fidelity``: the physics used; each level's largest landing difference from ``"full"``
+      and its speed-up are measured by ``python -m benchmarks.accuracy --fidelity`` and listed
+      in ``docs/accuracy.md``. The beam is planar already (two coordinates per node, no twist)
+      in every level.
 
-      | fidelity       | what it drops                                   | error, speed-up |
-      |----------------|-------------------------------------------------|-----------------|
-      | ``full``       | nothing: the preset's rod simulation            | 0               |
-      | ``coarse``     | time resolution: a step 4 times the preset's    | 3.2 cm, x3.4    |
-      | ``adaptive``   | fixed steps: local error 1 um per step          | 2.1 cm, x1.9    |
-      | ``launch_map`` | the simulation: a cubic spline of full launches | 0.19 mm, x900   |
+      | fidelity       | what it drops                                   |
+      |----------------|-------------------------------------------------|
+      | ``full``       | nothing: the preset's rod simulation            |
+      | ``coarse``     | time resolution: a step 4 times the preset's    |
+      | ``adaptive``   | fixed steps: local error 1 um per step          |
+      | ``launch_map`` | the simulation: a cubic spline of full launches |
 
       ``"launch_map"`` builds, at construction, a map of ``launch_map_points`` squared full
-      launches over the action box (144 launches, about 30 s of CPU time, for the default 12;
+      launches over the action box (144 for the default 12; its build time is in
       ``env.launch_map.build_wall_time``), cached in-process per scene and box; with
       ``launch_map_file`` (an npz path) it is saved there, read back by later environments of
       the same scene, box and grid, and a build interrupted midway resumes from it. A step

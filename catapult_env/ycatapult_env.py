@@ -162,22 +162,21 @@ class YCatapultEnv(CatapultEnv):
     * ``hit_radius``: m; default None, 2 % of ``hi - lo`` (0.47 m for the default interval).
     * ``domain_randomization``: randomise the bird's mass and the band's modulus (default False).
     * ``randomization_scale``: their relative half-range, default 0.2.
-    * ``fidelity``: the physics used (``docs/accuracy.md``, measured by
-      ``python -m benchmarks.accuracy --fidelity``: largest landing difference from ``"full"``
-      over 25 actions spread over the whole default box, its edges included, and the CPU-time
-      speed-up, noisy by some 40 % on a shared machine):
+    * ``fidelity``: the physics used; each level's largest landing difference from ``"full"``
+      (over 25 actions spread over the whole default box) and its speed-up are measured by
+      ``python -m benchmarks.accuracy --fidelity`` and listed in ``docs/accuracy.md``:
 
-      | fidelity       | what it drops                          | realistic     | paper        |
-      |----------------|----------------------------------------|---------------|--------------|
-      | ``full``       | nothing: the preset's rod simulation   | 0             | 0            |
-      | ``coarse``     | time resolution: twice the preset's dt | 1.2 mm, x1.8  | 1.6 cm, x1.0 |
-      | ``adaptive``   | fixed steps: 0.1 mm local error a step | 4.7 mm, x1.9  | 2.9 cm, x0.8 |
-      | ``cable``      | the string's bending and twisting      | (no change)   | 0.29 m, x0.6 |
-      | ``launch_map`` | the simulation: a spline of launches   | 0.5 mm, x250  | 8.3 cm, x200 |
+      | fidelity       | what it drops                          |
+      |----------------|----------------------------------------|
+      | ``full``       | nothing: the preset's rod simulation   |
+      | ``coarse``     | time resolution: twice the preset's dt |
+      | ``adaptive``   | fixed steps: 0.1 mm local error a step |
+      | ``cable``      | the string's bending and twisting      |
+      | ``launch_map`` | the simulation: a spline of launches   |
 
       ``"launch_map"`` builds, at construction, a map of ``launch_map_points`` squared (cubed
-      with yaw) full launches over the action box (144 launches, about 5 s of CPU time, for the
-      default 12; ``env.launch_map.build_wall_time``), cached in-process per scene and box; with
+      with yaw) full launches over the action box (144 for the default 12; its build time is in
+      ``env.launch_map.build_wall_time``), cached in-process per scene and box; with
       ``launch_map_file`` (an npz path) it is saved there, read back by later environments of
       the same scene, box and grid, and a build interrupted midway resumes from it. A step
       then returns the interpolated landing point only: ``info`` has no ``release`` and empty

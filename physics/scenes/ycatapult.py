@@ -60,21 +60,18 @@ with the paper):
   the frame is far softer than the string (an arm's tip stiffness 3 E_c I / L^3 is about 10 N/m,
   the string's E_s A 1.6 kN): the pull bends the frame back past the pouch and hardly stretches
   the string. Released, the pouch moves up and back at about 1 m/s while the string's push fades
-  slowly (the contact force stays near zero for ~0.1 s), and the bird lands about 0.6 m *behind*
-  the stem, not the seed's 10 m or more. Numerics: 9/11/31 nodes (stem/arm/string), dt = 5 ms.
+  slowly (the contact force stays near zero for ~0.1 s), and the bird lands behind the stem,
+  not the seed's 10 m or more. Numerics: 9/11/31 nodes (stem/arm/string), dt = 5 ms.
 * ``"realistic"``: a garden catapult: a solid sugar-maple fork (``WOOD``; 12 mm radius, a 0.5 m
   stake and 15 cm arms at 60 degrees), a latex band (``LATEX``, E = 1.5 MPa; the common
   5 mm x 1 mm flat band as a round cord of equal area, radius 1.26 mm) modelled as a tension-only
-  cable, a 20 g stone (25 mm, about 2600 kg/m^3) and air drag. The 0.3 m pull at 45 degrees
-  stores 5.4 J, 95 % of which the stone takes: about 23 m/s and 41 m with drag. Numerics:
-  13/7/21 nodes, dt = 0.5 ms (the bird leaves after 19 ms).
+  cable, a 20 g stone (25 mm, about 2600 kg/m^3) and air drag. Numerics: 13/7/21 nodes,
+  dt = 0.5 ms.
 
-Accuracy and speed of the defaults (``python -m benchmarks.launch``): against references with 4
-and 8 times as many edges on every rod and time steps 4 and 8 times shorter, the range is within
-6 mm on both presets, at about 40 ms (paper) and 20-35 ms (realistic) per launch on one core.
-Against 8-times refined references (``python -m benchmarks.accuracy``) the paper action lands
-within 3.4 mm (realistic) and 6.8 mm (paper); the cheaper fidelity levels (``with_fidelity``)
-and their errors are in ``docs/accuracy.md``.
+What the presets launch, how accurate the defaults are against refined references and how fast
+they run (``python -m benchmarks.launch``, ``python -m benchmarks.accuracy``) are in
+``docs/y-catapult.md`` and ``docs/accuracy.md``, with the cheaper fidelity levels
+(``with_fidelity``).
 """
 
 from __future__ import annotations
