@@ -75,8 +75,16 @@ HIT_FRACTION = 0.02  # default hit radius, as a fraction of the target interval'
 FIGURE_SIZE = (9.6, 3.6)  # inches; at FIGURE_DPI the frame is 768 x 288 pixels
 FIGURE_DPI = 80
 
-gym.register(id="YCatapult-v0", entry_point="catapult_env.ycatapult_env:YCatapultEnv")
-gym.register(id="BeamCatapult-v0", entry_point="catapult_env.beam_env:BeamCatapultEnv")
+gym.register(
+    id="YCatapult-v0",
+    entry_point="catapult_env.ycatapult_env:YCatapultEnv",
+    vector_entry_point="catapult_env.vector:YCatapultVectorEnv",
+)
+gym.register(
+    id="BeamCatapult-v0",
+    entry_point="catapult_env.beam_env:BeamCatapultEnv",
+    vector_entry_point="catapult_env.vector:BeamCatapultVectorEnv",
+)
 
 
 @dataclass(frozen=True)
