@@ -1,11 +1,12 @@
 """Gymnasium environments for the elastic catapults: aim one launch at a target on the ground.
 
-``import catapult_env`` registers two environments:
+``import catapult_env`` registers two environments, each with a native vector environment as its
+``vector_entry_point``:
 
 * ``YCatapult-v0``: :class:`catapult_env.ycatapult_env.YCatapultEnv`, the Y catapult
-  (``physics/scenes/ycatapult.py``);
+  (``physics/scenes/ycatapult.py``); :class:`catapult_env.vector.YCatapultVectorEnv`;
 * ``BeamCatapult-v0``: :class:`catapult_env.beam_env.BeamCatapultEnv`, the beam catapult
-  (``physics/scenes/beam.py``).
+  (``physics/scenes/beam.py``); :class:`catapult_env.vector.BeamCatapultVectorEnv`.
 
 Gymnasium 1.x no longer loads plugin entry points, so installing this package does not register
 the environments: ``import catapult_env`` first, or name the module in the id,
@@ -19,10 +20,12 @@ fresh interpreter builds the environment, e.g. stable-baselines3's ``SubprocVecE
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
-With several subprocess environments, set ``OPENBLAS_NUM_THREADS=1`` (and ``OMP_NUM_THREADS=1``)
-before numpy is imported: the solves are small, and BLAS threads in every process oversubscribe
-the cores. ``python -m benchmarks.env_speed`` measured 2 subprocesses at 1.4 to 1.9 times the
-steps per second of one process with one thread each, and at fewer without.
+``gymnasium.make_vec("catapult_env:YCatapult-v0", num_envs=N)`` builds the ids' native vector
+environment (:mod:`catapult_env.vector`): the N launches of a step in parallel worker processes
+of one thread each, with same-step autoreset. With other subprocess environments (Gymnasium's
+``AsyncVectorEnv``, stable-baselines3's ``SubprocVecEnv``), set ``OPENBLAS_NUM_THREADS=1`` (and
+``OMP_NUM_THREADS=1``) before numpy is imported: the solves are small, and BLAS threads in every
+process oversubscribe the cores (``python -m benchmarks.vector_env`` compares them).
 
 Both environments are built on :class:`CatapultEnv`, which holds what they share: one-step
 episodes, the affine action map, the reachable set of targets, rewards, domain randomisation,

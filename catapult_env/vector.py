@@ -61,6 +61,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import error as gym_error
+from gymnasium import logger as gym_logger
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
@@ -164,7 +165,7 @@ class CatapultVectorEnv(VectorEnv):
         seeds = self._slot_seeds(seed)
         options = dict(options or {})
         mask = _reset_mask(options.pop("reset_mask", None), self.num_envs)
-        if isinstance(seed, Integral):
+        if _is_int(seed):
             super().reset(seed=int(seed))
         options = options or None
         replies = self._exchange(
@@ -224,8 +225,8 @@ class CatapultVectorEnv(VectorEnv):
         self._exchange("set_attr", [(name, list(values[part])) for part in self._parts()])
 
     def render(self) -> None:
-        """Not supported (``render_mode`` is None): render a single environment."""
-        return None
+        """Nothing to render (``render_mode`` is None): render a single environment."""
+        gym_logger.warn("the vector env does not render: render a single env instead")
 
     def close_extras(self, timeout: float = CLOSE_TIMEOUT, terminate: bool = False) -> None:
         """Close the sub-environments and end the workers; a worker still busy after
@@ -247,17 +248,20 @@ class CatapultVectorEnv(VectorEnv):
             yield slice(int(lo), int(hi))
 
     def _slot_seeds(self, seed: int | Sequence[int | None] | None) -> np.ndarray:
+        """One seed (a Python int, or None) per slot."""
         if seed is None:
-            seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, Integral) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
-        elif isinstance(seed, Sequence) and len(seed) == self.num_envs:
-            seeds = list(seed)
-        else:
-            raise ValueError(
-                f"seed must be None, an int or a list of {self.num_envs} ints or None, got {seed!r}"
-            )
-        return np.array(seeds, dtype=object)
+            return np.array([None] * self.num_envs, dtype=object)
+        if _is_int(seed):
+            return np.array([int(seed) + i for i in range(self.num_envs)], dtype=object)
+        if (
+            isinstance(seed, Sequence)
+            and len(seed) == self.num_envs
+            and all(s is None or _is_int(s) for s in seed)
+        ):
+            return np.array([None if s is None else int(s) for s in seed], dtype=object)
+        raise ValueError(
+            f"seed must be None, an int or a list of {self.num_envs} ints or None, got {seed!r}"
+        )
 
     def _batch(self, observations: list[Any]) -> np.ndarray:
         out = create_empty_array(self.single_observation_space, self.num_envs)
@@ -537,6 +541,10 @@ def _single_threaded_children() -> Iterator[None]:
                 os.environ.pop(name, None)
             else:
                 os.environ[name] = value
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, Integral) and not isinstance(value, bool | np.bool_)
 
 
 def _available_cores() -> int:

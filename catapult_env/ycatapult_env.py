@@ -130,6 +130,17 @@ class YCatapultEnv(CatapultEnv):
     With ``fidelity="launch_map"`` there is no ``release`` either, and ``energies`` and
     ``solver`` are empty: the map knows only the landing point.
 
+    ## Vector Environments
+
+    ``gym.make_vec("catapult_env:YCatapult-v0", num_envs=N)`` builds the native vector env
+    (:mod:`catapult_env.vector`): N of these environments in worker processes (``workers=``,
+    default one per core) that launch in parallel, with same-step autoreset
+    (``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``): every vector step is N
+    launches, their observations and infos (this environment's, slot by slot, with ``_key``
+    masks) are ``info["final_obs"]`` and ``info["final_info"]``, and the observations returned
+    are the next targets (``info["target"]``). ``agents.vec_env.GymnasiumVecEnv`` adapts it to
+    stable-baselines3.
+
     ## Arguments
 
     ```python

@@ -181,6 +181,7 @@ def test_seeding_is_reproducible_and_independent_per_slot(envs):
     seeded, _ = envs.reset(seed=[9, None, 5])
     assert np.array_equal(seeded[0], single.reset(seed=9)[0])
     assert np.array_equal(seeded[2], obs[0])
+    assert np.array_equal(envs.reset(seed=np.int64(5))[0], obs)
     fresh = [envs.reset()[0] for _ in range(2)]  # unseeded resets continue the streams
     assert not np.array_equal(fresh[0], fresh[1])
 
