@@ -356,6 +356,9 @@ def test_sb3_adapter_gives_what_dummy_vec_env_gives(envs):
                 assert np.array_equal(info[key], other[key])
         for info, other in zip(ours.reset_infos, theirs.reset_infos, strict=True):
             assert np.array_equal(info["target"], other["target"])
+    ours.set_options([{"target": 5.0}, {"target": 6.0}, {"target": 5.0}])  # reset in 2 groups
+    ours.reset()
+    assert [i["target"][0] for i in ours.reset_infos] == [5.0, 6.0, 5.0]
     assert ours.get_attr("lateral", indices=[1]) == [True]
     assert ours.env_method("reward", None) == [YCatapultEnv(**YAW_KWARGS).reward(None)] * N
     with pytest.raises(ValueError, match="all 3 slots"):
@@ -374,16 +377,17 @@ def test_ppo_trains_on_the_native_vector_env(envs):
     model = PPO(
         "MlpPolicy",
         venv,
-        n_steps=32,
+        n_steps=16,
         batch_size=48,
         n_epochs=2,
         policy_kwargs={"net_arch": [16, 16]},
         seed=0,
         device="cpu",
     )
-    model.learn(total_timesteps=4 * 32 * N)
+    model.learn(total_timesteps=4 * 16 * N)  # 4 rollouts and updates
     episodes = list(model.ep_info_buffer)
-    assert len(episodes) == min(100, 4 * 32 * N)  # every env step ended a one-step episode
+    assert model.num_timesteps == 4 * 16 * N
+    assert len(episodes) == 100  # the buffer is full: every env step ended a one-step episode
     assert all(e["l"] == 1 and math.isfinite(e["r"]) for e in episodes)
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (N, 3) and np.all(np.abs(action) <= 1.0)
