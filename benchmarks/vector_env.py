@@ -23,7 +23,11 @@ and largest round. ``setup`` is the construction (worker start, compiled-kernel 
 the reachable-set grid) and the first step. ``peak RSS`` is the high-water resident set
 (``VmHWM``, MB) of each process holding environments: this process after the single env's
 rounds, and each worker (for the native env, a worker holding N / 2 environments); Linux only.
-The header gives the machine, the date and the load average before and after.
+``2 busy loops`` is the machine's ceiling in each round, measured between the single env and
+the vector envs: two processes running a pure-Python loop side by side, in rate as a multiple
+of one loop alone (2 on 2 idle cores; less while other work shares the machine, and then no
+vector env can reach 2 either). The header gives the machine, the date and the load average
+before and after.
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import multiprocessing
+import multiprocessing.pool
 import os
 import statistics
 import sys
@@ -52,6 +58,7 @@ from benchmarks.speed import machine  # noqa: E402
 ENV_IDS = ("YCatapult-v0", "BeamCatapult-v0")
 NATIVE_SLOTS = (2, 8)
 ASYNC_ENVS = 2
+BUSY_ITERATIONS = 3_000_000  # about 0.2 s of a pure-Python loop
 
 
 def peak_rss_mb(pid: int | str = "self") -> float | None:
@@ -135,27 +142,65 @@ def vector_configs(env_id: str, workers: int) -> list[Config]:
     return made
 
 
+def busy_loop(iterations: int = BUSY_ITERATIONS) -> float:
+    """Wall time (s) of a pure-Python loop: work that only the cores limit."""
+    started = time.perf_counter()
+    total = 0
+    for i in range(iterations):
+        total += i * i
+    return time.perf_counter() - started
+
+
+def ceiling(pool: multiprocessing.pool.Pool) -> float:
+    """What the machine gives 2 processes now: 2 busy loops run side by side, in rate, as a
+    multiple of one loop alone."""
+    alone = busy_loop()
+    started = time.perf_counter()
+    pool.map(busy_loop, [BUSY_ITERATIONS] * 2)
+    return 2.0 * alone / (time.perf_counter() - started)
+
+
 def measure(env_id: str, rounds: int, launches: int, workers: int) -> list[dict]:
     single = Config("single", 1, lambda: gym.make(env_id))
     space = single.env.action_space
     others = vector_configs(env_id, workers)
     ratios: dict[str, list[float]] = {c.label: [] for c in others}
+    ceilings = []
+    pool = multiprocessing.get_context("spawn").Pool(2)
     try:
+        pool.map(busy_loop, [1, 1])
         for k in range(rounds):
             space.seed(k)
             actions = np.stack([space.sample() for _ in range(launches)])
             base = single.run(actions)
+            ceilings.append(ceiling(pool))
             for config in others:
                 ratios[config.label].append(config.run(actions) / base)
-        single_rss = peak_rss_mb()
-        rows = [_row(env_id, single, [1.0] * rounds, [single_rss])]
+        rows = [_row(env_id, single, [1.0] * rounds, [peak_rss_mb()])]
+        rows.append(_ceiling_row(env_id, ceilings))
         for config in others:
             rss = [peak_rss_mb(pid) for pid in config.pids()]
             rows.append(_row(env_id, config, ratios[config.label], rss))
     finally:
+        pool.close()
         for config in (single, *others):
             config.close()
     return rows
+
+
+def _ceiling_row(env_id: str, ceilings: list[float]) -> dict:
+    return {
+        "env_id": env_id,
+        "config": "2 busy loops",
+        "slots": None,
+        "processes": 2,
+        "setup_s": None,
+        "steps_per_s": None,
+        "fastest_steps_per_s": None,
+        "x_single": round(statistics.median(ceilings), 2),
+        "x_single_range": [round(min(ceilings), 2), round(max(ceilings), 2)],
+        "peak_rss_mb": [],
+    }
 
 
 def _row(env_id: str, config: Config, ratios: list[float], rss: list[float | None]) -> dict:
@@ -216,9 +261,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for r in rows:
         lo, hi = r["x_single_range"]
         rss = ", ".join("-" if v is None else str(v) for v in r["peak_rss_mb"])
+        setup = "-" if r["setup_s"] is None else f"{r['setup_s']:.2f}"
+        rate = "-" if r["steps_per_s"] is None else f"{r['steps_per_s']:.1f}"
         print(
-            f"{r['env_id']:<17}{r['config']:<13}{r['processes']:>6}{r['setup_s']:>10.2f}"
-            f"{r['steps_per_s']:>9.1f}{r['x_single']:>10.2f}{f'{lo:.2f}-{hi:.2f}':>13}  {rss}"
+            f"{r['env_id']:<17}{r['config']:<13}{r['processes']:>6}{setup:>10}{rate:>9}"
+            f"{r['x_single']:>10.2f}{f'{lo:.2f}-{hi:.2f}':>13}  {rss or '-'}"
         )
     return rows
 
