@@ -11,8 +11,9 @@ env::
 
     from agents.vec_env import GymnasiumVecEnv
 
-    envs = gym.make_vec("catapult_env:YCatapult-v0", num_envs=4)
-    model = PPO("MlpPolicy", VecMonitor(GymnasiumVecEnv(envs)))
+    if __name__ == "__main__":  # the native env spawns its workers
+        envs = gym.make_vec("catapult_env:YCatapult-v0", num_envs=4)
+        model = PPO("MlpPolicy", VecMonitor(GymnasiumVecEnv(envs)))
 
 It gives what SB3's ``DummyVecEnv`` gives over the same sub-environments: the observation after
 a done is the reset's, ``infos[i]`` is the step's info with ``terminal_observation`` and
