@@ -483,7 +483,7 @@ def _serve_one(slots: _Slots, command: str, args: tuple) -> Reply:
     try:
         return "ok", getattr(slots, command)(*args), ""
     except Exception as exc:
-        return "error", _portable(exc), traceback.format_exc()
+        return "error", exc, traceback.format_exc()
 
 
 def _portable(exc: Exception) -> Exception:
@@ -516,9 +516,9 @@ def _serve(
             break
         if command == "close":
             break
-        reply = _serve_one(slots, command, args)
+        status, value, text = _serve_one(slots, command, args)
         try:
-            conn.send(reply)
+            conn.send((status, _portable(value) if status == "error" else value, text))
         except (BrokenPipeError, ConnectionResetError):
             break
         except Exception as exc:  # a result that cannot be pickled

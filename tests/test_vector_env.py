@@ -255,6 +255,14 @@ def test_errors_raised_in_a_worker_are_reraised_with_its_traceback(envs):
     assert envs.get_attr("lateral") == (True,) * N
 
 
+def test_workers_leave_ctrl_c_to_the_parent(envs):
+    # A terminal's Ctrl-C reaches the whole process group; the parent decides and closes.
+    for pid in envs.worker_pids:
+        os.kill(pid, signal.SIGINT)
+    envs.reset(seed=0)
+    assert envs.step(np.zeros((N, 3)))[1].shape == (N,)
+
+
 def test_bad_arguments_are_clear_errors(envs):
     for kwargs, match in (
         ({"num_envs": 0}, "num_envs"),
