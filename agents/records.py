@@ -1,7 +1,7 @@
 """Append-only record files of resumable runs: one record per line, one writer at a time.
 
-The comparison of aiming methods (``results.jsonl``, :mod:`agents.evaluate`) and the sweeps of
-``catapult_cli.sweep`` (CSV files) both keep what they computed in such a file and skip it when
+The comparison of aiming methods (``results.jsonl``, :mod:`studies.aiming`) and the sweeps of
+``studies.sweep`` (CSV files) both keep what they computed in such a file and skip it when
 rerun. :class:`RecordFile` is what they share:
 
 * a lock (``filelock``, on ``FILE.lock``) held for the whole run, so a second run on the same

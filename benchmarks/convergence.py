@@ -75,7 +75,7 @@ def elastica_row(name: str, planar: bool, load_factor: float, increments: int = 
     force[-1] = -load
     loads = Loads(forces={tip: force})
     res = solve_static(model, loads=loads, increments=increments)
-    ev = model.evaluate(res.state.q, res.state, dead_load=model.dead_load_vector(loads))
+    ev = model.assemble(res.state.q, res.state, dead_load=model.dead_load_vector(loads))
     x = np.abs(res.state.q[model.node_dofs]).max()
     k = model.axial_stiffness / model.rest_length
     drop = -model.positions(res.state)[tip][2]
@@ -94,7 +94,7 @@ def energy_row(scheme: str, options: NewtonOptions | None, label: str) -> dict:
     model, rod = cantilever(101)
     rest = model.rest_state()
     jac = model.new_jacobian()
-    model.evaluate(rest.q, rest, jacobian=jac)
+    model.assemble(rest.q, rest, jacobian=jac)
     free = ~model.fixed
     values, vectors = scipy.linalg.eigh(
         jac.to_dense()[np.ix_(free, free)], np.diag(model.mass[free]), subset_by_index=[0, 0]

@@ -96,7 +96,7 @@ def out_of_plane_frequency(model) -> float:
     """Lowest eigenfrequency (rad/s) of (K, M) at rest whose mode moves mostly along z."""
     rest = model.rest_state()
     jac = model.new_jacobian()
-    model.evaluate(rest.q, rest, jacobian=jac)
+    model.assemble(rest.q, rest, jacobian=jac)
     free = ~model.fixed
     omega2, modes = scipy.linalg.eigh(jac.to_dense()[np.ix_(free, free)], np.diag(model.mass[free]))
     z = np.zeros(model.n_dofs, dtype=bool)

@@ -9,7 +9,7 @@ and pull angles (20 to 65 degrees), 200 points by default. Rows:
 
 * ``serial``: the launches one after another in this process, after a warm-up launch: the
   single-core rate with no pool at all;
-* ``pool``: :func:`catapult_cli.sweep.run_sweep` on a local process pool of 1 and 2 workers, end
+* ``pool``: :func:`studies.sweep.run_sweep` on a local process pool of 1 and 2 workers, end
   to end: starting the workers (about a second: imports and numba's cache) is part of the time;
 * ``dask``: ``run_sweep`` on a ``LocalCluster`` of 1 and 2 single-threaded worker processes,
   started and warmed up (one launch on every worker) before the clock starts.
@@ -33,7 +33,7 @@ from pathlib import Path
 
 from distributed import Client, LocalCluster
 
-from catapult_cli.sweep import SweepSpec, evaluate, plan_sweep, run_sweep
+from studies.sweep import SweepSpec, launch_point, plan_sweep, run_sweep
 
 PULLS_M = (0.1, 0.4)
 ANGLES_DEG = (20.0, 65.0)
@@ -56,9 +56,9 @@ def grid(points: int) -> SweepSpec:
 def serial(spec: SweepSpec) -> dict:
     """Every launch in this process, after a warm-up launch."""
     points = plan_sweep(spec).points
-    evaluate(spec.scene, points[0].params, points[0].actions)
+    launch_point(spec.scene, points[0].params, points[0].actions)
     started = time.perf_counter()
-    walls = [float(evaluate(spec.scene, p.params, p.actions)["wall_time"]) for p in points]
+    walls = [float(launch_point(spec.scene, p.params, p.actions)["wall_time"]) for p in points]
     return _row("serial", 1, len(points), time.perf_counter() - started, walls)
 
 
@@ -116,7 +116,7 @@ def run(points: int, repeats: int) -> list[dict]:
                 ) as cluster,
                 Client(cluster) as client,
             ):
-                client.run(evaluate, spec.scene, first.params, first.actions)
+                client.run(launch_point, spec.scene, first.params, first.actions)
                 runs = [dask(spec, client, workers, folder) for _ in range(repeats)]
             rows.append(median_row(runs))
     one = {r["backend"]: r["launches_per_s"] for r in rows if r["workers"] == 1}

@@ -28,7 +28,7 @@ an interactive 3-D animation of the launch (``catapult_cli.html``). Output files
 their folders made) before anything is launched.
 
 ``sweep`` launches once per point of the product of the ``--param`` lists (``a,b,c`` or
-``start:stop:num[:log]``) and appends a row per launch to ``--out`` (``catapult_cli.sweep``);
+``start:stop:num[:log]``) and appends a row per launch to ``--out`` (``studies.sweep``);
 ``--resume FILE`` continues an interrupted sweep from ``FILE.spec.json``. ``train`` saves a
 checkpoint on Ctrl-C, which ``--resume`` continues. Bad values are one-line errors (exit 2); a
 file another run is writing stops the command with that run's process id (exit 1).
@@ -53,7 +53,7 @@ from physics.materials import SEED_STEEL
 from physics.validation import check_int_at_least, check_positive, check_range
 
 if TYPE_CHECKING:
-    from catapult_cli.sweep import SweepSpec
+    from studies.sweep import SweepSpec
 
 
 def build_upright_beam(n_nodes: int) -> tuple[Model, int]:
@@ -494,14 +494,14 @@ def run_study(args: argparse.Namespace) -> int:
     out = output_folder("--out", args.out)
     progress = not args.no_progress
     if args.name == "paper":
-        from catapult_cli.paper_study import run_paper_study, summary_lines
+        from studies.paper_study import run_paper_study, summary_lines
 
         preset = args.preset or "paper"
         summary = run_paper_study(out, quick=args.quick, preset=preset, progress=progress)
     else:
         if args.preset is not None:
             raise ValueError("--preset applies to the paper study only")
-        from catapult_cli.beam_study import run_beam_study, summary_lines
+        from studies.beam_study import run_beam_study, summary_lines
 
         summary = run_beam_study(out, quick=args.quick, progress=progress)
     print("\n".join(summary_lines(summary)))
@@ -509,7 +509,7 @@ def run_study(args: argparse.Namespace) -> int:
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
-    from catapult_cli.sweep import run_sweep, summary_lines
+    from studies.sweep import run_sweep, summary_lines
 
     spec, out = _sweep_spec(args)
     if args.scheduler and args.workers is not None:
@@ -536,7 +536,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
 def _sweep_spec(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
     """The spec and output file of ``catapult sweep``: from ``--resume``'s saved spec, or from
     ``--spec`` and the other options (which take precedence)."""
-    from catapult_cli.sweep import SweepSpec, load_spec, parse_param, spec_path
+    from studies.sweep import SweepSpec, load_spec, parse_param, spec_path
 
     actions = {
         k: getattr(args, k) for k in ("pull", "angle", "yaw") if getattr(args, k) is not None
@@ -648,13 +648,13 @@ def _add_train_parser(sub) -> None:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    """Every method on one held-out set of targets (``agents.evaluate``), resumably."""
+    """Every method on one held-out set of targets (``studies.aiming``), resumably."""
     import gymnasium as gym
 
     import catapult_env  # noqa: F401  (registers the env ids)
     from agents.base import AimProblem
-    from agents.evaluate import held_out_targets, make_method, report
     from agents.rl import parse_env_kwargs
+    from studies.aiming import held_out_targets, make_method, report
 
     out = output_folder("--out", args.out)
     n_targets = check_int_at_least("targets", args.targets, 1)
@@ -662,7 +662,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     specs = [m for group in args.methods for m in group.split(",") if m]
     methods = [make_method(spec, problem, out) for spec in specs]
     targets = held_out_targets(problem, n_targets, args.seed)
-    from catapult_cli.progress import ProgressBar
+    from studies.progress import ProgressBar
 
     bar = ProgressBar("evaluate", "solve", enabled=not args.no_progress)
     with bar:
@@ -673,7 +673,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
 
 def _add_evaluate_parser(sub) -> None:
-    from agents.evaluate import DEFAULT_METHODS, HELD_OUT_SEED, METHOD_NAMES
+    from studies.aiming import DEFAULT_METHODS, HELD_OUT_SEED, METHOD_NAMES
 
     evaluate = sub.add_parser(
         "evaluate",

@@ -1,6 +1,6 @@
 """Fused kernels: residual, incremental potential and banded Jacobian in one compiled pass.
 
-:meth:`physics.model.Model.evaluate` calls one of these per Newton iteration, so the hot path is a
+:meth:`physics.model.Model.assemble` calls one of these per Newton iteration, so the hot path is a
 single call with no Python-level loops or temporary arrays. Both evaluate
 
     r(y) = c M (y - y_tilde) + grad E(y) - f_dead - f_moments(y),

@@ -85,7 +85,7 @@ class TimeStepper(ABC):
         if self._last_solve is None:
             raise RuntimeError("last_jacobian needs a converged step")
         system, y = self._last_solve
-        self.model.evaluate(
+        self.model.assemble(
             y,
             system.source,
             mass_coefficient=system.mass_coefficient,
@@ -219,7 +219,7 @@ def make_stepper(model: Model, scheme: str | TimeStepper, options: NewtonOptions
 
 def accelerations(model: Model, state: RodState, dead_load: np.ndarray, end_moments) -> np.ndarray:
     """``M^-1 (f - grad E - damping M v)`` at ``state`` (zero on fixed DOFs)."""
-    ev = model.evaluate(state.q, state, dead_load=dead_load, end_moments=end_moments)
+    ev = model.assemble(state.q, state, dead_load=dead_load, end_moments=end_moments)
     with np.errstate(divide="ignore", invalid="ignore"):
         a = np.where(model.fixed, 0.0, -ev.residual / model.mass - model.damping * state.v)
     return a

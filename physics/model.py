@@ -15,7 +15,7 @@ a fixed ghost edge: the bend-twist spring between the ghost edge and the rod's e
 end's orientation. Only the half of that spring's Voronoi cell that lies inside the rod is counted,
 which keeps the clamp second-order accurate.
 
-:meth:`Model.evaluate` computes, for the Newton solvers, the residual and Jacobian of
+:meth:`Model.assemble` computes, for the Newton solvers, the residual and Jacobian of
 
     c M (y - y_tilde) + grad E(y) - f_dead - f_moment(y) = 0,
 
@@ -540,7 +540,7 @@ class Model:
     def new_jacobian(self) -> BandMatrix:
         return BandMatrix(self.n_dofs, self.half_width)
 
-    def evaluate(
+    def assemble(
         self,
         y: np.ndarray,
         source: RodState,
@@ -695,7 +695,7 @@ class Model:
 
     def energies(self, state: RodState, loads: Loads | None = None) -> dict[str, float]:
         """Energies by kind (J): stretch, bend, twist, gravity, kinetic and external (-f.x)."""
-        elastic = self.evaluate(state.q, state, end_moments=None).elastic
+        elastic = self.assemble(state.q, state, end_moments=None).elastic
         x = state.q[self.node_dofs]
         external = 0.0
         if loads is not None:

@@ -227,7 +227,7 @@ def hold_sensitivity(
     returns the band of the stiffness ``K`` at ``state`` (node free), for the accelerations.
     """
     jac = model.new_jacobian()
-    model.evaluate(state.q, state, jacobian=jac)
+    model.assemble(state.q, state, jacobian=jac)
     stiffness = jac.ab.copy()
     dofs = model.node_dofs[node]
     n, hw = model.n_dofs, model.half_width
@@ -439,7 +439,7 @@ def _separation_derivatives(model, sep, pouch, event, along_a, along_t):
     time."""
     dofs = model.node_dofs[pouch]
     jac = model.new_jacobian()
-    ev = model.evaluate(sep.q, sep, dead_load=np.zeros(model.n_dofs), jacobian=jac)
+    ev = model.assemble(sep.q, sep, dead_load=np.zeros(model.n_dofs), jacobian=jac)
     share = model.point_masses[pouch] / model.node_mass[pouch]
     force = -ev.residual[dofs]
     v = sep.v[dofs]

@@ -123,7 +123,7 @@ def solve_static(
                 residual=res.residual_norm,
                 partial=current,
             )
-    full = model.evaluate(
+    full = model.assemble(
         current.q, current, dead_load=path.dead_load(1.0), end_moments=path.moments, constrain=False
     )
     # At equilibrium grad E - f_dead equals the support forces on the rod.
@@ -207,9 +207,9 @@ class _LoadPath:
         prescribed DOFs displaced by ``moved``: ``J dy = -(r + K_fp moved)``, ``K_fp moved`` a
         directional difference of the residual over a step small enough to stay linear."""
         model = self.model
-        ev = model.evaluate(current.q, current, dead_load=dead, end_moments=moments, jacobian=jac)
+        ev = model.assemble(current.q, current, dead_load=dead, end_moments=moments, jacobian=jac)
         h = 1e-6 * float(model.rest_length.min()) / float(np.abs(moved).max())
-        nudged = model.evaluate(current.q + h * moved, current, dead_load=dead, end_moments=moments)
+        nudged = model.assemble(current.q + h * moved, current, dead_load=dead, end_moments=moments)
         coupling = (nudged.residual - ev.residual) / h
         try:
             return current.q + jac.solve(-(ev.residual + coupling)) + moved

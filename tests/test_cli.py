@@ -92,7 +92,7 @@ def test_quick_beam_study_writes_outputs_and_resumes(tmp_path, capsys):
     assert all(str(c) in printed.out for c in csvs) and "beam_summary.json" in printed.out
     assert len(printed.out) < 2500 and "{" not in printed.out and "nan" not in printed.out
     assert "launch" in printed.err  # the progress bar
-    from catapult_cli.beam_study import run_beam_study
+    from studies.beam_study import run_beam_study
 
     again = run_beam_study(tmp_path, quick=True)
     assert again["launches_computed"] == 0

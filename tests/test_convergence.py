@@ -51,7 +51,7 @@ def clamped(section, material, planar, n=51):
 
 def free_residual(model, state, loads):
     """Norm (N) of the residual at the free DOFs, recomputed at ``state``."""
-    ev = model.evaluate(state.q, state, dead_load=model.dead_load_vector(loads))
+    ev = model.assemble(state.q, state, dead_load=model.dead_load_vector(loads))
     return float(np.linalg.norm(ev.residual))
 
 
@@ -155,7 +155,7 @@ def test_conservative_schemes_keep_energy_at_default_options(scheme):
     model, rod = cantilever(101)
     rest = model.rest_state()
     jac = model.new_jacobian()
-    model.evaluate(rest.q, rest, jacobian=jac)
+    model.assemble(rest.q, rest, jacobian=jac)
     free = ~model.fixed
     values, vectors = scipy.linalg.eigh(
         jac.to_dense()[np.ix_(free, free)], np.diag(model.mass[free]), subset_by_index=[0, 0]

@@ -60,10 +60,10 @@ def _random_source(model: Model, rng: np.random.Generator, scale: float) -> RodS
 def _check(model: Model, source: RodState, moments=None):
     dead = np.zeros(model.n_dofs)
     jac = model.new_jacobian()
-    base = model.evaluate(
+    base = model.assemble(
         source.q, source, dead_load=dead, end_moments=moments, jacobian=jac, constrain=False
     )
-    grad = model.evaluate(
+    grad = model.assemble(
         source.q, source, dead_load=dead, end_moments=moments, constrain=False
     ).residual
     hess = jac.to_dense()
@@ -73,10 +73,10 @@ def _check(model: Model, source: RodState, moments=None):
     for k in range(n):
         dq = np.zeros(n)
         dq[k] = H_STEP
-        plus = model.evaluate(
+        plus = model.assemble(
             source.q + dq, source, dead_load=dead, end_moments=moments, constrain=False
         )
-        minus = model.evaluate(
+        minus = model.assemble(
             source.q - dq, source, dead_load=dead, end_moments=moments, constrain=False
         )
         g_fd[k] = (plus.potential - minus.potential) / (2 * H_STEP)
@@ -135,7 +135,7 @@ def test_slack_tension_only_edge_stores_nothing():
     model = Model(net, gravity=0.0)
     state = model.rest_state()
     state.q[model.node_dofs[2, 0]] = 0.8  # compress the second edge
-    ev = model.evaluate(state.q, state, constrain=False)
+    ev = model.assemble(state.q, state, constrain=False)
     assert model.energies(state)["stretch"] == 0.0
     assert np.abs(ev.residual).max() == 0.0
 
@@ -149,7 +149,7 @@ def test_dead_loads_enter_the_residual_and_potential():
     model = Model(net)
     state = model.rest_state()
     dead = model.dead_load_vector(Loads(forces={rod.nodes[-1]: np.array([2.0, -3.0])}))
-    ev = model.evaluate(state.q, state, dead_load=dead, constrain=False)
+    ev = model.assemble(state.q, state, dead_load=dead, constrain=False)
     np.testing.assert_allclose(ev.residual, -dead, atol=1e-9)
     assert ev.potential == pytest.approx(-dead @ state.q)
     tip = model.node_dofs[rod.nodes[-1]]
@@ -175,7 +175,7 @@ def test_neo_hookean_edge_follows_the_uniaxial_law_and_its_small_strain_limit():
     for lam in (1.0 + 1e-6, 1.5, 3.0):
         state = model.rest_state()
         state.q[model.node_dofs[:, 0]] *= lam
-        ev = model.evaluate(state.q, state, dead_load=np.zeros(model.n_dofs), constrain=False)
+        ev = model.assemble(state.q, state, dead_load=np.zeros(model.n_dofs), constrain=False)
         force = ev.residual[model.node_dofs[2, 0]]
         assert force == pytest.approx(ea / 3 * (lam - 1 / lam**2), rel=1e-9)
         energy = 2 * ea * l0 / 6 * (lam**2 + 2 / lam - 3)
@@ -183,5 +183,5 @@ def test_neo_hookean_edge_follows_the_uniaxial_law_and_its_small_strain_limit():
     assert force != pytest.approx(ea * (lam - 1), rel=0.1)  # far from Hooke at lam = 3
     state = model.rest_state()
     state.q[model.node_dofs[:, 0]] *= 1.0 + 1e-6
-    ev = model.evaluate(state.q, state, dead_load=np.zeros(model.n_dofs), constrain=False)
+    ev = model.assemble(state.q, state, dead_load=np.zeros(model.n_dofs), constrain=False)
     assert ev.residual[model.node_dofs[2, 0]] == pytest.approx(ea * 1e-6, rel=1e-5)

@@ -43,7 +43,7 @@ def rest_modes(model):
     """Generalised eigenpairs (omega in rad/s, full-length mode vectors) of K at rest vs M."""
     rest = model.rest_state()
     jac = model.new_jacobian()
-    model.evaluate(rest.q, rest, jacobian=jac)
+    model.assemble(rest.q, rest, jacobian=jac)
     free = ~model.fixed
     stiffness = jac.to_dense()[np.ix_(free, free)]
     eigvals, vectors = scipy.linalg.eigh(stiffness, np.diag(model.mass[free]))

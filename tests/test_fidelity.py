@@ -36,7 +36,7 @@ def first_mode(model):
     """omega (rad/s) and the mode vector of the lowest mode of K at rest against M."""
     rest = model.rest_state()
     jac = model.new_jacobian()
-    model.evaluate(rest.q, rest, jacobian=jac)
+    model.assemble(rest.q, rest, jacobian=jac)
     free = ~model.fixed
     stiffness = jac.to_dense()[np.ix_(free, free)]
     values, vectors = scipy.linalg.eigh(

@@ -1,5 +1,5 @@
-"""Inverse solvers (agents/classical.py, agents/two_parameter.py) and the comparison harness
-(agents/evaluate.py, ``catapult evaluate``).
+"""Inverse solvers (agents/classical.py, agents/preferred_hit.py) and the comparison harness
+(studies/aiming.py, ``catapult evaluate``).
 
 Every returned action is launched again here, outside the solver, and must land where the
 solver says (its reported miss) and, for the iterative solvers, within their tolerance. The Y
@@ -21,7 +21,11 @@ from agents.classical import (
     SecantSolver,
     SeedEnergySolver,
 )
-from agents.evaluate import (
+from agents.preferred_hit import AngleChoiceSolver, Preference, SurrogateSolver
+from catapult_cli.main import main
+from physics.launch_map import LaunchMap
+from physics.scenes.ycatapult import PRESETS, YCatapult
+from studies.aiming import (
     Method,
     held_out_targets,
     make_method,
@@ -31,10 +35,6 @@ from agents.evaluate import (
     summarise,
     table,
 )
-from agents.two_parameter import AngleChoiceSolver, Preference, SurrogateSolver
-from catapult_cli.main import main
-from physics.launch_map import LaunchMap
-from physics.scenes.ycatapult import PRESETS, YCatapult
 
 COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 ANGLE_MAX = math.radians(60.0)

@@ -178,7 +178,7 @@ def out_of_plane_frequency(model):
     """Lowest eigenfrequency (rad/s) of (K, M) at rest whose mode moves mostly along z."""
     rest = model.rest_state()
     jac = model.new_jacobian()
-    model.evaluate(rest.q, rest, jacobian=jac)
+    model.assemble(rest.q, rest, jacobian=jac)
     free = ~model.fixed
     stiffness = jac.to_dense()[np.ix_(free, free)]
     omega2, modes = scipy.linalg.eigh(stiffness, np.diag(model.mass[free]))

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from catapult_cli.paper_study import STUDIES, invert_range, linear_fit, run_paper_study
+from studies.paper_study import STUDIES, invert_range, linear_fit, run_paper_study
 
 
 def test_quick_study_writes_every_file_and_rerun_computes_nothing(tmp_path):

@@ -96,10 +96,10 @@ def test_jacobian_away_from_its_source_matches_residual(moving):
     rng = np.random.default_rng(2)
     y = source.q + 0.05 * np.where(model.fixed, 0.0, rng.normal(size=model.n_dofs))
     jac = model.new_jacobian()
-    model.evaluate(y, source, jacobian=jac)
+    model.assemble(y, source, jacobian=jac)
     d = np.where(model.fixed, 0.0, rng.normal(size=model.n_dofs))
     h = 1e-6
-    fd = model.evaluate(y + h * d, source).residual - model.evaluate(y - h * d, source).residual
+    fd = model.assemble(y + h * d, source).residual - model.assemble(y - h * d, source).residual
     fd /= 2 * h
     scale = np.abs(fd).max()
     assert np.abs(jac.to_dense() @ d - fd).max() < 1e-6 * scale
@@ -115,7 +115,7 @@ def test_jacobian_away_from_its_source_matches_residual(moving):
         frames.edge_angles,
     )
     plain = model.new_jacobian()
-    model.evaluate(y, at_y, jacobian=plain)
+    model.assemble(y, at_y, jacobian=plain)
     assert np.abs(plain.to_dense() @ d - fd).max() > 1e-5 * scale
 
 

@@ -300,7 +300,7 @@ def test_y_joint_rest_jacobian_is_positive_definite(y_model):
     model, _ = y_model
     state = model.rest_state()
     jac = model.new_jacobian()
-    model.evaluate(state.q, state, jacobian=jac)
+    model.assemble(state.q, state, jacobian=jac)
     free = ~model.fixed
     k = jac.to_dense()[np.ix_(free, free)]
     assert np.max(np.abs(k - k.T)) < 1e-12 * np.max(np.abs(k))

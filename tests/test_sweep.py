@@ -1,4 +1,4 @@
-"""The sweep engine (catapult_cli.sweep): a sweep killed with SIGKILL resumes without losing or
+"""The sweep engine (studies.sweep): a sweep killed with SIGKILL resumes without losing or
 recomputing a row, a failed launch is a row with its error, a Dask cluster gives the local pool's
 rows, and bad names or values are rejected before anything runs.
 
@@ -20,18 +20,18 @@ import pytest
 from distributed import Client, LocalCluster
 
 from catapult_cli.main import main
-from catapult_cli.sweep import (
+from physics.scenes.ycatapult import PRESETS, YCatapult
+from studies.sweep import (
     RESULT_COLUMNS,
     SweepSpec,
-    evaluate,
     expand_values,
+    launch_point,
     load_spec,
     plan_sweep,
     run_sweep,
     spec_path,
     summary_lines,
 )
-from physics.scenes.ycatapult import PRESETS, YCatapult
 
 REPO = Path(__file__).resolve().parents[1]
 COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 9}
@@ -160,7 +160,7 @@ def test_launch_raising_an_exception_is_an_error_row(monkeypatch):
 
     monkeypatch.setattr(YCatapult, "launch", broken)
     actions = {"pull": 0.3, "angle": 45.0, "yaw": 0.0}
-    cells = evaluate("y", PRESETS["realistic"], actions)
+    cells = launch_point("y", PRESETS["realistic"], actions)
     assert list(cells) == list(RESULT_COLUMNS)
     assert cells["status"] == "error"
     assert cells["message"] == "ArithmeticError: no convergence at all"

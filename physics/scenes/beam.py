@@ -384,7 +384,7 @@ class BeamCatapult:
         def contact_force(state: RodState) -> float:
             """Normal force of the tip on the bird (N): positive while the beam pushes it."""
             held = self._hand_scale(state.time, t0)
-            ev = model.evaluate(state.q, state, dead_load=held * hand_force)
+            ev = model.assemble(state.q, state, dead_load=held * hand_force)
             _, normal = self._tip_frame(model, state, tip, prev)
             return float(share * -ev.residual[tip_dofs] @ normal)
 

@@ -611,7 +611,7 @@ class YCatapult:
         def contact_force(state: RodState) -> float:
             """Force of the pouch on the bird along the pouch's motion (N); from rest, along
             the elastic force (the direction the pouch starts to move in)."""
-            force = -model.evaluate(state.q, state, dead_load=no_load).residual[dofs]
+            force = -model.assemble(state.q, state, dead_load=no_load).residual[dofs]
             v = state.v[dofs]
             speed = float(np.linalg.norm(v))
             if speed > 0.0:

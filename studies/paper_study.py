@@ -1,6 +1,6 @@
 """The seed paper's parametric studies of the Y catapult (``catapult study paper``).
 
-Each study is a resumable sweep (:func:`catapult_cli.sweep.run_sweep`) written to a CSV, plotted
+Each study is a resumable sweep (:func:`studies.sweep.run_sweep`) written to a CSV, plotted
 to a PNG beside the seed's published fit:
 
 1. ``fig6_7_moduli``: range on a log grid of frame modulus E_c and string modulus E_s, for bird
@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from catapult_cli.beam_study import _pyplot, _save
-from catapult_cli.progress import ProgressBar
-from catapult_cli.sweep import SweepSpec, run_sweep
 from physics.scenes.ycatapult import PAPER_ACTION, PRESETS, YParams
+from studies.beam_study import _pyplot, _save
+from studies.progress import ProgressBar
+from studies.sweep import SweepSpec, run_sweep
 
 PULL_ANGLE_DEG = math.degrees(PAPER_ACTION["angle"])  # 45 deg, Table I
 BIRD_MASSES = (0.1, 0.6)  # kg, Figs. 6 and 7

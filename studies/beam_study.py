@@ -29,9 +29,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from catapult_cli.progress import ProgressBar
 from physics.flight import vacuum_time_of_flight
 from physics.scenes.beam import MAX_CLAMP_ANGLE_DEG, PRESETS, BeamCatapult, BeamParams
+from studies.progress import ProgressBar
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -33,8 +33,8 @@ import numpy as np
 
 from agents.base import AimProblem, InverseSolver, Solution
 from agents.classical import BrentSolver, NewtonSolver, SecantSolver, SeedEnergySolver
+from agents.preferred_hit import AngleChoiceSolver, SurrogateSolver
 from agents.records import RecordFile
-from agents.two_parameter import AngleChoiceSolver, SurrogateSolver
 from physics.launch_map import LaunchMap
 from physics.validation import check_int_at_least
 

@@ -51,10 +51,10 @@ from typing import TYPE_CHECKING, Any, NamedTuple, get_args, get_type_hints
 import numpy as np
 
 from agents.records import RecordFile
-from catapult_cli.progress import ProgressBar
 from physics.launch import LaunchResult
 from physics.scenes import beam, ycatapult
 from physics.validation import check_int_at_least, check_range
+from studies.progress import ProgressBar
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -330,7 +330,7 @@ def _kinds(info: _Scene) -> dict[str, type]:
 
 
 # ----------------------------------------------------------------------------- one launch
-def evaluate(scene: str, params: Any, actions: dict[str, float]) -> dict[str, str]:
+def launch_point(scene: str, params: Any, actions: dict[str, float]) -> dict[str, str]:
     """Launch once (pull m, angle and yaw deg) and return the result cells; an exception is a
     row with status "error" and the exception as its message."""
     info = SCENES[scene]
@@ -447,7 +447,7 @@ def run_sweep(
     :func:`plan_sweep`); points already in ``out`` are skipped. If the sweep stops early (Ctrl-C
     raises KeyboardInterrupt, a lost worker RuntimeError), the rows so far are kept and a rerun
     resumes it. ``progress``: a bar on stderr (True), none (False), or a
-    :class:`~catapult_cli.progress.ProgressBar` to advance (a study's, across its sweeps).
+    :class:`~studies.progress.ProgressBar` to advance (a study's, across its sweeps).
     """
     started = time.perf_counter()
     out = Path(out)
@@ -506,7 +506,7 @@ def _local_rows(workers: int, tasks: list[tuple]) -> Iterator[tuple[int, dict[st
         initargs=(os.getpid(),),
     )
     try:
-        futures = {pool.submit(evaluate, *task): k for k, task in enumerate(tasks)}
+        futures = {pool.submit(launch_point, *task): k for k, task in enumerate(tasks)}
         for future in as_completed(futures):
             yield futures.pop(future), future.result()
     finally:
@@ -517,7 +517,7 @@ def _dask_rows(client: Client, tasks: list[tuple]) -> Iterator[tuple[int, dict[s
     """(task index, result cells) as launches finish on a Dask cluster."""
     from distributed import as_completed as dask_completed
 
-    futures = {client.submit(evaluate, *task, pure=False): k for k, task in enumerate(tasks)}
+    futures = {client.submit(launch_point, *task, pure=False): k for k, task in enumerate(tasks)}
     try:
         for future in dask_completed(futures):
             yield futures.pop(future), future.result()
