@@ -33,7 +33,7 @@ __all__ = [
     "miss_distance",
 ]
 
-# Columns of physics.sensitivity.launch_jacobian's Jacobian.
+# Columns of physics.scenes.sensitivity.launch_jacobian's Jacobian.
 JACOBIAN_COMPONENTS = ("pull", "angle", "yaw")
 
 
@@ -211,11 +211,11 @@ class Launcher:
     def jacobian(self, action: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray] | None:
         """Landing point (x, y) in m of an action and its Jacobian (2, n), d(x, y)/d(action)
         over the problem's components in order, from one simulation with forward
-        sensitivities (``physics.sensitivity.launch_jacobian``, charged as one simulation);
+        sensitivities (``physics.scenes.sensitivity.launch_jacobian``, charged as one simulation);
         None if the launch did not complete, or completed without a derivative at this action
         (its landing point is then kept for :meth:`landing`)."""
-        from physics.errors import LaunchError, NotDifferentiableError
-        from physics.sensitivity import launch_jacobian
+        from physics.launch import LaunchError, NotDifferentiableError
+        from physics.scenes.sensitivity import launch_jacobian
 
         key = tuple(self.problem.to_vector(action))
         if key not in self._jacobians:

@@ -7,7 +7,7 @@ stop as soon as a simulated landing lies within ``tolerance`` (m) of the target 
 returned, and its check costs nothing: the launcher keeps it).
 
 * :class:`SeedEnergySolver`: projectile kinematics and the energy equation, all of the stored
-  energy to the bird (``physics.scenes.ycatapult.seed_energy_pull``); no launch but the check.
+  energy to the bird (:func:`seed_energy_pull`); no launch but the check.
 * :class:`BrentSolver`: ``scipy.optimize.brentq`` on the pull at a fixed pull angle; a target
   the two ends of the pull range do not bracket is reported unreachable at that angle.
 * :class:`SecantSolver`: ``scipy.optimize.root_scalar(method="secant")`` on the pull at a fixed
@@ -15,7 +15,7 @@ returned, and its check costs nothing: the launcher keeps it).
 * :class:`NewtonSolver`: ``scipy.optimize.least_squares`` (trust-region Gauss-Newton, which on
   the square system is Newton's method kept inside the bounds) on the pull, and the yaw with
   lateral targets, at a fixed angle; the Jacobian by forward differences (``"fd"``, one more
-  simulation per unknown) or from ``physics.sensitivity.launch_jacobian`` (``"exact"``, one
+  simulation per unknown) or from ``physics.scenes.sensitivity.launch_jacobian`` (``"exact"``, one
   simulation in all). The initial guess is the energy method's (:class:`EnergyTable`), or
   any callable's (a policy's: the hybrid), whose angle is then kept.
 
@@ -34,7 +34,7 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq, least_squares, root_scalar
 
 from agents.base import AimProblem, Found, InverseSolver, Launcher, miss_distance
-from physics.scenes.ycatapult import seed_energy_pull
+from physics.scenes.ycatapult import MAX_ANGLE_DEG, YCatapult
 from physics.validation import check_int_at_least, check_positive, check_range
 
 __all__ = [
@@ -47,6 +47,7 @@ __all__ = [
     "SecantSolver",
     "SeedEnergySolver",
     "Simulated",
+    "seed_energy_pull",
 ]
 
 # About the angle of the longest shot of the realistic Y catapult at its longest pull (43 deg:
@@ -55,8 +56,8 @@ DEFAULT_ANGLE = math.radians(43.0)
 DEFAULT_TOLERANCE = 1e-4  # m: a miss the iterative solvers stop at
 DERIVATIVES = ("fd", "exact")
 # Forward-difference step, as a fraction of each component's range. At the scenes' default
-# Newton tolerances the launch is only piecewise smooth (physics/sensitivity.py): a difference
-# at a 1e-6 rad step was 0.2 % off the sensitivities, which slows Newton's quadratic
+# Newton tolerances the launch is only piecewise smooth (physics/scenes/sensitivity.py): a
+# difference at a 1e-6 rad step was 0.2 % off the sensitivities, which slows Newton's quadratic
 # convergence by no more than that factor per step.
 FD_STEP = 1e-6
 ON_BOUND = 1e-5  # distance to a bound, as a fraction of the range, that counts as on it
@@ -64,6 +65,35 @@ SECANT_OFFSET = 0.01  # second secant point, as a fraction of the pull range
 SEED_ANGLE = math.radians(45.0)  # the seed's Table I angle
 
 Guess = Callable[[np.ndarray], Mapping[str, float]]
+
+
+def seed_energy_pull(scene: YCatapult, target_range: float, angle: float) -> float:
+    """The seed's inverse method: the pull (m) for a ``target_range`` (m) at ``angle`` (rad).
+
+    Projectile kinematics on flat ground, ``R = v^2 sin(2 theta) / g``, give the launch speed;
+    the bird's kinetic energy ``m v^2 / 2`` is equated to the elastic energy stored at the hold,
+    and the pull whose static hold stores it is found by Brent's method. This ignores the energy
+    left in the structure at separation and the release height, as the seed does. Raises
+    ValueError if no pull up to the catapult height (or the ground) stores that energy.
+    """
+    p = scene.params
+    target_range = check_positive("target_range", target_range)
+    angle = check_range("angle", angle, 0.0, math.radians(MAX_ANGLE_DEG), lo_inclusive=False)
+    needed = 0.5 * p.bird_mass * p.gravity * target_range / math.sin(2.0 * angle)
+    # Longest pull: the catapult height, or just short of the ground along the pull.
+    longest = min(p.catapult_height, 0.999 * p.tip_height / math.sin(angle))
+    shortest = 1e-3 * longest
+
+    def excess(pull: float) -> float:
+        return scene.stored_energy(pull, angle) - needed
+
+    low, high = excess(shortest), excess(longest)
+    if low > 0.0 or high < 0.0:
+        raise ValueError(
+            f"target_range {target_range} m needs {needed:.4g} J, outside the {low + needed:.4g} "
+            f"to {high + needed:.4g} J stored by pulls of {shortest:.3g} to {longest:.3g} m"
+        )
+    return float(brentq(excess, shortest, longest, xtol=1e-6 * longest))
 
 
 class _Hit(Exception):
@@ -381,7 +411,7 @@ class NewtonSolver(InverseSolver):
 
     Args:
         derivatives: ``"fd"`` (forward differences, ``FD_STEP`` of each range) or ``"exact"``
-            (``physics.sensitivity.launch_jacobian``, one simulation for value and Jacobian).
+            (``physics.scenes.sensitivity.launch_jacobian``, one simulation for value and Jacobian).
         angle: pull angle (rad) when there is no ``initial`` guess.
         initial: callable target -> physical action (e.g. a policy's): the start, whose angle
             is kept. Default: the seed's energy method at ``angle`` (static solves only),

@@ -1,4 +1,8 @@
-"""Typed errors of the solvers: a numerical failure is reported, never returned as NaN."""
+"""Typed errors of the solvers: a numerical failure is reported, never returned as NaN.
+
+The errors of a launch (no landing point, no derivative) belong to the scenes layer:
+:mod:`physics.launch`.
+"""
 
 from __future__ import annotations
 
@@ -28,30 +32,3 @@ class ConvergenceError(SolverError):
         self.time = time
         self.residual = residual
         self.partial = partial
-
-
-class LaunchError(SolverError):
-    """A launch did not complete (the bird never left, or a solve failed), so it has no landing
-    point to differentiate.
-
-    Attributes:
-        result: the launch's :class:`~physics.launch.LaunchResult` (``status``, ``message``).
-    """
-
-    def __init__(self, message: str, result: Any):
-        super().__init__(message)
-        self.result = result
-
-
-class NotDifferentiableError(SolverError):
-    """A launch completed, but its landing point has no derivative at this action (the
-    separation force touches zero without crossing it, or the bird leaves at rest).
-
-    Attributes:
-        result: the completed launch's :class:`~physics.launch.LaunchResult` (its landing point
-            is valid).
-    """
-
-    def __init__(self, message: str, result: Any):
-        super().__init__(message)
-        self.result = result

@@ -1,4 +1,6 @@
-"""The record of one launch, shared by every scene: plain, serialisable, in SI units.
+"""The record of one launch, shared by every scene: plain, serialisable, in SI units, and the
+errors of a launch that has no landing point (:class:`LaunchError`) or no derivative there
+(:class:`NotDifferentiableError`).
 
 Angles are reported in degrees (a user-facing edge); everything else is SI.
 """
@@ -10,6 +12,8 @@ from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+
+from physics.errors import SolverError
 
 
 @dataclass
@@ -123,3 +127,29 @@ def _plain(value):
     if isinstance(value, (np.floating, np.integer)):
         return value.item()
     return value
+
+
+class LaunchError(SolverError):
+    """A launch did not complete (the bird never left, or a solve failed), so it has no landing
+    point to differentiate.
+
+    Attributes:
+        result: the launch's :class:`LaunchResult` (``status``, ``message``).
+    """
+
+    def __init__(self, message: str, result: LaunchResult):
+        super().__init__(message)
+        self.result = result
+
+
+class NotDifferentiableError(SolverError):
+    """A launch completed, but its landing point has no derivative at this action (the
+    separation force touches zero without crossing it, or the bird leaves at rest).
+
+    Attributes:
+        result: the completed launch's :class:`LaunchResult` (its landing point is valid).
+    """
+
+    def __init__(self, message: str, result: LaunchResult):
+        super().__init__(message)
+        self.result = result

@@ -14,8 +14,10 @@ are largest) is reported untrusted by :meth:`LaunchMap.trusted`. Building is res
 is there.
 
 A map remembers the scene's name and parameters and the box it was built on; :meth:`load`
-refuses a file built for different ones. Units: actions in the scene's units (m, rad),
-landing points in m, times in s.
+refuses a file built for different ones. Any scene with ``name``, ``params`` (a dataclass) and
+``launch(**action)`` works (the Y catapult, the beam). Units: actions in the scene's units
+(m, rad), landing points in m, times in s. ``python -m catapult_cli.launch_map`` tabulates the
+error of maps of growing size.
 """
 
 from __future__ import annotations
@@ -428,50 +430,3 @@ def _fill_failed(landings: np.ndarray, failed: np.ndarray) -> np.ndarray:
         return landings.copy()
     nearest = ndimage.distance_transform_edt(failed, return_distances=False, return_indices=True)
     return landings[tuple(nearest)]
-
-
-# ---------------------------------------------------------------------------------- command
-def _main(argv: list[str] | None = None) -> int:
-    """``python -m physics.launch_map``: build Y-catapult maps and print their error."""
-    import argparse
-
-    from physics.scenes.ycatapult import PRESETS, YCatapult
-
-    parser = argparse.ArgumentParser(
-        prog="python -m physics.launch_map",
-        description="Build launch maps of the Y catapult over grids of growing size and print "
-        "the build cost and the interpolation error against fresh launches at random actions.",
-    )
-    parser.add_argument("--preset", default="realistic", choices=sorted(PRESETS))
-    parser.add_argument("--pull", nargs=2, type=float, default=(0.03, 0.3), metavar=("LO", "HI"))
-    parser.add_argument("--max-angle-deg", type=float, default=60.0)
-    parser.add_argument("--max-yaw-deg", type=float, help="add the yaw, in +-this (deg)")
-    parser.add_argument(
-        "--grids",
-        nargs="+",
-        default=["8x6", "12x8", "16x10", "24x14"],
-        help="nodes per component, e.g. 16x10 (or 16x10x7 with yaw)",
-    )
-    parser.add_argument("--samples", type=int, default=100)
-    parser.add_argument("--seed", type=int, default=1)
-    args = parser.parse_args(argv)
-    scene = YCatapult(PRESETS[args.preset])
-    bounds = {"pull": tuple(args.pull), "angle": (0.0, math.radians(args.max_angle_deg))}
-    if args.max_yaw_deg is not None:
-        yaw = math.radians(args.max_yaw_deg)
-        bounds["yaw"] = (-yaw, yaw)
-    print("| grid | launches | build (s) | median error (m) | p95 (m) | max (m) | failed nodes |")
-    print("|---|---|---|---|---|---|---|")
-    for grid in args.grids:
-        counts = dict(zip(bounds, (int(n) for n in grid.split("x")), strict=True))
-        launch_map = LaunchMap.build(scene, bounds, counts)
-        err = launch_map.error(scene, args.samples, args.seed)
-        print(
-            f"| {grid} | {launch_map.build_simulations} | {launch_map.build_wall_time:.1f} | "
-            f"{err.median:.2e} | {err.p95:.2e} | {err.max:.2e} | {int(launch_map.failed.sum())} |"
-        )
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(_main())

@@ -120,6 +120,17 @@ def _cuthill_mckee(graph, start: int) -> np.ndarray:
 class Model:
     """Degrees of freedom, springs and masses of a rod network.
 
+    State: a model holds no state of a computation. :meth:`assemble` returns everything it
+    computes (residual, Jacobian, frames, energies) in its :class:`Evaluation`, and
+    :meth:`energies` assembles at the state it is given. What a model does hold, besides its
+    fixed geometry, springs and DOF map, are its *constraints and masses*: which DOFs are fixed
+    (clamps, pins and the prescribed nodes), the prescribed positions, and the point masses
+    (``fixed``, ``fixed_dofs``, ``prescribed_nodes``, ``point_masses``, ``node_mass``, ``mass``,
+    ``gravity_vector``). Only :meth:`prescribe`, :meth:`release` and :meth:`set_point_mass`
+    change them, in place, so that the compiled assembly reads them as plain arrays; a solve
+    that must not change a shared model works on :meth:`copy` (the scenes copy a template per
+    launch).
+
     Args:
         network: the geometry; its initial shape is the stress-free rest shape.
         gravity: gravitational acceleration (m/s^2), acting along -z.
@@ -478,7 +489,9 @@ class Model:
         return self._rest_state.copy()
 
     def prescribe(self, state: RodState, node: int, position) -> None:
-        """Hold ``node`` at ``position`` (m) from now on (sets it in ``state``)."""
+        """Hold ``node`` at ``position`` (m) from now on (sets it in ``state``).
+
+        Changes this model's constraints in place (see the class docstring)."""
         p = check_finite_array("position", position, (self.dim,))
         dofs = self.node_dofs[self._node(node)]
         state.q[dofs] = p
@@ -488,14 +501,18 @@ class Model:
         self._prescribed[int(node)] = p
 
     def release(self, node: int) -> None:
-        """Let a prescribed node move again (the pull is let go)."""
+        """Let a prescribed node move again (the pull is let go).
+
+        Changes this model's constraints in place (see the class docstring)."""
         dofs = self.node_dofs[self._node(node)]
         self.fixed[dofs] = self._permanent[dofs]
         self._refresh_fixed()
         self._prescribed.pop(int(node), None)
 
     def set_point_mass(self, node: int, mass: float) -> None:
-        """Replace the point mass at ``node`` (kg; 0 removes it), e.g. when the bird leaves."""
+        """Replace the point mass at ``node`` (kg; 0 removes it), e.g. when the bird leaves.
+
+        Changes this model's masses and gravity load in place (see the class docstring)."""
         node = self._node(node)
         check_nonnegative("mass", mass)
         delta = mass - self.point_masses.get(node, 0.0)
@@ -694,7 +711,8 @@ class Model:
         return t[:n], m1[:n], m2[:n]
 
     def energies(self, state: RodState, loads: Loads | None = None) -> dict[str, float]:
-        """Energies by kind (J): stretch, bend, twist, gravity, kinetic and external (-f.x)."""
+        """Energies by kind (J) at ``state``: stretch, bend, twist (from an assembly at
+        ``state``), gravity, kinetic and external (-f.x of ``loads``, gravity excluded)."""
         elastic = self.assemble(state.q, state, end_moments=None).elastic
         x = state.q[self.node_dofs]
         external = 0.0

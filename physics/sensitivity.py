@@ -1,28 +1,31 @@
-"""Forward sensitivities of the Y catapult's landing point with respect to the action.
+"""Forward sensitivities of rod-network solutions: static equilibria and implicit time steps.
 
-:func:`launch_jacobian` returns a launch and the Jacobian ``d(range, lateral) / d(pull, angle,
-yaw)`` (m/m, m/rad, m/rad) of its landing point, carried through every stage of the launch by
-the linearisation of that stage; :func:`launch_jacobian_fd` is its central-difference
-counterpart. Each of the three action directions is one column of a sensitivity matrix ``S``
-(n_dofs x 3) of the state.
+The pieces a launch is differentiated with (:mod:`physics.scenes.sensitivity` puts them together
+for a scene); each linearises one solver of the engine at its converged solution, for ``k``
+directions at once (a sensitivity matrix ``S``, n_dofs x k, one column per direction).
 
-1. Hold. The pouch is prescribed at ``x_p(a) = rest - pull u(angle, yaw)``; the free DOFs solve
-   ``R(q_f; x_p) = 0``. With ``K = dR/dq`` at the equilibrium (pouch free), ``K_ff S_f =
-   -K_fp dx_p/da``: one factorisation of ``K`` with the pouch rows replaced by identity rows.
-2. Release. Each step solves ``r(y) = c M (y - y_tilde(q_n, v_n, a_n)) + grad E(y; F_n) - f = 0``
-   (``F_n``: the step's source frames). Differentiating at the converged ``y``:
-   ``J dy = M (c dq_n + c_v dv_n + c_a da_n) - K_theta psi``, with ``J`` the step's Jacobian at
-   ``y`` (the stepper leaves it assembled; completed as in 3., it is factorised once per step
-   and every column is one back substitution), ``c_v, c_a`` the coefficients of ``v_n, a_n``
-   in ``c y_tilde``, and the new state follows from the scheme's update formulas.
+1. Equilibria. A static equilibrium ``R(q_f; x_p) = 0`` with prescribed nodes ``x_p``:
+   with ``K = dR/dq`` at the equilibrium (the prescribed nodes free), ``K_ff S_f = -K_fp dx_p``,
+   one factorisation of ``K`` with the prescribed rows replaced by identity rows
+   (:func:`hold_sensitivity`). Under a displacement-controlled :class:`~physics.statics.Pull`
+   (a dead load ``lambda n`` whose size keeps ``n . q`` at its target) and a change ``df`` of the
+   dead load, ``K S = df + n d lambda`` with ``n . S = d target``: two back substitutions
+   (:func:`pull_sensitivity`).
+2. Time steps. Each step solves ``r(y) = c M (y - y_tilde(q_n, v_n, a_n)) + grad E(y; F_n) - f =
+   0`` (``F_n``: the step's source frames). Differentiating at the converged ``y``:
+   ``J dy = M (c dq_n + c_v dv_n + c_a da_n) - K_theta psi + df``, with ``J`` the step's Jacobian
+   at ``y`` (the stepper leaves it assembled; completed as in 3., it is factorised once per step
+   and every column is one back substitution), ``c_v, c_a`` the coefficients of ``v_n, a_n`` in
+   ``c y_tilde``, ``df`` the change of the step's dead load, and the new state follows from the
+   scheme's update formulas (:class:`StepSensitivity`).
 3. Hidden frame state (3-D). The reference directors ``u`` are time-parallel transported from
    step to step, so they are state that ``q`` does not hold. Rotating every ``u_e`` by an angle
    ``phi_e`` about its tangent and subtracting ``phi_e`` from the twist angle ``theta_e`` leaves the
    material frames, the reference twists' effect (``tau = s_b theta_b - s_a theta_a + m``, and
    ``m`` changes by ``s_b phi_b - s_a phi_a``) and so every force unchanged, and the step map
-   commutes with it (parallel transport commutes with rotations about the tangent): the landing
-   point does not depend on this gauge. Sensitivities are kept in the gauge in which a perturbed
-   state's directors are the unperturbed ones *spatially* parallel transported onto the perturbed
+   commutes with it (parallel transport commutes with rotations about the tangent): positions do
+   not depend on this gauge. Sensitivities are kept in the gauge in which a perturbed state's
+   directors are the unperturbed ones *spatially* parallel transported onto the perturbed
    tangents; their perturbation is then ``dq`` alone. Three holonomy terms keep to that gauge:
 
    * the step's frames at ``y`` are transported from the *perturbed* source tangent ``t_n + dt_n``,
@@ -38,182 +41,45 @@ counterpart. Each of the three action directions is one column of a sensitivity 
      directors at ``y`` are transported from ``t_n``, not from ``t_y`` (the assembly adds it,
      ``physics/assembly.py:_transport_holonomy``).
 
-   The cable string's twist angles are fixed and act on nothing, so they carry no sensitivity.
-   Zeroing all three terms changes the landing Jacobian at (0.25 m, 35 deg, yaw 10 deg) by 4e-5
-   relative on the paper preset (a bending, twisting string) and 1e-8 on the realistic one (the
-   twist lives only in the stiff fork): small here, but the step map is wrong without them.
-4. Release time. The separation ``g(state(t*)) = 0`` is located on the step's cubic Hermite
-   interpolant: ``dt*/da = -(dg/da) / (dg/dt)``, ``dg`` through the interpolated state's
-   sensitivity (with the exact stiffness rows of the pouch; the interpolated frames are
-   transported from the step's start, so its twist gets the same holonomy); the release state's
-   sensitivity is ``S(t*) + (d state / dt) dt*/da``. Where a slack band's force is exactly zero
-   at the step's end the event stops there and ``dt*/da = 0`` (the computed map's derivative).
-5. Flight. In vacuum the landing point is closed form; with drag the variational equations
-   ``d/dt (dp, dv) = (dv, A dv)``, ``A = -k (|v| I + v v^T / |v|)``, are integrated beside the
-   flight by the integrator and at the tolerances of :func:`physics.flight.fly`
-   (:func:`physics.flight.integrate_drag_flight`): exact derivatives of the flow, with no
-   difference step to choose; the landing time moves by ``-dz / v_z``.
-6. Time-step refinement. The launch is ``scene.simulate``'s; its release is integrated again with
-   the returned run's step (``result.solver["dt"]``) and tolerances while the sensitivities are
-   propagated, and must reproduce the returned release state exactly.
+   Twist angles fixed by the model (a cable's) act on nothing and carry no sensitivity. Planar
+   models have no twist and no hidden frame state.
+4. Inside a step. A state interpolated on the step's cubic Hermite interpolant (where an event
+   is located) has the interpolated sensitivity, its twist with the same holonomy
+   (:func:`interpolated_sensitivity`).
 
-Finite differences of the simulator need tight Newton tolerances (``YParams.newton_rtol``,
-``newton_xtol``). A Newton solve stops at the first iterate within its tolerance, so the computed
-map is the exact one plus an error of the order of the tolerance, and that error is only
-piecewise smooth in the action: smooth while every step's iteration count stays the same, with
-a jump where one changes. A difference quotient differentiates the error along with the map, or
-divides a jump by its step; ``python -m benchmarks.sensitivity`` tabulates how far differences
-at loose tolerances are off (``docs/engine.md``). The sensitivities are the derivatives of the
-exact step map at the converged states, so they need no tight tolerances.
+The sensitivities are the derivatives of the exact step map at the converged states: they need
+no tight Newton tolerances, unlike finite differences of the solver's output.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from collections.abc import Callable
 
 import numpy as np
 from scipy.linalg.blas import dgbmv
 
-from physics.dynamics import Event, TimeStepper
-from physics.errors import LaunchError, NotDifferentiableError, SolverError
-from physics.flight import Drag, integrate_drag_flight, vacuum_time_of_flight
-from physics.launch import LaunchResult
+from physics.dynamics import TimeStepper
 from physics.model import Model
-from physics.scenes.ycatapult import Rig, YCatapult, YParams
 from physics.state import RodState
 
 __all__ = [
-    "ACTIONS",
-    "FD_STEPS",
+    "SUPPORTED_SCHEMES",
+    "StepSensitivity",
     "band_matmul",
+    "edge_tangents",
     "hermite_weights",
     "hold_sensitivity",
-    "landing_jacobian",
-    "launch_jacobian",
-    "launch_jacobian_fd",
-    "launch_sensitivities",
-    "LaunchSensitivity",
-    "relative_difference",
-    "StepSensitivity",
+    "initial_acceleration",
+    "interpolated_sensitivity",
+    "pull_sensitivity",
+    "step_coefficients",
+    "tangent_variation",
     "transport_holonomy",
 ]
 
-ACTIONS = ("pull", "angle", "yaw")
-# Central-difference steps (m, rad, rad). Against the sensitivities at tight tolerances (rtol 1e-11)
-# the realistic preset's differences agree to 2e-8 at 1e-4, 7e-8 at 1e-5 and 1e-6 at 1e-6 (noise
-# over the step); the paper preset's strongly curved map needs the smaller step: 2e-3 at 1e-4,
-# 2e-5 at 1e-5 (truncation, falling as step^2).
-FD_STEPS = (1e-5, 1e-5, 1e-5)
 SUPPORTED_SCHEMES = ("implicit_euler", "implicit_midpoint", "newmark")
-
-
-@dataclass(frozen=True)
-class LaunchSensitivity:
-    """A launch and the derivatives of its outcome with respect to (pull, angle, yaw).
-
-    Attributes:
-        result: the launch, as ``YCatapult.launch`` returns it.
-        jacobian: (2, 3) d(range, lateral) / d(pull, angle, yaw) (m/m, m/rad, m/rad).
-        release_time: (3,) d(release time) / d(action) (s/m, s/rad, s/rad).
-        release_position, release_velocity: (3, 3) derivatives of the bird's release position
-            (m per action unit) and velocity (m/s per action unit), one column per action.
-    """
-
-    result: LaunchResult
-    jacobian: np.ndarray
-    release_time: np.ndarray
-    release_position: np.ndarray
-    release_velocity: np.ndarray
-
-
-def launch_jacobian(
-    scene: YCatapult, pull: float, angle: float, yaw: float = 0.0
-) -> tuple[LaunchResult, np.ndarray]:
-    """The launch ``scene.launch(pull, angle, yaw)`` and the (2, 3) Jacobian of its landing point
-    d(range, lateral) / d(pull, angle, yaw) in m/m, m/rad, m/rad, by forward sensitivities.
-
-    Raises :class:`~physics.errors.LaunchError` if the launch did not complete and
-    :class:`~physics.errors.NotDifferentiableError` if it completed without a derivative there.
-    """
-    sens = launch_sensitivities(scene, pull, angle, yaw)
-    return sens.result, sens.jacobian
-
-
-def launch_sensitivities(
-    scene: YCatapult, pull: float, angle: float, yaw: float = 0.0
-) -> LaunchSensitivity:
-    """The launch and the sensitivities of its release and landing (see the module docstring).
-
-    The sensitivities ride along ``scene.simulate``'s release (its ``observer``), the run that
-    is returned after any time-step refinement. Raises :class:`~physics.errors.LaunchError` if the
-    launch did not complete, ValueError for adaptive time steps (not differentiated).
-    """
-    p = scene.params
-    if p.adaptive_tolerance is not None:
-        raise ValueError(
-            "adaptive_tolerance must be None for sensitivities: the adaptive step sizes depend "
-            "on the action and are not differentiated"
-        )
-    if p.scheme not in SUPPORTED_SCHEMES:
-        raise ValueError(f"scheme must be one of {SUPPORTED_SCHEMES}, got {p.scheme!r}")
-    d_target = -np.column_stack(_direction_derivatives(pull, angle, yaw))
-    trackers: list[StepSensitivity] = []
-
-    def track(model: Model, rig: Rig, held: RodState) -> StepSensitivity:
-        dq0, stiffness = hold_sensitivity(model, held, rig.pouch, d_target)
-        da0 = _initial_acceleration(model, stiffness, dq0)
-        trackers.append(StepSensitivity(model, dq0, np.zeros_like(dq0), da0))
-        return trackers[-1]
-
-    launch = scene.simulate(pull, angle, yaw, observer=track)
-    result = launch.result
-    if result.status != "ok" or launch.release is None:
-        raise LaunchError(
-            f"the launch did not complete ({result.status}): {result.message}", result
-        )
-    model, pouch, sep, tracker = launch.model, launch.rig.pouch, launch.release, trackers[-1]
-    event = scene.separation_event(model, pouch)
-    try:
-        d_time, d_state_q, d_state_v = release_sensitivity(model, tracker, sep, pouch, event)
-        dofs = model.node_dofs[pouch]
-        d_pos, d_vel = d_state_q[dofs], d_state_v[dofs]
-        jac = landing_jacobian(p, result, d_pos, d_vel)
-    except SolverError as exc:
-        raise NotDifferentiableError(f"no derivative at this action: {exc}", result) from exc
-    return LaunchSensitivity(result, jac, d_time, d_pos, d_vel)
-
-
-def launch_jacobian_fd(
-    scene: YCatapult,
-    pull: float,
-    angle: float,
-    yaw: float = 0.0,
-    steps: tuple[float, float, float] = FD_STEPS,
-) -> tuple[LaunchResult, np.ndarray]:
-    """The launch and the (2, 3) landing Jacobian by central differences (1 + 6 launches).
-
-    ``steps`` are the differences in pull (m), angle (rad) and yaw (rad); see :data:`FD_STEPS`.
-    Use tight Newton tolerances (module docstring). Raises :class:`~physics.errors.LaunchError`
-    if any of the launches did not complete.
-    """
-    action = np.array([pull, angle, yaw], dtype=float)
-    centre = _completed(scene, action)
-    jac = np.empty((2, 3))
-    for j, step in enumerate(steps):
-        if not step > 0.0:
-            raise ValueError(f"steps[{j}] ({ACTIONS[j]}) must be positive, got {step}")
-        offset = np.zeros(3)
-        offset[j] = step
-        hi, lo = _completed(scene, action + offset), _completed(scene, action - offset)
-        jac[:, j] = (_landing(hi) - _landing(lo)) / (2.0 * step)
-    return centre, jac
-
-
-def relative_difference(exact: np.ndarray, approx: np.ndarray) -> float:
-    """Largest over action columns of |exact - approx| / |exact| (Euclidean over the outputs)."""
-    errors = np.linalg.norm(exact - approx, axis=0) / np.linalg.norm(exact, axis=0)
-    return float(errors.max())
+# The change of a step's dead load (N per unit of each direction, (n_dofs, k)) at a time (s).
+LoadDerivative = Callable[[float], np.ndarray]
 
 
 # ---------------------------------------------------------------------------------- hold
@@ -240,22 +106,42 @@ def hold_sensitivity(
     return jac.solve(rhs), stiffness
 
 
-def _direction_derivatives(pull: float, angle: float, yaw: float) -> list[np.ndarray]:
-    """d(pull u(angle, yaw)) / d(pull, angle, yaw): the hand's target moves by minus these."""
-    ca, sa, cy, sy = math.cos(angle), math.sin(angle), math.cos(yaw), math.sin(yaw)
-    return [
-        np.array([ca * cy, ca * sy, sa]),
-        pull * np.array([-sa * cy, -sa * sy, ca]),
-        pull * np.array([-ca * sy, ca * cy, 0.0]),
-    ]
+def pull_sensitivity(
+    model: Model,
+    state: RodState,
+    pattern: np.ndarray,
+    d_load: np.ndarray,
+    d_target: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sensitivity of a static equilibrium ``state`` held by a displacement-controlled pull
+    (:class:`~physics.statics.Pull`: the dead load ``lambda pattern`` keeps ``pattern . q`` at its
+    target) to a change ``d_load`` (n_dofs, k; N) of the other dead loads and ``d_target`` (k,;
+    m) of the pull's target, the pattern fixed.
+
+    Returns the sensitivity of the coordinates (n_dofs, k), of the pull's force ``lambda`` (k,;
+    N) and the band of the stiffness ``K`` at ``state``. The fixed DOFs do not move.
+    """
+    jac = model.new_jacobian()
+    model.assemble(state.q, state, jacobian=jac)
+    band = jac.ab.copy()
+    rhs = np.where(model.fixed[:, None], 0.0, d_load)
+    solved = jac.solve(np.column_stack([rhs, pattern]))
+    by_load, by_force = solved[:, :-1], solved[:, -1]
+    d_force = (d_target - pattern @ by_load) / float(pattern @ by_force)
+    return by_load + np.outer(by_force, d_force), d_force, band
 
 
-def _initial_acceleration(model: Model, stiffness: np.ndarray, dq: np.ndarray) -> np.ndarray:
-    """Sensitivity of the released hold's acceleration ``-(grad E - f) / M`` (Newmark's a_0)."""
-    force = band_matmul(stiffness, model.half_width, dq)
+def initial_acceleration(
+    model: Model, stiffness: np.ndarray, dq: np.ndarray, d_load: np.ndarray | None = None
+) -> np.ndarray:
+    """Sensitivity of the acceleration ``(f - grad E) / M`` of a state at rest (Newmark's
+    ``a_0``), for coordinate sensitivities ``dq`` and a dead-load change ``d_load`` (N)."""
+    force = -band_matmul(stiffness, model.half_width, dq)
+    if d_load is not None:
+        force += d_load
     free = ~model.fixed
     da = np.zeros_like(dq)
-    da[free] = -force[free] / model.mass[free, None]
+    da[free] = force[free] / model.mass[free, None]
     return da
 
 
@@ -264,6 +150,13 @@ class StepSensitivity:
     """Propagates sensitivities through the accepted steps of :func:`~physics.dynamics.integrate`
     (pass it as ``on_step``).
 
+    Args:
+        model: the model integrated.
+        dq, dv, da: the sensitivities (n_dofs, k) of the start state.
+        d_load: None (the dead load does not depend on the directions) or ``d_load(t)``, the
+            change (n_dofs, k; N) of the dead load applied at time ``t`` (s), where the scheme
+            evaluates a step's loads.
+
     Attributes:
         dq, dv, da: sensitivities (n_dofs, k) of the current state's coordinates, rates and
             (Newmark) accelerations, in the gauge of the module docstring.
@@ -271,8 +164,16 @@ class StepSensitivity:
             holonomy fold, dv_new), for the event's interpolant.
     """
 
-    def __init__(self, model: Model, dq: np.ndarray, dv: np.ndarray, da: np.ndarray) -> None:
+    def __init__(
+        self,
+        model: Model,
+        dq: np.ndarray,
+        dv: np.ndarray,
+        da: np.ndarray,
+        d_load: LoadDerivative | None = None,
+    ) -> None:
         self.model = model
+        self.d_load = d_load
         self.dq, self.dv, self.da = dq, dv, da
         self.last: tuple | None = None
         self._jac = model.new_jacobian()
@@ -283,24 +184,27 @@ class StepSensitivity:
         if name not in SUPPORTED_SCHEMES:
             raise ValueError(f"sensitivities support the schemes {SUPPORTED_SCHEMES}, got {name!r}")
         c, c_v, c_a = step_coefficients(name, dt, model.damping)
-        if name == "implicit_midpoint":
-            y = 0.5 * (old.q + new.q)
-            t_y = edge_tangents(model, y)
-        else:
-            y, t_y = new.q, new.tangents
         self._jac.ab[:] = stepper.last_jacobian.ab  # J at the converged y, not yet factorised
-        dt_old = tangent_variation(model, old.q, self.dq)
-        psi = self.twist_vector(transport_holonomy(old.tangents, t_y, dt_old, 0.0))
         rhs = model.mass[:, None] * (c * self.dq + c_v * self.dv + c_a * self.da)
-        rhs -= band_matmul(self._jac.ab, model.half_width, psi) - c * model.mass[:, None] * psi
+        if self.d_load is not None:
+            rhs += self.d_load(old.time + stepper.load_fraction * dt)
+        if not model.planar:
+            midpoint = name == "implicit_midpoint"
+            t_y = edge_tangents(model, 0.5 * (old.q + new.q)) if midpoint else new.tangents
+            dt_old = tangent_variation(model, old.q, self.dq)
+            psi = self.twist_vector(transport_holonomy(old.tangents, t_y, dt_old, 0.0))
+            rhs -= band_matmul(self._jac.ab, model.half_width, psi) - c * model.mass[:, None] * psi
         rhs[model.fixed] = 0.0
         dy = self._jac.solve(rhs)
         dq_new, dv_new, da_new = _update(name, dt, self.dq, self.dv, self.da, dy)
         for d in (dq_new, dv_new, da_new):
             d[model.fixed] = 0.0
         self.last = (old, new, self.dq, self.dv, dq_new.copy(), dv_new)
-        dt_new = tangent_variation(model, new.q, dq_new)
-        dq_new += self.twist_vector(transport_holonomy(old.tangents, new.tangents, dt_old, dt_new))
+        if not model.planar:
+            dt_new = tangent_variation(model, new.q, dq_new)
+            dq_new += self.twist_vector(
+                transport_holonomy(old.tangents, new.tangents, dt_old, dt_new)
+            )
         self.dq, self.dv, self.da = dq_new, dv_new, da_new
 
     def twist_vector(self, angles: np.ndarray) -> np.ndarray:
@@ -377,41 +281,7 @@ def band_matmul(ab: np.ndarray, half_width: int, x: np.ndarray) -> np.ndarray:
     return np.column_stack(cols)
 
 
-# ---------------------------------------------------------------------------------- release
-def release_sensitivity(
-    model: Model, tracker: StepSensitivity, sep: RodState, pouch: int, event: Event
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sensitivities of the release time (k,) and of the release state's coordinates and rates
-    (n_dofs, k each), from the event's step held by ``tracker``."""
-    old, new, dq0, dv0, dq1, dv1 = tracker.last
-    w_q, w_v, w_a = hermite_weights(old.time, new.time, sep.time)
-    dq = w_q[0] * dq0 + w_q[1] * dv0 + w_q[2] * dq1 + w_q[3] * dv1
-    dv = w_v[0] * dq0 + w_v[1] * dv0 + w_v[2] * dq1 + w_v[3] * dv1
-    d_old = tangent_variation(model, old.q, dq0)
-    dq += tracker.twist_vector(
-        transport_holonomy(old.tangents, sep.tangents, d_old, tangent_variation(model, sep.q, dq))
-    )
-    # Rates of the interpolated state, its twist in the same gauge (its frames move from old's).
-    rate_q = sep.v[:, None].copy()
-    rate_q += tracker.twist_vector(
-        transport_holonomy(old.tangents, sep.tangents, 0.0, tangent_variation(model, sep.q, rate_q))
-    )
-    rate_v = (w_a[0] * old.q + w_a[1] * old.v + w_a[2] * new.q + w_a[3] * new.v)[:, None]
-    g_a, g_t = _separation_derivatives(model, sep, pouch, event, (dq, dv), (rate_q, rate_v))
-    if g_t != 0.0:
-        d_time = -g_a / g_t
-    elif not g_a.any() and sep.time == new.time:
-        # A slack band pushes with exactly zero force: the event stops on the step's end, where
-        # the force first vanishes, and the located time does not move with the action.
-        d_time = np.zeros_like(g_a)
-    else:
-        raise SolverError(
-            "the separation force touches zero without crossing it: the release time has no "
-            "derivative at this action"
-        )
-    return d_time, dq + rate_q * d_time, dv + rate_v * d_time
-
-
+# ---------------------------------------------------------------------------------- inside a step
 def hermite_weights(t0: float, t1: float, t: float) -> tuple[tuple[float, ...], ...]:
     """Weights of (q0, v0, q1, v1) in the cubic Hermite interpolant on [t0, t1] (s) at ``t``
     and in its first and second time derivatives (as :func:`physics.dynamics.hermite_state`)."""
@@ -433,81 +303,30 @@ def hermite_weights(t0: float, t1: float, t: float) -> tuple[tuple[float, ...], 
     return w_q, w_v, w_a
 
 
-def _separation_derivatives(model, sep, pouch, event, along_a, along_t):
-    """Derivatives of the separation event (the pouch's push on the bird along its velocity,
-    ``m_b / m_pouch (-grad E)_pouch . v / |v|``, N) along the action sensitivities and along
-    time."""
-    dofs = model.node_dofs[pouch]
-    jac = model.new_jacobian()
-    ev = model.assemble(sep.q, sep, dead_load=np.zeros(model.n_dofs), jacobian=jac)
-    share = model.point_masses[pouch] / model.node_mass[pouch]
-    force = -ev.residual[dofs]
-    v = sep.v[dofs]
-    speed = float(np.linalg.norm(v))
-    if speed == 0.0:
-        raise SolverError("the bird separated at rest: the release has no direction to follow")
-    direction = v / speed
-    value = share * float(force @ direction)
-    scene_value = float(event.function(sep))
-    if abs(value - scene_value) > 1e-9 * share * float(np.linalg.norm(force)):
-        raise SolverError(
-            f"the separation event ({scene_value!r} N) is not the contact force this "
-            f"derivative assumes ({value!r} N)"
+def interpolated_sensitivity(
+    tracker: StepSensitivity, state: RodState
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Sensitivities (n_dofs, k) of the coordinates and rates of ``state``, interpolated inside
+    the last step of ``tracker`` (as :func:`physics.dynamics.hermite_state` interpolates it),
+    and the rates of that state's coordinates and of its rates along time (n_dofs, 1 each), in
+    the gauge of the module docstring (its frames move from the step's start)."""
+    model = tracker.model
+    old, new, dq0, dv0, dq1, dv1 = tracker.last
+    w_q, w_v, w_a = hermite_weights(old.time, new.time, state.time)
+    dq = w_q[0] * dq0 + w_q[1] * dv0 + w_q[2] * dq1 + w_q[3] * dv1
+    dv = w_v[0] * dq0 + w_v[1] * dv0 + w_v[2] * dq1 + w_v[3] * dv1
+    rate_q = state.v[:, None].copy()
+    rate_v = (w_a[0] * old.q + w_a[1] * old.v + w_a[2] * new.q + w_a[3] * new.v)[:, None]
+    if not model.planar:
+        d_old = tangent_variation(model, old.q, dq0)
+        dq += tracker.twist_vector(
+            transport_holonomy(
+                old.tangents, state.tangents, d_old, tangent_variation(model, state.q, dq)
+            )
         )
-    normal = (force - direction * float(force @ direction)) / speed
-
-    def derivative(dq: np.ndarray, dv: np.ndarray) -> np.ndarray:
-        d_force = -band_matmul(jac.ab, model.half_width, dq)[dofs]
-        return share * (direction @ d_force + normal @ dv[dofs])
-
-    return derivative(*along_a), float(derivative(*along_t)[0])
-
-
-# ---------------------------------------------------------------------------------- flight
-def landing_jacobian(
-    params: YParams, result: LaunchResult, d_pos: np.ndarray, d_vel: np.ndarray
-) -> np.ndarray:
-    """d(range, lateral) (2, k) of the flight from the release of ``result``, for release
-    position and velocity sensitivities ``d_pos``, ``d_vel`` (3, k)."""
-    pos, vel = np.array(result.release_position), np.array(result.release_velocity)
-    g = params.gravity
-    k = 0.0
-    if params.drag:
-        k = Drag(params.drag_coefficient, params.bird_diameter, params.air_density).factor(
-            params.bird_mass
+        rate_q += tracker.twist_vector(
+            transport_holonomy(
+                old.tangents, state.tangents, 0.0, tangent_variation(model, state.q, rate_q)
+            )
         )
-    if k == 0.0:
-        return _vacuum_landing_jacobian(pos, vel, d_pos, d_vel, g)
-    return _drag_landing_jacobian(pos, vel, d_pos, d_vel, g, k)
-
-
-def _vacuum_landing_jacobian(pos, vel, d_pos, d_vel, g) -> np.ndarray:
-    """Closed form: ``x + t_f v`` with ``z + v_z t_f - g t_f^2 / 2 = 0``."""
-    tf = vacuum_time_of_flight(vel[2], pos[2], g)
-    d_tf = -(d_pos[2] + tf * d_vel[2]) / (vel[2] - g * tf)
-    return d_pos[:2] + tf * d_vel[:2] + np.outer(vel[:2], d_tf)
-
-
-def _drag_landing_jacobian(pos, vel, d_pos, d_vel, g, k) -> np.ndarray:
-    """The flight with quadratic drag (``k``, 1/m) and its variational equations, to z = 0."""
-    n_cols = d_pos.shape[1]
-    state = np.concatenate([pos, vel, np.vstack([d_pos, d_vel]).ravel()])
-    end = integrate_drag_flight(state, k, gravity=g).state
-    dp = end[6:].reshape(6, n_cols)[:3]
-    d_tf = -dp[2] / end[5]
-    return dp[:2] + np.outer(end[3:5], d_tf)
-
-
-def _completed(scene: YCatapult, action: np.ndarray) -> LaunchResult:
-    result = scene.launch(*action)
-    if result.status != "ok":
-        raise LaunchError(
-            f"the launch at {dict(zip(ACTIONS, action.tolist(), strict=True))} did not complete "
-            f"({result.status}): {result.message}",
-            result,
-        )
-    return result
-
-
-def _landing(result: LaunchResult) -> np.ndarray:
-    return np.array([result.range, result.lateral])
+    return dq, dv, rate_q, rate_v

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -53,6 +53,7 @@ class StaticResult:
         newton_iterations: total over all increments.
         residual_norm: of the last solve (N).
         pull_force: size of the pulling force of a :class:`Pull` (N), else 0.
+        elastic: the stretch, bend and twist energies (J) of the equilibrium.
     """
 
     state: RodState
@@ -61,6 +62,13 @@ class StaticResult:
     newton_iterations: int
     residual_norm: float
     pull_force: float = 0.0
+    elastic: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def elastic_energy(self) -> float:
+        """The elastic energy (J) of the equilibrium, as :meth:`Model.elastic_energy` gives it."""
+        stretch, bend, twist = (float(e) for e in self.elastic)
+        return stretch + bend + twist
 
 
 def solve_static(
@@ -135,6 +143,7 @@ def solve_static(
         iterations,
         0.0 if res is None else res.residual_norm,
         path.pull_force,
+        full.elastic.copy(),
     )
 
 

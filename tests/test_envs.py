@@ -25,8 +25,8 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
 import catapult_env
+from agents.classical import seed_energy_pull
 from catapult_env import FAILURE_MARGIN, SHAPED_FAILURE_REWARD, grid_landings
-from physics.scenes.ycatapult import seed_energy_pull
 
 Y_ID, BEAM_ID = "YCatapult-v0", "BeamCatapult-v0"
 COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}

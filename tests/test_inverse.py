@@ -20,6 +20,7 @@ from agents.classical import (
     NewtonSolver,
     SecantSolver,
     SeedEnergySolver,
+    seed_energy_pull,
 )
 from agents.preferred_hit import AngleChoiceSolver, Preference, SurrogateSolver
 from catapult_cli.main import main
@@ -36,6 +37,7 @@ from studies.aiming import (
     table,
 )
 
+SEED_ANGLE = math.radians(45.0)
 COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 ANGLE_MAX = math.radians(60.0)
 BOUNDS = {"pull": (0.03, 0.3), "angle": (0.0, ANGLE_MAX)}
@@ -101,7 +103,8 @@ def test_newton_with_forward_sensitivities_needs_fewer_simulations(problem):
 
 
 def test_launcher_jacobian_matches_central_differences_column_by_column():
-    # Tight Newton tolerances make the launch smooth enough to difference (physics/sensitivity).
+    # Tight Newton tolerances make the launch smooth enough to difference
+    # (physics/scenes/sensitivity).
     tight = PRESETS["realistic"].with_values(**COARSE, newton_rtol=1e-11, newton_xtol=1e-13)
     problem = AimProblem(YCatapult(tight), YAW_BOUNDS, (0.2, 23.0), 0.45, math.radians(9.0))
     action = {"pull": 0.2, "angle": 0.6, "yaw": 0.1}
@@ -116,8 +119,8 @@ def test_launcher_jacobian_matches_central_differences_column_by_column():
 
 
 def test_a_launch_without_a_derivative_keeps_its_landing(problem, monkeypatch):
-    import physics.sensitivity as sensitivity
-    from physics.errors import NotDifferentiableError
+    import physics.scenes.sensitivity as sensitivity
+    from physics.launch import NotDifferentiableError
 
     action = {"pull": 0.2, "angle": 0.6}
     completed = problem.scene.launch(**action)
@@ -135,8 +138,9 @@ def test_a_launch_without_a_derivative_keeps_its_landing(problem, monkeypatch):
 def test_sensitivities_raise_a_typed_error_where_the_release_has_no_derivative(
     scene, monkeypatch
 ):
-    import physics.sensitivity as sensitivity
-    from physics.errors import NotDifferentiableError, SolverError
+    import physics.scenes.sensitivity as sensitivity
+    from physics.errors import SolverError
+    from physics.launch import NotDifferentiableError
 
     def kinked(*args):
         raise SolverError("the separation force touches zero without crossing it")
@@ -353,3 +357,24 @@ def test_cli_evaluates_resumably_and_writes_table_and_plot(tmp_path, capsys):
     assert len(read_rows(tmp_path / "results.jsonl")) == 4
     with pytest.raises(SystemExit):
         main([*args[:6], "--methods", "nonsense"])
+
+
+# ---------------------------------------------------------------------------------- seed method
+def test_seed_inverse_method_stores_the_energy_but_misses_the_range():
+    """The returned pull stores m v^2 / 2 with v from R = v^2 sin(2 theta) / g; simulated, it
+    falls short of the target: the structure keeps part of the energy."""
+    scene = YCatapult(
+        PRESETS["realistic"].with_values(**COARSE, drag=False, string_law="hookean")
+    )
+    target = 20.0
+    pull = seed_energy_pull(scene, target, SEED_ANGLE)
+    p = scene.params
+    needed = 0.5 * p.bird_mass * p.gravity * target / math.sin(2.0 * SEED_ANGLE)
+    assert scene.stored_energy(pull, SEED_ANGLE) == pytest.approx(needed, rel=1e-4)
+    r = scene.launch(pull, SEED_ANGLE)
+    assert r.status == "ok"
+    assert r.range < 0.99 * target
+    with pytest.raises(ValueError, match="target_range"):
+        seed_energy_pull(scene, 1e4, SEED_ANGLE)
+    with pytest.raises(ValueError, match="target_range"):
+        seed_energy_pull(scene, -1.0, SEED_ANGLE)

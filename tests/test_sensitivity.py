@@ -1,11 +1,12 @@
-"""Forward sensitivities (physics.sensitivity) against central finite differences.
+"""Forward sensitivities (physics.sensitivity, physics.scenes.sensitivity) against central
+finite differences.
 
 Every piece is checked against differences of the function it linearises: the holonomy of
 parallel transport (the frames' local geometry), the completed step Jacobian (the residual), the
 hold (the static solve), one step of each scheme (the stepper, with the hidden reference frames
 perturbed consistently), the flight (physics.flight.fly), and the whole launch (the scene) with
 its release time. Finite differences of solver output use tight Newton tolerances (see the
-module docstring of physics.sensitivity).
+module docstring of physics.scenes.sensitivity).
 """
 
 from __future__ import annotations
@@ -17,20 +18,23 @@ import numpy as np
 import pytest
 
 from physics.dynamics import accelerations, integrate, make_stepper
-from physics.errors import LaunchError
 from physics.flight import Drag, fly
 from physics.frames import parallel_transport
+from physics.launch import LaunchError
 from physics.newton import NewtonOptions
-from physics.scenes.ycatapult import PRESETS, YCatapult
-from physics.sensitivity import (
-    StepSensitivity,
-    edge_tangents,
-    hold_sensitivity,
+from physics.scenes.beam import BeamCatapult, BeamParams
+from physics.scenes.sensitivity import (
     landing_jacobian,
     launch_jacobian,
     launch_jacobian_fd,
     launch_sensitivities,
     relative_difference,
+)
+from physics.scenes.ycatapult import PRESETS, YCatapult
+from physics.sensitivity import (
+    StepSensitivity,
+    edge_tangents,
+    hold_sensitivity,
     transport_holonomy,
 )
 from physics.state import RodState
@@ -254,6 +258,37 @@ def test_jacobian_is_of_the_refined_run():
     assert result.solver["dt"] == pytest.approx(2e-3)
     _, fd = launch_jacobian_fd(scene, *ACTION)
     assert relative_difference(jac, fd) < 1e-4
+
+
+@pytest.mark.parametrize(
+    ("params", "action"),
+    [
+        (BeamParams(**TIGHT), (0.2, math.radians(20.0))),
+        (BeamParams(n_nodes=20, scheme="newmark", drag=True, **TIGHT), (0.3, math.radians(35.0))),
+        (BeamParams(n_nodes=20, scheme="implicit_euler", dt=1e-3, **TIGHT), (0.1, 0.1)),
+    ],
+)
+def test_beam_launch_jacobian_matches_fd(params, action):
+    """The beam (planar; the hand lets go over 25 ms, the clamp angle turns the whole beam):
+    landing and release time within 1e-4 relative of central differences."""
+    scene = BeamCatapult(params)
+    sens = launch_sensitivities(scene, *action)
+    assert sens.result.to_dict() | {"wall_time": 0} == scene.launch(*action).to_dict() | {
+        "wall_time": 0
+    }
+    assert sens.actions == ("pull", "angle")
+    fd_result, fd = launch_jacobian_fd(scene, *action)
+    assert fd_result.range == sens.result.range
+    assert relative_difference(sens.jacobian, fd) < 1e-4
+    assert np.all(sens.jacobian[1] == 0.0)  # a planar launch has no lateral offset
+    assert sens.jacobian[0, 0] > 1.0 and abs(sens.jacobian[0, 1]) > 0.1
+    h = 1e-5
+    for j in range(2):
+        step = np.zeros(2)
+        step[j] = h
+        hi, lo = scene.launch(*(action + step)), scene.launch(*(action - step))
+        fd_time = (hi.release_time - lo.release_time) / (2 * h)
+        assert sens.release_time[j] == pytest.approx(fd_time, rel=1e-4, abs=1e-6)
 
 
 def test_release_time_sensitivity_matches_fd():

@@ -28,7 +28,6 @@ from physics.scenes.ycatapult import (
     YParams,
     launch_direction,
     pull_from_backward_displacement,
-    seed_energy_pull,
 )
 
 ANGLE = PAPER_ACTION["angle"]
@@ -344,25 +343,6 @@ def test_garden_catapult_launches_forwards(garden):
     assert r.range > 10.0
     assert 0.8 < r.efficiency < 1.0
     assert r.launch_angle == pytest.approx(45.0, abs=5.0)
-
-
-# ---------------------------------------------------------------------------------- seed method
-def test_seed_inverse_method_stores_the_energy_but_misses_the_range():
-    """The returned pull stores m v^2 / 2 with v from R = v^2 sin(2 theta) / g; simulated, it
-    falls short of the target: the structure keeps part of the energy."""
-    scene = YCatapult(REALISTIC)
-    target = 20.0
-    pull = seed_energy_pull(scene, target, ANGLE)
-    p = scene.params
-    needed = 0.5 * p.bird_mass * p.gravity * target / math.sin(2.0 * ANGLE)
-    assert scene.stored_energy(pull, ANGLE) == pytest.approx(needed, rel=1e-4)
-    r = scene.launch(pull, ANGLE)
-    assert r.status == "ok"
-    assert r.range < 0.99 * target
-    with pytest.raises(ValueError, match="target_range"):
-        seed_energy_pull(scene, 1e4, ANGLE)
-    with pytest.raises(ValueError, match="target_range"):
-        seed_energy_pull(scene, -1.0, ANGLE)
 
 
 # ---------------------------------------------------------------------------------- input

@@ -39,6 +39,7 @@ the cheaper fidelity levels (``with_fidelity``) and their errors are in ``docs/a
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
@@ -52,7 +53,9 @@ from physics.materials import Material, get_material
 from physics.model import STANDARD_GRAVITY, Model
 from physics.network import RodNetwork
 from physics.newton import DEFAULT_NEWTON, NewtonOptions
+from physics.scenes.sensitivity import ReleaseLinearization
 from physics.sections import Rectangle
+from physics.sensitivity import band_matmul, pull_sensitivity
 from physics.state import Loads, RodState
 from physics.statics import Pull, solve_static
 from physics.validation import (
@@ -197,6 +200,11 @@ def with_fidelity(params: BeamParams, level: str) -> BeamParams:
     raise ValueError(f"fidelity must be one of {list(FIDELITIES)}, got {level!r}")
 
 
+# Called when the hand starts to let go, with the release's linearisation (for the sensitivities
+# of physics.scenes.sensitivity): returns the release's on_step callback.
+Observer = Callable[[ReleaseLinearization], Callable | None]
+
+
 @dataclass
 class BeamLaunch:
     """Everything a launch computed, for plots: the result and the key states."""
@@ -212,6 +220,7 @@ class BeamCatapult:
     """The beam catapult scene: ``launch(pull, angle)`` -> :class:`LaunchResult`."""
 
     name = "beam"
+    action_names = ("pull", "angle")
 
     def __init__(self, params: BeamParams | None = None) -> None:
         self.params = params or BeamParams()
@@ -220,8 +229,16 @@ class BeamCatapult:
         """Pull the tip back by ``pull`` (m) with the beam leaning back by ``angle`` (rad)."""
         return self.simulate(pull, angle).result
 
-    def simulate(self, pull: float, angle: float) -> BeamLaunch:
-        """As :meth:`launch`, keeping the model and states."""
+    def simulate(
+        self, pull: float, angle: float, *, observer: Observer | None = None
+    ) -> BeamLaunch:
+        """As :meth:`launch`, keeping the model and states.
+
+        ``observer(linearization)``, if given, is called when the hand starts to let go with
+        the release's :class:`~physics.scenes.sensitivity.ReleaseLinearization` and returns the
+        ``on_step`` callback of the release's :func:`~physics.dynamics.integrate` (forward
+        sensitivities).
+        """
         p = self.params
         pull = check_range("pull", pull, 0.0, 0.8 * p.length, lo_inclusive=False)
         angle = check_range("clamp angle", angle, 0.0, np.radians(MAX_CLAMP_ANGLE_DEG))
@@ -242,9 +259,12 @@ class BeamCatapult:
             return BeamLaunch(result, model, model.rest_state(), None, [])
         result.pull_force = held.pull_force
         self._hand = (Loads(forces={tip: -forward * held.pull_force}), held.state.time)
-        result.stored_energy = model.elastic_energy(held.state)
+        result.stored_energy = held.elastic_energy
         result.warnings.extend(self._yield_warnings(model, held.state))
-        launch = self._release(model, held.state, tip, prev, forward, result)
+        on_step = None
+        if observer is not None:
+            on_step = observer(self._linearization(model, held, tip, prev, forward))
+        launch = self._release(model, held.state, tip, prev, forward, result, on_step)
         result.wall_time = time.perf_counter() - started
         return launch
 
@@ -265,7 +285,7 @@ class BeamCatapult:
         net.add_mass(rod.nodes[-1], p.bird_mass)
         return Model(net, gravity=p.gravity), rod.nodes[-1], rod.nodes[-2]
 
-    def _release(self, model, held, tip, prev, forward, result) -> BeamLaunch:
+    def _release(self, model, held, tip, prev, forward, result, on_step=None) -> BeamLaunch:
         """Let go (the hand's force falls to zero over ``release_duration``) and follow the
         beam until the bird separates: the first time the contact force would turn tensile."""
         p = self.params
@@ -274,7 +294,9 @@ class BeamCatapult:
         separation = self._separation_event(model, tip, prev)
         result.solver = stats
         try:
-            out = self._run(model, held, held.time + p.max_time, [separation], stats, path)
+            out = self._run(
+                model, held, held.time + p.max_time, [separation], stats, path, on_step
+            )
         except SolverError as exc:
             result.status, result.message = "failed", f"release: {exc}"
             return BeamLaunch(result, model, held, None, path)
@@ -344,7 +366,7 @@ class BeamCatapult:
         """Fraction of the hand's force still acting at time ``t`` (s) after letting go at t0."""
         return max(0.0, 1.0 - (t - t0) / self.params.release_duration)
 
-    def _run(self, model, state, t_limit, events, stats, path):
+    def _run(self, model, state, t_limit, events, stats, path, on_step=None):
         """Integrate until a terminal event or ``t_limit``; raises
         :class:`~physics.errors.SolverError` if the solve failed."""
         p = self.params
@@ -362,12 +384,102 @@ class BeamCatapult:
             load_scale=lambda t: self._hand_scale(t, t0),
             options=p.newton,
             error_tolerance=p.adaptive_tolerance,
+            on_step=on_step,
         )
         stats["steps"] += out.n_steps
         stats["newton_iterations"] += out.n_newton
         stats["rejected_steps"] += out.n_rejected
         path.extend(out.states)
         return out
+
+    # ------------------------------------------------------------------ sensitivities
+    def _linearization(self, model, held, tip, prev, forward) -> ReleaseLinearization:
+        """The release's linearisation, in the frame that turns with the clamp angle.
+
+        The clamp angle turns the whole beam, its clamp and the pull's direction about the base;
+        the elastic energy does not change under that rotation, gravity does. In the beam's own
+        frame the angle is a rotation of gravity alone, by minus the angle (``-G g`` on every
+        node, ``G (x, z) = (-z, x)`` the generator of a rotation in the x-z plane) and the pull
+        (its distance along a fixed direction) is a change of the pull's target: the fixed DOFs
+        do not move, and the hand's force changes only in size. Positions and velocities turn
+        back into the world at the release (:meth:`_bird_release`).
+        """
+        pattern = np.zeros(model.n_dofs)
+        pattern[model.node_dofs[tip]] = -forward
+        gravity = model.gravity_vector
+        d_gravity = np.zeros((model.n_dofs, 2))
+        xs, zs = model.node_dofs[:, 0], model.node_dofs[:, 1]
+        d_gravity[xs, 1] = gravity[zs]  # -G (0, f_z) = (f_z, 0)
+        d_gravity[zs, 1] = -gravity[xs]
+        d_hold, d_force, stiffness = pull_sensitivity(
+            model, held.state, pattern, d_gravity, np.array([1.0, 0.0])
+        )
+        d_hand = np.outer(pattern, d_force)
+        t0 = self._hand[1]
+
+        def d_load(t: float) -> np.ndarray:
+            return d_gravity + self._hand_scale(t, t0) * d_hand
+
+        def event_derivatives(sep, along_a, along_t):
+            return self._separation_derivatives(model, tip, prev, d_hand, sep, along_a, along_t)
+
+        def bird_release(sep, dq, dv):
+            return self._bird_release(model, tip, sep, dq, dv)
+
+        return ReleaseLinearization(
+            self.action_names,
+            model,
+            held.state,
+            d_hold,
+            stiffness,
+            event_derivatives,
+            bird_release,
+            d_load,
+        )
+
+    def _separation_derivatives(self, model, tip, prev, d_hand, sep, along_a, along_t):
+        """Derivatives of the contact force (``m_b / m_t`` times the elastic and hand forces on
+        the tip along its forward normal, N) along the action sensitivities (the hand's force
+        changing by ``d_hand``) and along time (the hand letting go)
+        (:data:`physics.scenes.sensitivity.EventDerivatives`)."""
+        dofs = model.node_dofs[tip]
+        hand, t0 = self._hand
+        hand_force = model.dead_load_vector(hand) - model.gravity_vector
+        share = self.params.bird_mass / model.node_mass[tip]
+        scale = self._hand_scale(sep.time, t0)
+        jac = model.new_jacobian()
+        ev = model.assemble(sep.q, sep, dead_load=scale * hand_force, jacobian=jac)
+        force = -ev.residual[dofs]
+        x = sep.q[model.node_dofs[[prev, tip]]]
+        edge = x[1] - x[0]
+        length = float(np.linalg.norm(edge))
+        t = edge / length
+        normal = np.array([t[1], -t[0]])
+        letting_go = sep.time - t0 < self.params.release_duration
+        d_scale = -1.0 / self.params.release_duration if letting_go else 0.0
+
+        def derivative(dq: np.ndarray, d_load: np.ndarray) -> np.ndarray:
+            d_force = -band_matmul(jac.ab, model.half_width, dq)[dofs] + d_load[dofs]
+            d_edge = dq[model.node_dofs[tip]] - dq[model.node_dofs[prev]]
+            d_t = (d_edge - np.outer(t, t @ d_edge)) / length
+            d_normal = np.array([d_t[1], -d_t[0]])
+            return share * (normal @ d_force + force @ d_normal)
+
+        g_a = derivative(along_a[0], scale * d_hand)
+        g_t = derivative(along_t[0], d_scale * hand_force[:, None])
+        return g_a, float(g_t[0])
+
+    def _bird_release(self, model, tip, sep, dq, dv):
+        """The bird's release position and velocity sensitivities (3, 2) in the world: the
+        beam's frame turned back by the clamp angle (``G (x - base)``, ``G v`` on the angle's
+        column), planar (x, z) as (x, 0, z)."""
+        dofs = model.node_dofs[tip]
+        base = np.array([0.0, self.params.base_height])
+        x, v = sep.q[dofs], sep.v[dofs]
+        d_pos, d_vel = dq[dofs].copy(), dv[dofs].copy()
+        d_pos[:, 1] += _turn(x - base)
+        d_vel[:, 1] += _turn(v)
+        return np.insert(d_pos, 1, 0.0, axis=0), np.insert(d_vel, 1, 0.0, axis=0)
 
     @staticmethod
     def _tip_frame(model, state, tip, prev):
@@ -451,3 +563,8 @@ class BeamCatapult:
                 f"{material.yield_strain:.2e} of {material.name}: the beam would deform plastically"
             ]
         return []
+
+
+def _turn(x: np.ndarray) -> np.ndarray:
+    """``G x``: the rate of a planar (x, z) vector turned counter-clockwise (rad^-1)."""
+    return np.array([-x[1], x[0]])

@@ -80,10 +80,10 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
-from scipy.optimize import brentq
 
 from physics.dynamics import STEPPERS, Event, integrate
 from physics.errors import SolverError
@@ -93,7 +93,9 @@ from physics.materials import LATEX, WOOD, Material
 from physics.model import STANDARD_GRAVITY, Model
 from physics.network import STRETCH_LAWS, Rod, RodNetwork
 from physics.newton import DEFAULT_NEWTON, NewtonOptions
+from physics.scenes.sensitivity import ReleaseLinearization
 from physics.sections import HollowCircle, SolidCircle
+from physics.sensitivity import band_matmul, hold_sensitivity
 from physics.state import RodState
 from physics.statics import StaticResult, solve_static
 from physics.validation import (
@@ -333,6 +335,16 @@ def launch_direction(angle: float, yaw: float = 0.0) -> np.ndarray:
     )
 
 
+def _direction_derivatives(pull: float, angle: float, yaw: float) -> list[np.ndarray]:
+    """d(pull u(angle, yaw)) / d(pull, angle, yaw): the hand's target moves by minus these."""
+    ca, sa, cy, sy = math.cos(angle), math.sin(angle), math.cos(yaw), math.sin(yaw)
+    return [
+        np.array([ca * cy, ca * sy, sa]),
+        pull * np.array([-sa * cy, -sa * sy, ca]),
+        pull * np.array([-ca * sy, ca * cy, 0.0]),
+    ]
+
+
 def pull_from_backward_displacement(delta: float, angle: float) -> float:
     """The pull ``d`` (m) whose backward component is the seed's displacement ``delta`` (m), at
     pull angle ``angle`` (rad)."""
@@ -348,8 +360,9 @@ class Rig(NamedTuple):
     frame: tuple[Rod, ...]
 
 
-# Called when the pouch is let go: (model, rig, held state) -> the release's on_step callback.
-Observer = Callable[[Model, Rig, RodState], Callable | None]
+# Called when the pouch is let go, with the release's linearisation (for the sensitivities of
+# physics.scenes.sensitivity): returns the release's on_step callback.
+Observer = Callable[[ReleaseLinearization], Callable | None]
 
 
 @dataclass
@@ -383,6 +396,7 @@ class YCatapult:
     """The Y catapult scene: ``launch(pull, angle, yaw)`` -> :class:`LaunchResult`."""
 
     name = "y"
+    action_names = ("pull", "angle", "yaw")
 
     def __init__(self, params: YParams | None = None) -> None:
         self.params = params or YParams()
@@ -406,10 +420,11 @@ class YCatapult:
         ``MAX_REFINEMENTS`` times, and reported as failed (with the advice to reduce dt) if
         that does not help.
 
-        ``observer(model, rig, held)``, if given, is called when the pouch is let go (the model
-        released, ``held`` the hold's state) and returns the ``on_step`` callback of the
-        release's :func:`~physics.dynamics.integrate` (e.g. forward sensitivities); a refined
-        rerun calls it again, so its last call belongs to the returned launch.
+        ``observer(linearization)``, if given, is called when the pouch is let go with the
+        release's :class:`~physics.scenes.sensitivity.ReleaseLinearization` and returns the
+        ``on_step`` callback of the release's :func:`~physics.dynamics.integrate` (forward
+        sensitivities); a refined rerun calls it again, so its last call belongs to the returned
+        launch.
         """
         launch = self._simulate_once(pull, angle, yaw, observer)
         params = self.params
@@ -459,10 +474,14 @@ class YCatapult:
             result.wall_time = time.perf_counter() - started
             return YLaunch(result, model, rig, model.rest_state(), None)
         result.pull_force = float(np.linalg.norm(held.reactions[model.node_dofs[rig.pouch]]))
-        result.stored_energy = model.elastic_energy(held.state)
+        result.stored_energy = held.elastic_energy
         result.warnings.extend(self._strain_warnings(model, rig, held.state))
         result.solver = {"static_iterations": held.newton_iterations}
-        launch = self._release(model, rig, held.state, result, observer)
+        on_release = None
+        if observer is not None:
+            action = (pull, angle, yaw)
+            on_release = partial(self._observe, observer, model, rig, held.state, action)
+        launch = self._release(model, rig, held.state, result, on_release)
         result.wall_time = time.perf_counter() - started
         return launch
 
@@ -476,8 +495,7 @@ class YCatapult:
 
     def stored_energy(self, pull: float, angle: float, yaw: float = 0.0) -> float:
         """Elastic energy (J) at the hold of a pull, without the launch."""
-        model, _, held = self.hold(pull, angle, yaw)
-        return model.elastic_energy(held.state)
+        return self.hold(pull, angle, yaw)[2].elastic_energy
 
     def pull_target(self, pull: float, angle: float, yaw: float = 0.0) -> np.ndarray:
         """Where the hand holds the pouch (m); checks the action."""
@@ -550,12 +568,13 @@ class YCatapult:
         rig: Rig,
         held: RodState,
         result: LaunchResult,
-        observer: Observer | None = None,
+        on_release: Callable[[], Callable | None] | None = None,
     ) -> YLaunch:
-        """Let go of the pouch and follow the structure until the bird separates."""
+        """Let go of the pouch and follow the structure until the bird separates;
+        ``on_release()`` gives the release's ``on_step``."""
         p = self.params
         model.release(rig.pouch)
-        on_step = observer(model, rig, held) if observer is not None else None
+        on_step = on_release() if on_release is not None else None
         try:
             out = integrate(
                 model,
@@ -584,6 +603,58 @@ class YCatapult:
         self._fill_release(model, rig, held, sep, result)
         return YLaunch(result, model, rig, held, sep, out.states)
 
+    def _observe(
+        self,
+        observer: Observer,
+        model: Model,
+        rig: Rig,
+        held: RodState,
+        action: tuple[float, float, float],
+    ) -> Callable | None:
+        """The observer's ``on_step`` for the release of a hold (the pouch just let go)."""
+        d_target = -np.column_stack(_direction_derivatives(*action))
+        d_hold, stiffness = hold_sensitivity(model, held, rig.pouch, d_target)
+        dofs = model.node_dofs[rig.pouch]
+        linearization = ReleaseLinearization(
+            self.action_names,
+            model,
+            held,
+            d_hold,
+            stiffness,
+            partial(self._separation_derivatives, model, rig.pouch),
+            lambda sep, dq, dv: (dq[dofs], dv[dofs]),
+        )
+        return observer(linearization)
+
+    def _separation_derivatives(self, model, pouch, sep, along_a, along_t):
+        """Derivatives of the separation event (the pouch's push on the bird along its velocity,
+        ``m_b / m_pouch (-grad E)_pouch . v / |v|``, N) along the action sensitivities and
+        along time (:data:`physics.scenes.sensitivity.EventDerivatives`)."""
+        dofs = model.node_dofs[pouch]
+        jac = model.new_jacobian()
+        ev = model.assemble(sep.q, sep, dead_load=np.zeros(model.n_dofs), jacobian=jac)
+        share = model.point_masses[pouch] / model.node_mass[pouch]
+        force = -ev.residual[dofs]
+        v = sep.v[dofs]
+        speed = float(np.linalg.norm(v))
+        if speed == 0.0:
+            raise SolverError("the bird separated at rest: the release has no direction to follow")
+        direction = v / speed
+        value = share * float(force @ direction)
+        scene_value = float(self.separation_event(model, pouch).function(sep))
+        if abs(value - scene_value) > 1e-9 * share * float(np.linalg.norm(force)):
+            raise SolverError(
+                f"the separation event ({scene_value!r} N) is not the contact force this "
+                f"derivative assumes ({value!r} N)"
+            )
+        normal = (force - direction * float(force @ direction)) / speed
+
+        def derivative(dq: np.ndarray, dv: np.ndarray) -> np.ndarray:
+            d_force = -band_matmul(jac.ab, model.half_width, dq)[dofs]
+            return share * (direction @ d_force + normal @ dv[dofs])
+
+        return derivative(*along_a), float(derivative(*along_t)[0])
+
     def _strain_warnings(self, model: Model, rig: Rig, state: RodState) -> list[str]:
         """Flag a hold whose band stretch lies outside the validity of its stretching law."""
         edges = model.rod_edges[rig.string.index]
@@ -603,7 +674,7 @@ class YCatapult:
 
     def separation_event(self, model: Model, pouch: int) -> Event:
         """The terminal event of the release: the pouch's push on the bird (N) falls through
-        zero (also what :mod:`physics.sensitivity` differentiates)."""
+        zero (also what :meth:`_separation_derivatives` differentiates)."""
         dofs = model.node_dofs[pouch]
         share = self.params.bird_mass / model.node_mass[pouch]
         no_load = np.zeros(model.n_dofs)
@@ -702,33 +773,3 @@ def kinetic_energy(model: Model, state: RodState, rods: tuple[Rod, ...]) -> floa
         total += 0.25 * float(mass @ np.sum(v[ends[:, 0]] ** 2 + v[ends[:, 1]] ** 2, axis=1))
         total += 0.5 * float(model.mass[model.edge_dofs[edges]] @ spin[edges] ** 2)
     return total
-
-
-# ---------------------------------------------------------------------------------- seed method
-def seed_energy_pull(scene: YCatapult, target_range: float, angle: float) -> float:
-    """The seed's inverse method: the pull (m) for a ``target_range`` (m) at ``angle`` (rad).
-
-    Projectile kinematics on flat ground, ``R = v^2 sin(2 theta) / g``, give the launch speed;
-    the bird's kinetic energy ``m v^2 / 2`` is equated to the elastic energy stored at the hold,
-    and the pull whose static hold stores it is found by Brent's method. This ignores the energy
-    left in the structure at separation and the release height, as the seed does. Raises
-    ValueError if no pull up to the catapult height (or the ground) stores that energy.
-    """
-    p = scene.params
-    target_range = check_positive("target_range", target_range)
-    angle = check_range("angle", angle, 0.0, math.radians(MAX_ANGLE_DEG), lo_inclusive=False)
-    needed = 0.5 * p.bird_mass * p.gravity * target_range / math.sin(2.0 * angle)
-    # Longest pull: the catapult height, or just short of the ground along the pull.
-    longest = min(p.catapult_height, 0.999 * p.tip_height / math.sin(angle))
-    shortest = 1e-3 * longest
-
-    def excess(pull: float) -> float:
-        return scene.stored_energy(pull, angle) - needed
-
-    low, high = excess(shortest), excess(longest)
-    if low > 0.0 or high < 0.0:
-        raise ValueError(
-            f"target_range {target_range} m needs {needed:.4g} J, outside the {low + needed:.4g} "
-            f"to {high + needed:.4g} J stored by pulls of {shortest:.3g} to {longest:.3g} m"
-        )
-    return float(brentq(excess, shortest, longest, xtol=1e-6 * longest))

@@ -1,0 +1,312 @@
+"""Forward sensitivities of a launch's landing point with respect to the scene's action.
+
+:func:`launch_jacobian` returns a launch and the Jacobian ``d(range, lateral) / d(action)`` (m per
+action unit) of its landing point, carried through every stage of the launch by the
+linearisation of that stage; :func:`launch_jacobian_fd` is its central-difference counterpart.
+Any scene that provides a :class:`ReleaseLinearization` works: the Y catapult (pull, angle, yaw)
+and the beam (pull, clamp angle) both do.
+
+Placement: this module is in the scenes layer (it knows what a launch, a release event and a
+flight are); the linearisations of the engine's solvers it is built from (equilibria, time steps,
+the hidden frame state, the step interpolant) are in :mod:`physics.sensitivity`, which imports no
+scene. What is scene-specific comes through the scene:
+
+* ``scene.simulate(*action, observer=...)`` calls ``observer(linearization)`` when the hand lets
+  go, with a :class:`ReleaseLinearization`: the model as released, the sensitivity of the held
+  state to the action (the scene's hold: a prescribed pouch, a displacement-controlled pull), the
+  change of the release's dead load, and how the separation event and the bird's release state
+  are differentiated. The observer returns the ``on_step`` callback of the release's
+  :func:`~physics.dynamics.integrate`; a refined rerun calls it again, so its last call belongs
+  to the returned launch.
+* ``scene.simulate`` returns a launch with ``result`` (:class:`~physics.launch.LaunchResult`) and
+  ``release`` (the state at separation, None if the bird did not leave).
+* ``scene.params`` has ``gravity``, ``drag``, ``drag_coefficient``, ``bird_diameter``,
+  ``air_density``, ``bird_mass``, ``scheme`` and ``adaptive_tolerance``.
+
+The stages:
+
+1. Hold and release: :mod:`physics.sensitivity` (the scene's hold sensitivity, then one
+   back substitution per direction and time step).
+2. Release time. The separation ``g(state(t*)) = 0`` is located on the step's cubic Hermite
+   interpolant: ``dt*/da = -(dg/da) / (dg/dt)``, ``dg`` through the interpolated state's
+   sensitivity (:func:`~physics.sensitivity.interpolated_sensitivity`; the scene differentiates
+   its own contact force); the release state's sensitivity is ``S(t*) + (d state / dt) dt*/da``.
+   Where a slack band's force is exactly zero at the step's end the event stops there and
+   ``dt*/da = 0`` (the computed map's derivative).
+3. Flight. In vacuum the landing point is closed form; with drag the variational equations
+   ``d/dt (dp, dv) = (dv, A dv)``, ``A = -k (|v| I + v v^T / |v|)``, are integrated beside the
+   flight by the integrator and at the tolerances of :func:`physics.flight.fly`
+   (:func:`physics.flight.integrate_drag_flight`): exact derivatives of the flow, with no
+   difference step to choose; the landing time moves by ``-dz / v_z``.
+4. Time-step refinement. The launch is ``scene.simulate``'s; a scene that refines its time step
+   reruns the release with the sensitivities, and the returned run's are kept.
+
+Finite differences of the simulator need tight Newton tolerances (the scenes' ``newton_rtol``,
+``newton_xtol``). A Newton solve stops at the first iterate within its tolerance, so the computed
+map is the exact one plus an error of the order of the tolerance, and that error is only
+piecewise smooth in the action: smooth while every step's iteration count stays the same, with
+a jump where one changes. A difference quotient differentiates the error along with the map, or
+divides a jump by its step; ``python -m benchmarks.sensitivity`` tabulates how far differences
+at loose tolerances are off (``docs/engine.md``). The sensitivities are the derivatives of the
+exact step map at the converged states, so they need no tight tolerances.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from physics.errors import SolverError
+from physics.flight import Drag, integrate_drag_flight, vacuum_time_of_flight
+from physics.launch import LaunchError, LaunchResult, NotDifferentiableError
+from physics.model import Model
+from physics.sensitivity import (
+    SUPPORTED_SCHEMES,
+    LoadDerivative,
+    StepSensitivity,
+    initial_acceleration,
+    interpolated_sensitivity,
+)
+from physics.state import RodState
+
+__all__ = [
+    "FD_STEP",
+    "EventDerivatives",
+    "LaunchSensitivity",
+    "ReleaseLinearization",
+    "landing_jacobian",
+    "launch_jacobian",
+    "launch_jacobian_fd",
+    "launch_sensitivities",
+    "relative_difference",
+    "release_sensitivity",
+]
+
+# Central-difference step of every action component (m, rad). Against the sensitivities at tight
+# tolerances (rtol 1e-11) the realistic Y's differences agree to 2e-8 at 1e-4, 7e-8 at 1e-5 and
+# 1e-6 at 1e-6 (noise over the step); the paper Y's strongly curved map needs the smaller step:
+# 2e-3 at 1e-4, 2e-5 at 1e-5 (truncation, falling as step^2).
+FD_STEP = 1e-5
+
+# (release state, (dq, dv) along the action, (dq, dv) along time) -> the separation event's
+# derivatives along the action (k,) and along time (a float), N per unit.
+EventDerivatives = Callable[
+    [RodState, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+    tuple[np.ndarray, float],
+]
+
+
+@dataclass(frozen=True)
+class ReleaseLinearization:
+    """What a scene gives the sensitivities when its hand lets go.
+
+    Attributes:
+        actions: names of the differentiated action components, in order (k of them).
+        model: the model as released (the bird's node free).
+        held: the hold's state, where the release starts.
+        d_hold: (n_dofs, k) sensitivity of the held coordinates to the action.
+        stiffness: band of the stiffness at the hold (for Newmark's initial acceleration).
+        event_derivatives: differentiates the scene's separation event (:data:`EventDerivatives`).
+        bird_release: ``(release state, dq, dv) -> (d_position, d_velocity)`` (3, k each): the
+            bird's release position (m) and velocity (m/s) sensitivities in world coordinates
+            from the release state's sensitivities (n_dofs, k).
+        d_load: None, or ``d_load(t)`` the change of the release's dead load at time ``t``
+            (:class:`~physics.sensitivity.StepSensitivity`).
+    """
+
+    actions: tuple[str, ...]
+    model: Model
+    held: RodState
+    d_hold: np.ndarray
+    stiffness: np.ndarray
+    event_derivatives: EventDerivatives
+    bird_release: Callable[[RodState, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    d_load: LoadDerivative | None = None
+
+    def tracker(self) -> StepSensitivity:
+        """The release's step sensitivities, started at the hold."""
+        d_load0 = None if self.d_load is None else self.d_load(self.held.time)
+        da0 = initial_acceleration(self.model, self.stiffness, self.d_hold, d_load0)
+        zero = np.zeros_like(self.d_hold)
+        return StepSensitivity(self.model, self.d_hold, zero, da0, self.d_load)
+
+
+@dataclass(frozen=True)
+class LaunchSensitivity:
+    """A launch and the derivatives of its outcome with respect to the action.
+
+    Attributes:
+        result: the launch, as ``scene.launch`` returns it.
+        actions: the names of the action components (k), the columns below.
+        jacobian: (2, k) d(range, lateral) / d(action) (m per m or rad).
+        release_time: (k,) d(release time) / d(action) (s per action unit).
+        release_position, release_velocity: (3, k) derivatives of the bird's release position
+            (m per action unit) and velocity (m/s per action unit), one column per component.
+    """
+
+    result: LaunchResult
+    actions: tuple[str, ...]
+    jacobian: np.ndarray
+    release_time: np.ndarray
+    release_position: np.ndarray
+    release_velocity: np.ndarray
+
+
+def launch_jacobian(scene: Any, *action: float) -> tuple[LaunchResult, np.ndarray]:
+    """The launch ``scene.launch(*action)`` and the (2, k) Jacobian of its landing point
+    d(range, lateral) / d(action) by forward sensitivities, one column per component of the
+    scene's differentiated action (the Y: pull, angle, yaw; the beam: pull, angle).
+
+    Raises :class:`~physics.launch.LaunchError` if the launch did not complete and
+    :class:`~physics.launch.NotDifferentiableError` if it completed without a derivative there.
+    """
+    sens = launch_sensitivities(scene, *action)
+    return sens.result, sens.jacobian
+
+
+def launch_sensitivities(scene: Any, *action: float) -> LaunchSensitivity:
+    """The launch and the sensitivities of its release and landing (see the module docstring).
+
+    The sensitivities ride along ``scene.simulate``'s release (its ``observer``), the run that
+    is returned after any time-step refinement. Raises :class:`~physics.launch.LaunchError` if
+    the launch did not complete, ValueError for adaptive time steps (not differentiated).
+    """
+    p = scene.params
+    if p.adaptive_tolerance is not None:
+        raise ValueError(
+            "adaptive_tolerance must be None for sensitivities: the adaptive step sizes depend "
+            "on the action and are not differentiated"
+        )
+    if p.scheme not in SUPPORTED_SCHEMES:
+        raise ValueError(f"scheme must be one of {SUPPORTED_SCHEMES}, got {p.scheme!r}")
+    runs: list[tuple[ReleaseLinearization, StepSensitivity]] = []
+
+    def track(linearization: ReleaseLinearization) -> StepSensitivity:
+        runs.append((linearization, linearization.tracker()))
+        return runs[-1][1]
+
+    launch = scene.simulate(*action, observer=track)
+    result = launch.result
+    if result.status != "ok" or launch.release is None:
+        raise LaunchError(
+            f"the launch did not complete ({result.status}): {result.message}", result
+        )
+    linearization, tracker = runs[-1]
+    try:
+        d_time, dq, dv = release_sensitivity(linearization, tracker, launch.release)
+        d_pos, d_vel = linearization.bird_release(launch.release, dq, dv)
+        jac = landing_jacobian(p, result, d_pos, d_vel)
+    except SolverError as exc:
+        raise NotDifferentiableError(f"no derivative at this action: {exc}", result) from exc
+    return LaunchSensitivity(result, linearization.actions, jac, d_time, d_pos, d_vel)
+
+
+def launch_jacobian_fd(
+    scene: Any, *action: float, steps: Sequence[float] | None = None
+) -> tuple[LaunchResult, np.ndarray]:
+    """The launch and the (2, k) landing Jacobian by central differences (1 + 2 k launches)
+    over the components of ``action`` as given.
+
+    ``steps`` are the differences of the components (m, rad; :data:`FD_STEP` each by default).
+    Use tight Newton tolerances (module docstring). Raises :class:`~physics.launch.LaunchError`
+    if any of the launches did not complete.
+    """
+    centre_action = np.array(action, dtype=float)
+    steps = [FD_STEP] * len(action) if steps is None else list(steps)
+    if len(steps) != len(action):
+        raise ValueError(f"steps must have {len(action)} entries (one per action), got {steps}")
+    centre = _completed(scene, centre_action)
+    jac = np.empty((2, len(action)))
+    for j, step in enumerate(steps):
+        if not step > 0.0:
+            raise ValueError(f"steps[{j}] must be positive, got {step}")
+        offset = np.zeros(len(action))
+        offset[j] = step
+        hi = _completed(scene, centre_action + offset)
+        lo = _completed(scene, centre_action - offset)
+        jac[:, j] = (_landing(hi) - _landing(lo)) / (2.0 * step)
+    return centre, jac
+
+
+def relative_difference(exact: np.ndarray, approx: np.ndarray) -> float:
+    """Largest over action columns of |exact - approx| / |exact| (Euclidean over the outputs)."""
+    errors = np.linalg.norm(exact - approx, axis=0) / np.linalg.norm(exact, axis=0)
+    return float(errors.max())
+
+
+# ---------------------------------------------------------------------------------- release
+def release_sensitivity(
+    linearization: ReleaseLinearization, tracker: StepSensitivity, sep: RodState
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sensitivities of the release time (k,) and of the release state's coordinates and rates
+    (n_dofs, k each), from the event's step held by ``tracker``."""
+    dq, dv, rate_q, rate_v = interpolated_sensitivity(tracker, sep)
+    new = tracker.last[1]
+    g_a, g_t = linearization.event_derivatives(sep, (dq, dv), (rate_q, rate_v))
+    if g_t != 0.0:
+        d_time = -g_a / g_t
+    elif not g_a.any() and sep.time == new.time:
+        # A slack band pushes with exactly zero force: the event stops on the step's end, where
+        # the force first vanishes, and the located time does not move with the action.
+        d_time = np.zeros_like(g_a)
+    else:
+        raise SolverError(
+            "the separation force touches zero without crossing it: the release time has no "
+            "derivative at this action"
+        )
+    return d_time, dq + rate_q * d_time, dv + rate_v * d_time
+
+
+# ---------------------------------------------------------------------------------- flight
+def landing_jacobian(
+    params: Any, result: LaunchResult, d_pos: np.ndarray, d_vel: np.ndarray
+) -> np.ndarray:
+    """d(range, lateral) (2, k) of the flight from the release of ``result``, for release
+    position and velocity sensitivities ``d_pos``, ``d_vel`` (3, k); ``params`` has the scene's
+    ``gravity``, ``drag``, ``drag_coefficient``, ``bird_diameter``, ``air_density`` and
+    ``bird_mass``."""
+    pos, vel = np.array(result.release_position), np.array(result.release_velocity)
+    g = params.gravity
+    k = 0.0
+    if params.drag:
+        k = Drag(params.drag_coefficient, params.bird_diameter, params.air_density).factor(
+            params.bird_mass
+        )
+    if k == 0.0:
+        return _vacuum_landing_jacobian(pos, vel, d_pos, d_vel, g)
+    return _drag_landing_jacobian(pos, vel, d_pos, d_vel, g, k)
+
+
+def _vacuum_landing_jacobian(pos, vel, d_pos, d_vel, g) -> np.ndarray:
+    """Closed form: ``x + t_f v`` with ``z + v_z t_f - g t_f^2 / 2 = 0``."""
+    tf = vacuum_time_of_flight(vel[2], pos[2], g)
+    d_tf = -(d_pos[2] + tf * d_vel[2]) / (vel[2] - g * tf)
+    return d_pos[:2] + tf * d_vel[:2] + np.outer(vel[:2], d_tf)
+
+
+def _drag_landing_jacobian(pos, vel, d_pos, d_vel, g, k) -> np.ndarray:
+    """The flight with quadratic drag (``k``, 1/m) and its variational equations, to z = 0."""
+    n_cols = d_pos.shape[1]
+    state = np.concatenate([pos, vel, np.vstack([d_pos, d_vel]).ravel()])
+    end = integrate_drag_flight(state, k, gravity=g).state
+    dp = end[6:].reshape(6, n_cols)[:3]
+    d_tf = -dp[2] / end[5]
+    return dp[:2] + np.outer(end[3:5], d_tf)
+
+
+def _completed(scene: Any, action: np.ndarray) -> LaunchResult:
+    result = scene.launch(*action)
+    if result.status != "ok":
+        raise LaunchError(
+            f"the launch at {action.tolist()} did not complete ({result.status}): "
+            f"{result.message}",
+            result,
+        )
+    return result
+
+
+def _landing(result: LaunchResult) -> np.ndarray:
+    return np.array([result.range, result.lateral])
