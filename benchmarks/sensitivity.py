@@ -4,10 +4,12 @@
     python -m benchmarks.sensitivity --json       # the same rows as JSON
 
 Per preset and action (pull m, angle and yaw in degrees), with the preset's default numerics:
-``launch_ms`` is one launch, ``jacobian_ms`` one :func:`physics.sensitivity.launch_jacobian`
-(the launch and its 2 x 3 landing Jacobian), both at the default Newton tolerances; ``fd_ms`` is
-:func:`~physics.sensitivity.launch_jacobian_fd` (1 + 2 x 3 launches) at the tight tolerances
-finite differences need (rtol 1e-11, xtol 1e-13), ``tight_launch_ms`` one launch at those.
+``launch_ms`` is one launch, ``jacobian_ms`` one
+:func:`physics.scenes.sensitivity.launch_jacobian` (the launch and its 2 x 3 landing Jacobian),
+both at the default Newton tolerances; ``fd_ms`` is
+:func:`~physics.scenes.sensitivity.launch_jacobian_fd` (1 + 2 x 3 launches) at the tight
+tolerances finite differences need (rtol 1e-11, xtol 1e-13), ``tight_launch_ms`` one launch at
+those.
 ``rel_diff`` is the largest relative difference (per action column, Euclidean over range and
 lateral) between the finite differences and the sensitivities at the default tolerances,
 ``rel_diff_tight`` with the sensitivities at the tight ones. A second table shows central
@@ -28,12 +30,12 @@ from collections.abc import Callable
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-from physics.scenes.ycatapult import PRESETS, YCatapult  # noqa: E402
-from physics.sensitivity import (  # noqa: E402
+from physics.scenes.sensitivity import (  # noqa: E402
     launch_jacobian,
     launch_jacobian_fd,
     relative_difference,
 )
+from physics.scenes.ycatapult import PRESETS, YCatapult  # noqa: E402
 
 TIGHT = {"newton_rtol": 1e-11, "newton_xtol": 1e-13}
 ACTIONS = {

@@ -20,8 +20,8 @@ Cases (``--case``, repeatable; the default is all):
   episodes is a reset and a launch) of one environment in the process, with its defaults and
   seeded random actions, the same ones in every repeat.
 * ``sensitivity:y_realistic``, ``sensitivity:y_paper``: the time of a launch with forward
-  sensitivities (``physics.sensitivity.launch_jacobian``) as a multiple of a plain launch of the
-  same action, summed over 2 actions.
+  sensitivities (``physics.scenes.sensitivity.launch_jacobian``) as a multiple of a plain launch
+  of the same action, summed over 2 actions.
 * From fresh processes (probes): ``first call``, from the process's start (before ``physics`` is
   imported) to the end of its first Y launch (with ``launch:y_realistic``) or of its first env
   step (make included, with ``env:YCatapult-v0``), numba's on-disk cache present; ``peak RSS``

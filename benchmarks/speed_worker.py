@@ -30,7 +30,8 @@ and kept since); anything else the benchmark needs is written out here:
 * ``physics.scenes.ycatapult``: ``PRESETS``, ``YCatapult(params).launch(pull, angle, yaw)``;
   ``physics.scenes.beam``: ``PRESETS``, ``BeamCatapult(params).launch(pull, angle)``; a launch
   returns ``.status`` (``"ok"`` when it landed), ``.range`` and ``.lateral`` (m);
-* ``physics.sensitivity.launch_jacobian(scene, pull, angle, yaw)`` -> ``(result, (2, 3) array)``;
+* ``physics.scenes.sensitivity.launch_jacobian(scene, pull, angle, yaw)`` (before it,
+  ``physics.sensitivity.launch_jacobian``) -> ``(result, (2, 3) array)``;
 * ``import catapult_env`` registers ``YCatapult-v0`` and ``BeamCatapult-v0`` for
   ``gymnasium.make``; only the Gymnasium API is used on them.
 """
@@ -206,7 +207,11 @@ def launch(scene: str, rec: Record) -> Sample:
 def sensitivity(scene: str, rec: Record) -> Sample:
     """A plain launch and a launch with sensitivities of every action."""
     from physics.scenes.ycatapult import PRESETS, YCatapult
-    from physics.sensitivity import launch_jacobian
+
+    try:
+        from physics.scenes.sensitivity import launch_jacobian
+    except ImportError:  # a revision from before the sensitivities were generic over a scene
+        from physics.sensitivity import launch_jacobian
 
     y = YCatapult(PRESETS[scene.removeprefix("y_")])
     calls = [

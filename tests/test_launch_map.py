@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from catapult_cli.launch_map import main as launch_map_main
 from physics.launch import LaunchResult
 from physics.launch_map import LaunchMap
 from physics.scenes.ycatapult import PRESETS, YCatapult
@@ -166,3 +167,21 @@ def test_error_against_fresh_launches_of_the_y_catapult():
     assert error.median < 0.01 and error.max < 0.05, error
     with pytest.raises(ValueError, match="other parameters"):
         launch_map.error(YCatapult(PRESETS["realistic"]), samples=1)
+
+
+def test_the_command_tabulates_maps_of_the_beam(capsys):
+    """``python -m catapult_cli.launch_map`` on the beam (the seed's coarse numerics): one
+    table row per grid with its launches, and errors that stay clear of the scene's limits."""
+    # pulls from 0.12 m: a shorter pull of the seed's beam does not throw the bird within 1 s
+    args = ["--scene", "beam", "--preset", "seed", "--pull", "0.12", "0.3", "--grids", "4x4"]
+    args += ["--samples", "2"]
+    assert launch_map_main(args) == 0
+    rows = capsys.readouterr().out.strip().splitlines()
+    assert rows[0].startswith("| grid | launches |") and len(rows) == 3
+    cells = [c.strip() for c in rows[2].strip("|").split("|")]
+    assert cells[:2] == ["4x4", "16"] and cells[-1] == "0"
+    assert float(cells[3]) < 0.5  # median interpolation error (m) of a 4 x 4 grid
+    with pytest.raises(SystemExit):
+        launch_map_main(["--scene", "beam", "--max-yaw-deg", "10"])
+    with pytest.raises(SystemExit):
+        launch_map_main(["--scene", "beam", "--preset", "realistic"])

@@ -270,7 +270,10 @@ def test_jacobian_is_of_the_refined_run():
 )
 def test_beam_launch_jacobian_matches_fd(params, action):
     """The beam (planar; the hand lets go over 25 ms, the clamp angle turns the whole beam):
-    landing and release time within 1e-4 relative of central differences."""
+    landing within 1e-4 relative of central differences, the release time within 2e-4. The
+    contact force fades slowly, so the solver's error moves the release time far more than the
+    landing: its differences take a longer step (1e-3, whose truncation error is about 1e-4; at
+    1e-5 they scatter by 0.5 %)."""
     scene = BeamCatapult(params)
     sens = launch_sensitivities(scene, *action)
     assert sens.result.to_dict() | {"wall_time": 0} == scene.launch(*action).to_dict() | {
@@ -282,13 +285,13 @@ def test_beam_launch_jacobian_matches_fd(params, action):
     assert relative_difference(sens.jacobian, fd) < 1e-4
     assert np.all(sens.jacobian[1] == 0.0)  # a planar launch has no lateral offset
     assert sens.jacobian[0, 0] > 1.0 and abs(sens.jacobian[0, 1]) > 0.1
-    h = 1e-5
+    h = 1e-3
     for j in range(2):
         step = np.zeros(2)
         step[j] = h
         hi, lo = scene.launch(*(action + step)), scene.launch(*(action - step))
         fd_time = (hi.release_time - lo.release_time) / (2 * h)
-        assert sens.release_time[j] == pytest.approx(fd_time, rel=1e-4, abs=1e-6)
+        assert sens.release_time[j] == pytest.approx(fd_time, rel=2e-4)
 
 
 def test_release_time_sensitivity_matches_fd():

@@ -41,6 +41,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -205,6 +206,14 @@ def with_fidelity(params: BeamParams, level: str) -> BeamParams:
 Observer = Callable[[ReleaseLinearization], Callable | None]
 
 
+class Hand(NamedTuple):
+    """The hand's force on the tip at the hold (``loads``, N) and the time it starts to let go
+    (``start``, s); the force then falls linearly to zero over ``release_duration``."""
+
+    loads: Loads
+    start: float
+
+
 @dataclass
 class BeamLaunch:
     """Everything a launch computed, for plots: the result and the key states."""
@@ -258,13 +267,13 @@ class BeamCatapult:
             result.wall_time = time.perf_counter() - started
             return BeamLaunch(result, model, model.rest_state(), None, [])
         result.pull_force = held.pull_force
-        self._hand = (Loads(forces={tip: -forward * held.pull_force}), held.state.time)
+        hand = Hand(Loads(forces={tip: -forward * held.pull_force}), held.state.time)
         result.stored_energy = held.elastic_energy
         result.warnings.extend(self._yield_warnings(model, held.state))
         on_step = None
         if observer is not None:
-            on_step = observer(self._linearization(model, held, tip, prev, forward))
-        launch = self._release(model, held.state, tip, prev, forward, result, on_step)
+            on_step = observer(self._linearization(model, held, hand, tip, prev, forward))
+        launch = self._release(model, held.state, hand, tip, prev, forward, result, on_step)
         result.wall_time = time.perf_counter() - started
         return launch
 
@@ -285,17 +294,17 @@ class BeamCatapult:
         net.add_mass(rod.nodes[-1], p.bird_mass)
         return Model(net, gravity=p.gravity), rod.nodes[-1], rod.nodes[-2]
 
-    def _release(self, model, held, tip, prev, forward, result, on_step=None) -> BeamLaunch:
+    def _release(self, model, held, hand, tip, prev, forward, result, on_step=None) -> BeamLaunch:
         """Let go (the hand's force falls to zero over ``release_duration``) and follow the
         beam until the bird separates: the first time the contact force would turn tensile."""
         p = self.params
         stats = {"steps": 0, "newton_iterations": 0, "rejected_steps": 0}
         path: list[RodState] = []
-        separation = self._separation_event(model, tip, prev)
+        separation = self._separation_event(model, hand, tip, prev)
         result.solver = stats
         try:
             out = self._run(
-                model, held, held.time + p.max_time, [separation], stats, path, on_step
+                model, held, hand, held.time + p.max_time, [separation], stats, path, on_step
             )
         except SolverError as exc:
             result.status, result.message = "failed", f"release: {exc}"
@@ -309,7 +318,7 @@ class BeamCatapult:
             return BeamLaunch(result, model, held, None, path)
         sep = out.state_events[0][0]
         self._fill_release(model, held, sep, tip, prev, result)
-        result.energy["hand_work"] = self._hand_work(model, held, path, sep, tip, forward)
+        result.energy["hand_work"] = self._hand_work(model, hand, path, sep, tip)
         result.energy["balance_error"] -= result.energy["hand_work"]
         self._check_balance(result)
         return BeamLaunch(result, model, held, sep, path)
@@ -346,11 +355,10 @@ class BeamCatapult:
             )
         return "raise pull_increments or pull less"
 
-    def _hand_work(self, model, held, path, sep, tip, forward) -> float:
+    def _hand_work(self, model, hand, path, sep, tip) -> float:
         """Work (J) of the hand's force on the tip while it lets go, as the integrator applies
         it: step by step, the force at the scheme's load time times the tip's displacement."""
-        hand, t0 = self._hand
-        force = hand.forces[tip]
+        force, t0 = hand.loads.forces[tip], hand.start
         fraction = STEPPERS[self.params.scheme].load_fraction
         dofs = model.node_dofs[tip]
         states = [st for st in path if st.time < sep.time] + [sep]
@@ -366,11 +374,10 @@ class BeamCatapult:
         """Fraction of the hand's force still acting at time ``t`` (s) after letting go at t0."""
         return max(0.0, 1.0 - (t - t0) / self.params.release_duration)
 
-    def _run(self, model, state, t_limit, events, stats, path, on_step=None):
+    def _run(self, model, state, hand, t_limit, events, stats, path, on_step=None):
         """Integrate until a terminal event or ``t_limit``; raises
         :class:`~physics.errors.SolverError` if the solve failed."""
         p = self.params
-        hand, t0 = self._hand
         out = integrate(
             model,
             state,
@@ -380,8 +387,8 @@ class BeamCatapult:
             events=events,
             store_every=1,  # the hand's work is integrated over the stored states
             record_energies=False,
-            loads=hand,
-            load_scale=lambda t: self._hand_scale(t, t0),
+            loads=hand.loads,
+            load_scale=lambda t: self._hand_scale(t, hand.start),
             options=p.newton,
             error_tolerance=p.adaptive_tolerance,
             on_step=on_step,
@@ -393,7 +400,7 @@ class BeamCatapult:
         return out
 
     # ------------------------------------------------------------------ sensitivities
-    def _linearization(self, model, held, tip, prev, forward) -> ReleaseLinearization:
+    def _linearization(self, model, held, hand, tip, prev, forward) -> ReleaseLinearization:
         """The release's linearisation, in the frame that turns with the clamp angle.
 
         The clamp angle turns the whole beam, its clamp and the pull's direction about the base;
@@ -415,13 +422,14 @@ class BeamCatapult:
             model, held.state, pattern, d_gravity, np.array([1.0, 0.0])
         )
         d_hand = np.outer(pattern, d_force)
-        t0 = self._hand[1]
 
         def d_load(t: float) -> np.ndarray:
-            return d_gravity + self._hand_scale(t, t0) * d_hand
+            return d_gravity + self._hand_scale(t, hand.start) * d_hand
 
         def event_derivatives(sep, along_a, along_t):
-            return self._separation_derivatives(model, tip, prev, d_hand, sep, along_a, along_t)
+            return self._separation_derivatives(
+                model, hand, tip, prev, d_hand, sep, along_a, along_t
+            )
 
         def bird_release(sep, dq, dv):
             return self._bird_release(model, tip, sep, dq, dv)
@@ -437,14 +445,14 @@ class BeamCatapult:
             d_load,
         )
 
-    def _separation_derivatives(self, model, tip, prev, d_hand, sep, along_a, along_t):
+    def _separation_derivatives(self, model, hand, tip, prev, d_hand, sep, along_a, along_t):
         """Derivatives of the contact force (``m_b / m_t`` times the elastic and hand forces on
         the tip along its forward normal, N) along the action sensitivities (the hand's force
         changing by ``d_hand``) and along time (the hand letting go)
         (:data:`physics.scenes.sensitivity.EventDerivatives`)."""
         dofs = model.node_dofs[tip]
-        hand, t0 = self._hand
-        hand_force = model.dead_load_vector(hand) - model.gravity_vector
+        t0 = hand.start
+        hand_force = model.dead_load_vector(hand.loads) - model.gravity_vector
         share = self.params.bird_mass / model.node_mass[tip]
         scale = self._hand_scale(sep.time, t0)
         jac = model.new_jacobian()
@@ -487,10 +495,10 @@ class BeamCatapult:
         t = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
         return x[1], np.array([t[1], -t[0]])  # tip position, forward normal
 
-    def _separation_event(self, model, tip, prev) -> Event:
+    def _separation_event(self, model, hand, tip, prev) -> Event:
         tip_dofs = model.node_dofs[tip]
-        hand, t0 = self._hand
-        hand_force = model.dead_load_vector(hand) - model.gravity_vector
+        t0 = hand.start
+        hand_force = model.dead_load_vector(hand.loads) - model.gravity_vector
         share = self.params.bird_mass / model.node_mass[tip]
 
         def contact_force(state: RodState) -> float:
