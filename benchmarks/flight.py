@@ -7,7 +7,7 @@
 ``physics.flight.integrate_drag_flight`` (compiled Dormand-Prince 5(4), rtol 1e-10, atol 1e-12,
 the landing on the step's dense output) is compared with the baseline it replaced: scipy's
 ``solve_ivp`` with the same pair (RK45), the same tolerances and a terminal ground event, with
-and without the variational equations of ``physics.sensitivity``.
+and without the variational equations of ``physics.scenes.sensitivity``.
 
 Accuracy. Seeded random releases in six regimes (``k`` the drag factor of ``a = -g z - k |v|
 v``): vacuum-like, realistic birds, heavy drag, drag-limited (a bird at its terminal velocity

@@ -4,7 +4,7 @@ In vacuum the trajectory is closed form. With quadratic air drag
 ``m a = -m g z_hat - (1/2) rho C_d A |v| v`` it is integrated by a compiled Dormand-Prince 5(4)
 pair (the tableau, step-size control and dense output of :class:`scipy.integrate.RK45`), the
 landing located on the step's dense output. :func:`integrate_drag_flight` also carries
-variational equations of the flow beside it (:mod:`physics.sensitivity`).
+variational equations of the flow beside it (:mod:`physics.scenes.sensitivity`).
 """
 
 from __future__ import annotations

@@ -91,6 +91,10 @@ def solve_static(
     load factor; a step whose Newton solve fails is halved (up to ``max_cuts`` times) and then
     grown again. Raises
     :class:`~physics.errors.ConvergenceError` carrying the last equilibrium reached.
+
+    The ``prescribed`` nodes are held through :meth:`Model.prescribe`: they stay prescribed in
+    ``model`` at their targets afterwards (the hand still holds them), until
+    :meth:`Model.release` lets them go.
     """
     check_int_at_least("increments", increments, 1)
     current = (model.rest_state() if state is None else state).copy()
