@@ -12,8 +12,9 @@ option with its default).
                    [--set KEY=VALUE] [--pull M] [--angle DEG] [--yaw DEG] [--spec FILE.json]
                    --out FILE.csv [--workers N | --scheduler ADDR] [--no-progress]
     catapult sweep --resume FILE.csv [--workers N | --scheduler ADDR]
-    catapult train --algo ppo|sac|td3 --out DIR [--timesteps N] [--seed S] [--resume]
-                   [--env-id ID] [--env-kwargs KEY=VALUE ...] [--max-minutes M]
+    catapult train --algo ppo|sac|td3 --out DIR [--timesteps N] [--seed S]
+                   [--resume | -i MODEL.zip] [--env-id ID] [--env-kwargs KEY=VALUE ...]
+                   [--conf-file FILE.yml] [--hyperparams KEY=VALUE ...] [--max-minutes M]
     catapult evaluate --out DIR [--methods NAME[,NAME ...]] [--targets N] [--seed S]
                       [--env-id ID] [--env-kwargs KEY=VALUE ...] [--no-progress]
 
@@ -29,8 +30,9 @@ their folders made) before anything is launched.
 
 ``sweep`` launches once per point of the product of the ``--param`` lists (``a,b,c`` or
 ``start:stop:num[:log]``) and appends a row per launch to ``--out`` (``studies.sweep``);
-``--resume FILE`` continues an interrupted sweep from ``FILE.spec.json``. ``train`` saves a
-checkpoint on Ctrl-C, which ``--resume`` continues. Bad values are one-line errors (exit 2); a
+``--resume FILE`` continues an interrupted sweep from ``FILE.spec.json``. ``train`` runs rl-zoo3
+(``agents.training``); ``--resume`` continues a killed run from its last checkpoint, and Ctrl-C
+saves one first. Bad values are one-line errors (exit 2); a
 file another run is writing stops the command with that run's process id (exit 1).
 """
 
@@ -562,8 +564,9 @@ def _sweep_spec(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    """Train an SB3 policy (``agents.rl.train``) and print where it went and what it cost."""
-    from agents.rl import TrainConfig, TrainingInterrupted, parse_env_kwargs, train
+    """Train an SB3 policy through rl-zoo3 (``agents.training.train``) and print where it went
+    and what it cost."""
+    from agents.training import TrainConfig, TrainingInterrupted, parse_env_kwargs, train
 
     config = TrainConfig(
         algo=args.algo,
@@ -573,11 +576,14 @@ def run_train(args: argparse.Namespace) -> int:
         env_kwargs=parse_env_kwargs(args.env_kwargs),
         seed=args.seed,
         resume=args.resume,
+        trained_agent=args.trained_agent,
         eval_freq=args.eval_freq,
         n_eval_targets=args.eval_targets,
-        checkpoint_freq=args.checkpoint_freq,
+        save_freq=args.save_freq,
         max_wall_s=None if args.max_minutes is None else 60.0 * args.max_minutes,
-        hyperparams=args.hyperparams,
+        conf_file=args.conf_file,
+        hyperparams=parse_env_kwargs(args.hyperparams, "--hyperparams"),
+        gym_packages=("catapult_env", *args.gym_packages),
         progress_bar=not args.no_progress,
     )
     try:
@@ -601,20 +607,28 @@ def run_train(args: argparse.Namespace) -> int:
 
 ALGO_HELP = (
     "the stable-baselines3 algorithm: sac (off-policy, entropy-regularised; the shipped policy), "
-    "td3 (off-policy, deterministic actor with target smoothing) or ppo (on-policy); "
-    "hyperparameters from agents/hyperparams/ALGO.yml"
+    "td3 (off-policy, deterministic actor with target smoothing) or ppo (on-policy)"
 )
 
 
 def _add_train_parser(sub) -> None:
     train = sub.add_parser(
         "train",
-        help="train an SB3 policy (PPO, SAC, TD3) on an env",
-        description="Train a policy; Ctrl-C saves a checkpoint that --resume continues from.",
+        help="train an SB3 policy (PPO, SAC, TD3) through rl-zoo3",
+        description="Train a policy with rl-zoo3's experiment manager in the run directory --out "
+        "(docs/rl.md); a killed run continues from its last checkpoint with --resume, and "
+        "Ctrl-C saves one first.",
         formatter_class=HelpFormatter,
     )
     train.add_argument("--algo", required=True, choices=["ppo", "sac", "td3"], help=ALGO_HELP)
-    train.add_argument("--timesteps", type=int, help="env steps (default: the YAML n_timesteps)")
+    train.add_argument(
+        "-n",
+        "--timesteps",
+        "--n-timesteps",
+        type=int,
+        help="env steps of the whole run, a loaded agent's included (default: the YAML "
+        "n_timesteps)",
+    )
     train.add_argument("--out", required=True, help="run directory")
     train.add_argument(
         "--seed",
@@ -623,8 +637,17 @@ def _add_train_parser(sub) -> None:
         help="seeds the algorithm, its networks and the training targets; seed + 1 draws the "
         "evaluation targets",
     )
-    train.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
-    train.add_argument("--env-id", default="YCatapult-v0", help="Gymnasium id")
+    resume = train.add_mutually_exclusive_group()
+    resume.add_argument(
+        "--resume", action="store_true", help="continue from the last checkpoint in --out"
+    )
+    resume.add_argument(
+        "-i",
+        "--trained-agent",
+        help="continue from this saved model (.zip), with the replay buffer and VecNormalize "
+        "statistics saved beside it",
+    )
+    train.add_argument("--env-id", "--env", default="YCatapult-v0", help="Gymnasium id")
     train.add_argument(
         "--env-kwargs",
         nargs="*",
@@ -633,12 +656,31 @@ def _add_train_parser(sub) -> None:
         help="env arguments, values read as YAML (e.g. yaw=true pull_range=[0.03,0.2])",
     )
     train.add_argument(
-        "--hyperparams", help="YAML file (default: agents/hyperparams/ALGO.yml, rl-zoo3 layout)"
+        "-conf",
+        "--conf-file",
+        help="hyperparameter YAML, rl-zoo3 layout (default: agents/hyperparams/ALGO.yml)",
+    )
+    train.add_argument(
+        "-params",
+        "--hyperparams",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override the YAML's entries, values read as YAML (e.g. learning_starts=100)",
+    )
+    train.add_argument(
+        "--gym-packages",
+        nargs="*",
+        default=[],
+        metavar="MODULE",
+        help="modules to import that register further env ids (catapult_env always is)",
     )
     train.add_argument("--eval-freq", type=int, default=1000, help="env steps between evals")
-    train.add_argument("--eval-targets", type=int, default=50, help="targets per evaluation")
     train.add_argument(
-        "--checkpoint-freq", type=int, default=5000, help="env steps between checkpoints"
+        "--eval-targets", "--eval-episodes", type=int, default=50, help="targets per evaluation"
+    )
+    train.add_argument(
+        "--save-freq", type=int, default=5000, help="env steps between checkpoints"
     )
     train.add_argument(
         "--max-minutes", type=float, help="stop after this much training time (default: none)"
@@ -653,7 +695,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     import catapult_env  # noqa: F401  (registers the env ids)
     from agents.base import AimProblem
-    from agents.rl import parse_env_kwargs
+    from agents.training import parse_env_kwargs
     from studies.aiming import held_out_targets, make_method, report
 
     out = output_folder("--out", args.out)

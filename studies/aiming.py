@@ -134,7 +134,7 @@ def _launch_map(context: _Context) -> LaunchMap:
 
 def _policy(kind: str) -> Factory:
     def make(context: _Context, path: str | None) -> Method:
-        from agents.rl import PolicySolver
+        from agents.policy_solver import PolicySolver
 
         if path is None:
             raise ValueError(f"method {kind!r} needs a model: {kind}:PATH/TO/MODEL.zip")

@@ -1,6 +1,8 @@
-"""SB3 training and policies (agents/rl.py): the hyperparameter files, short training runs of
-PPO, SAC and TD3 saved, loaded and aimed through :class:`PolicySolver`, the learning curve
-against an independent evaluation, resuming from a checkpoint, the shipped policy and the CLI.
+"""Training through rl-zoo3 and policies as solvers (agents/training.py, agents/policy_solver.py,
+agents/learning_curves.py): the repository's hyperparameter files read by rl-zoo3, short
+training runs of PPO, SAC and TD3 saved, loaded and aimed through :class:`PolicySolver`, the
+learning curve against an independent evaluation, resuming a killed or interrupted run from its
+last checkpoint, the shipped policy and the CLI.
 
 Training runs on the launch-map fidelity of a coarse Y catapult (an interpolant of 25 full
 launches, microseconds a step); every solve is checked on the full simulator.
@@ -10,29 +12,37 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from stable_baselines3 import SAC
 from stable_baselines3.common.noise import NormalActionNoise
 
 import catapult_env  # noqa: F401  (registers the env ids)
 from agents.base import AimProblem, miss_distance
-from agents.rl import (
-    ALGOS,
-    SHIPPED_POLICY,
-    PolicySolver,
+from agents.learning_curves import read_curve
+from agents.policy_solver import ALGOS, SHIPPED_POLICY, PolicySolver, eval_targets
+from agents.training import (
+    HYPERPARAMS_DIR,
+    CatapultExperiment,
+    MissEvalCallback,
     TrainConfig,
-    eval_targets,
-    load_hyperparams,
+    TrainingInterrupted,
+    last_checkpoint,
     parse_env_kwargs,
-    read_curve,
     train,
 )
 from catapult_cli.main import main as cli
 
+ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "YCatapult-v0"
 COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 FAST = {"overrides": COARSE, "fidelity": "launch_map", "launch_map_points": 5}
@@ -43,17 +53,9 @@ SHORT = {  # few steps before learning starts, short PPO rollouts
 }
 
 
-def short_hyperparams(algo: str, folder: Path) -> Path:
-    """The shipped entry with fewer warm-up steps, in the rl-zoo3 layout."""
-    entry = {**load_hyperparams(algo, ENV_ID), **SHORT[algo]}
-    path = folder / f"{algo}.yml"
-    path.write_text(yaml.safe_dump({ENV_ID: entry}))
-    return path
-
-
-def short_config(
-    algo: str, out: Path, timesteps: int, every: int = 100, hyperparams=None, **kwargs
-) -> TrainConfig:
+def short_config(algo: str, out: Path, timesteps: int, every: int = 100, **kwargs) -> TrainConfig:
+    """The repository's YAML for ``algo`` with fewer warm-up steps, on the fast env."""
+    kwargs.setdefault("hyperparams", SHORT[algo])
     return TrainConfig(
         algo=algo,
         out=out,
@@ -61,8 +63,7 @@ def short_config(
         env_kwargs=FAST,
         eval_freq=every,
         n_eval_targets=4,
-        checkpoint_freq=every,
-        hyperparams=hyperparams or short_hyperparams(algo, out.parent),
+        save_freq=every,
         progress_bar=False,
         **kwargs,
     )
@@ -70,41 +71,40 @@ def short_config(
 
 # ------------------------------------------------------------------------- hyperparameters
 @pytest.mark.parametrize("algo", sorted(ALGOS))
-def test_hyperparams_load_and_build_the_algorithm(algo):
-    entry = load_hyperparams(algo, ENV_ID)
-    assert entry["n_timesteps"] > 0 and entry["policy"] == "MlpPolicy"
-    assert isinstance(entry["policy_kwargs"], str)  # rl-zoo3 keeps it a string
-    env = gym.make(ENV_ID, **FAST)
-    model = ALGOS[algo](entry["policy"], env, **_constructor_kwargs(algo, entry))
-    assert model.learning_rate == entry["learning_rate"]
+def test_rl_zoo3_builds_the_algorithm_from_the_repository_yaml(algo, tmp_path):
+    entry = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())[ENV_ID]
+    # Every value is plain YAML: nothing for rl-zoo3 to evaluate as Python.
+    assert isinstance(entry["policy_kwargs"], dict) and entry.get("normalize") is False
+    config = TrainConfig(algo=algo, out=tmp_path, env_kwargs=FAST, n_eval_targets=2)
+    experiment = CatapultExperiment(config, None)
+    model, saved = experiment.setup_experiment()
+    assert experiment.n_timesteps == entry["n_timesteps"] and saved["policy"] == "MlpPolicy"
+    assert model.lr_schedule(1.0) == entry["learning_rate"]
     assert model.policy_kwargs["net_arch"] == [64, 64]
-
-
-def _constructor_kwargs(algo, entry):
-    from agents.rl import _algo_kwargs
-
-    kwargs = _algo_kwargs(entry, 2)
     if algo == "td3":
-        assert isinstance(kwargs["action_noise"], NormalActionNoise)
-    return kwargs
+        assert isinstance(model.action_noise, NormalActionNoise)
+        assert model.action_noise._sigma == pytest.approx([0.1, 0.1])
+    if algo == "sac":
+        assert model.target_entropy == entry["target_entropy"]
+    assert (tmp_path / ENV_ID / "config.yml").exists()  # rl-zoo3's record of the run
 
 
-def test_hyperparams_refuse_unknown_ids_and_unsupported_keys(tmp_path):
-    with pytest.raises(ValueError, match="no entry"):
-        load_hyperparams("sac", "CartPole-v1")
-    path = tmp_path / "sac.yml"
-    path.write_text(yaml.safe_dump({ENV_ID: {"n_timesteps": 10, "frame_stack": 4}}))
-    with pytest.raises(ValueError, match="frame_stack"):
-        load_hyperparams("sac", ENV_ID, path)
-    with pytest.raises(ValueError, match="algo must be one of"):
-        load_hyperparams("dqn", ENV_ID)
-
-
-def test_env_kwargs_are_read_as_yaml():
+def test_settings_are_read_as_yaml():
     parsed = parse_env_kwargs(["yaw=true", "pull_range=[0.03, 0.2]", "fidelity=full", "n=3"])
     assert parsed == {"yaw": True, "pull_range": [0.03, 0.2], "fidelity": "full", "n": 3}
-    with pytest.raises(ValueError, match="key=value"):
-        parse_env_kwargs(["yaw"])
+    with pytest.raises(ValueError, match="--hyperparams expects key=value"):
+        parse_env_kwargs(["learning_rate"], "--hyperparams")
+
+
+def test_bad_configurations_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="algo must be one of"):
+        TrainConfig(algo="dqn", out=tmp_path)
+    with pytest.raises(ValueError, match="conf_file"):
+        TrainConfig(algo="sac", out=tmp_path, conf_file=tmp_path / "none.yml")
+    with pytest.raises(ValueError, match="trained_agent"):
+        TrainConfig(algo="sac", out=tmp_path, trained_agent=tmp_path / "none.zip")
+    with pytest.raises(ValueError, match="no checkpoint"):
+        train(short_config("td3", tmp_path / "td3", 100, resume=True))
 
 
 # ------------------------------------------------------------------------- train, load, aim
@@ -112,8 +112,9 @@ def test_env_kwargs_are_read_as_yaml():
 def test_train_save_load_and_aim_end_to_end(algo, tmp_path):
     out = tmp_path / algo
     result = train(short_config(algo, out, 200))
-    assert result.timesteps == 200 and result.model_path.exists()
-    assert (out / "best_model.zip").exists() and (out / "evaluations.npz").exists()
+    assert result.timesteps == 200 and result.model_path == out / f"{ENV_ID}.zip"
+    assert result.model_path.exists() and (out / "best_model.zip").exists()
+    assert (out / "evaluations.npz").exists() and (out / "rl_model_200_steps.zip").exists()
     assert any((out / "tb").rglob("events.out.tfevents.*"))
     card = json.loads((out / "card.json").read_text())
     assert card["algo"] == algo and card["timesteps"] == 200 and card["env_kwargs"] == FAST
@@ -142,77 +143,109 @@ def test_train_save_load_and_aim_end_to_end(algo, tmp_path):
         miss_distance(np.array([landed.range, landed.lateral]), np.array(targets[0][:1])),
         abs=1e-9,
     )
+    with pytest.raises(ValueError, match="checkpoints of another run"):
+        train(short_config(algo, out, 100))  # a fresh run would mix with this one's
 
 
-def test_resume_continues_from_the_last_checkpoint_with_its_replay_buffer(tmp_path):
+def test_the_documented_rl_zoo3_command_trains_from_the_repository_yaml(tmp_path, monkeypatch):
+    from rl_zoo3.train import train as zoo_train
+
+    argv = ["rl_zoo3.train", "--algo", "sac", "--env", ENV_ID, "--gym-packages", "catapult_env"]
+    argv += ["--conf-file", str(HYPERPARAMS_DIR / "sac.yml"), "-n", "100", "-f", str(tmp_path)]
+    argv += ["--seed", "0", "--eval-freq", "-1", "--device", "cpu", "--verbose", "0"]
+    argv += ["-params", "learning_starts:50", "--env-kwargs", "fidelity:'launch_map'"]
+    argv += ["launch_map_points:5", f"overrides:{COARSE!r}"]
+    monkeypatch.setattr(sys, "argv", argv)
+    zoo_train()
+    model = SAC.load(tmp_path / "sac" / f"{ENV_ID}_1" / f"{ENV_ID}.zip", device="cpu")
+    assert model.num_timesteps == 100 and model.target_entropy == -6.0
+
+
+# ------------------------------------------------------------------------- resuming
+def test_killed_run_resumes_from_its_last_checkpoint_with_its_replay_buffer(tmp_path):
     out = tmp_path / "sac"
-    train(short_config("sac", out, 100, every=50))
-    first = read_curve(out / "learning_curve.csv")
-    result = train(short_config("sac", out, 150, every=50, resume=True))
-    assert result.timesteps == 150
-    rows = read_curve(out / "learning_curve.csv")
-    assert [r["timesteps"] for r in rows] == [50, 100, 150]
-    assert rows[:2] == first  # the evaluations before the checkpoint are kept, not redone
-    assert rows[2]["wall_s"] >= rows[1]["wall_s"]
-    # A checkpoint at step n is taken before transition n is stored, so it holds n - 1; the
-    # resumed buffer saved at 150 holds the 99 restored and 49 new ones (49 without restoring).
-    from stable_baselines3 import SAC
+    command = [sys.executable, "-m", "catapult_cli.main", "train", "--algo", "sac"]
+    command += ["--out", str(out), "--timesteps", "5000", "--eval-freq", "50"]
+    command += ["--eval-targets", "4", "--save-freq", "50", "--no-progress", "--hyperparams"]
+    command += [f"{k}={v}" for k, v in SHORT["sac"].items()]
+    command += ["--env-kwargs", *(f"{k}={json.dumps(v)}" for k, v in FAST.items())]
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    process = subprocess.Popen(
+        command,
+        env={**os.environ, "PYTHONPATH": path},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    deadline = time.monotonic() + 300
+    while _checkpoint_steps(out) < 100:
+        assert process.poll() is None, process.stderr.read().decode()
+        assert time.monotonic() < deadline, "no checkpoint at 100 steps within 300 s"
+        time.sleep(0.2)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    process.stderr.close()
+    done = _checkpoint_steps(out)
+    kept = [r for r in read_curve(out / "learning_curve.csv") if r["timesteps"] <= done]
 
-    model = SAC.load(out / "sac.zip", device="cpu")
-    model.load_replay_buffer(out / "checkpoints" / "sac_replay_buffer_150_steps.pkl")
-    assert model.replay_buffer.size() == (100 - 1) + (50 - 1)
-    assert len(np.load(out / "evaluations.npz")["timesteps"]) == 3
+    result = train(short_config("sac", out, done + 50, every=50, resume=True))
+    assert result.timesteps == done + 50
+    rows = read_curve(out / "learning_curve.csv")
+    assert [r["timesteps"] for r in rows] == list(range(50, done + 51, 50))
+    assert rows[: len(kept)] == kept  # the evaluations before the checkpoint are not redone
+    assert rows[-1]["wall_s"] >= rows[-2]["wall_s"]
+    # A checkpoint at step n is taken before transition n is stored, so it holds n - 1; the
+    # buffer saved 50 steps after resuming holds those and 49 new ones.
+    model = SAC.load(out / f"rl_model_{done + 50}_steps.zip", device="cpu")
+    model.load_replay_buffer(out / f"rl_model_replay_buffer_{done + 50}_steps.pkl")
+    assert model.replay_buffer.size() == (done - 1) + (50 - 1)
+    assert len(np.load(out / "evaluations.npz")["timesteps"]) == len(rows)
+
+
+def _checkpoint_steps(out: Path) -> int:
+    """The steps of the last checkpoint in ``out`` (0 without one)."""
+    checkpoint = last_checkpoint(out)
+    return 0 if checkpoint is None else int(checkpoint.stem.split("_")[2])
 
 
 def test_ctrl_c_saves_a_checkpoint_and_its_replay_buffer_that_resume_continues(
     tmp_path, monkeypatch
 ):
-    from agents import rl
-
-    step = rl.MissEvalCallback._on_step
+    step = MissEvalCallback._on_step
 
     def interrupted(self):
         if self.num_timesteps >= 70:
             raise KeyboardInterrupt
         return step(self)
 
-    monkeypatch.setattr(rl.MissEvalCallback, "_on_step", interrupted)
+    monkeypatch.setattr(MissEvalCallback, "_on_step", interrupted)
     out = tmp_path / "sac"
     config = short_config("sac", out, 500, every=50)
-    config.checkpoint_freq = 1000  # no checkpoint of its own before the interruption
-    with pytest.raises(rl.TrainingInterrupted) as info:
+    config.save_freq = 1000  # no checkpoint of its own before the interruption
+    with pytest.raises(TrainingInterrupted) as info:
         train(config)
     assert info.value.timesteps == 70
-    assert info.value.checkpoint == out / "checkpoints" / "sac_70_steps.zip"
-    assert (out / "checkpoints" / "sac_replay_buffer_70_steps.pkl").exists()
+    assert info.value.checkpoint == out / "rl_model_70_steps.zip"
+    assert (out / "rl_model_replay_buffer_70_steps.pkl").exists()
     monkeypatch.undo()
     result = train(short_config("sac", out, 120, every=50, resume=True))
     assert result.timesteps == 120
-    from stable_baselines3 import SAC
-
-    model = SAC.load(out / "sac.zip", device="cpu")
-    model.load_replay_buffer(out / "checkpoints" / "sac_replay_buffer_120_steps.pkl")
-    assert model.replay_buffer.size() >= 69 + 49  # the interrupted run's transitions kept
+    assert [r["timesteps"] for r in read_curve(out / "learning_curve.csv")] == [50, 100]
+    model = SAC.load(out / "rl_model_100_steps.zip", device="cpu")
+    model.load_replay_buffer(out / "rl_model_replay_buffer_100_steps.pkl")
+    # 69 stored before the interruption at step 70, and 71 to 99 after resuming.
+    assert model.replay_buffer.size() == 69 + 29
 
 
 def test_vecnormalize_statistics_are_saved_resumed_and_loaded(tmp_path):
-    entry = {**load_hyperparams("ppo", ENV_ID), **SHORT["ppo"]}
-    entry["normalize"] = "dict(norm_obs=False, norm_reward=True)"
-    hyper = tmp_path / "ppo.yml"
-    hyper.write_text(yaml.safe_dump({ENV_ID: entry}))
+    hyper = {**SHORT["ppo"], "normalize": {"norm_obs": False, "norm_reward": True}}
     out = tmp_path / "ppo"
     train(short_config("ppo", out, 100, every=50, hyperparams=hyper))
-    assert (out / "checkpoints" / "ppo_vecnormalize_100_steps.pkl").exists()
+    assert (out / "rl_model_vecnormalize_100_steps.pkl").exists()
     result = train(short_config("ppo", out, 150, every=50, hyperparams=hyper, resume=True))
     solver = PolicySolver.load(result.model_path)
     # 150 rewards seen in all: 100 before the checkpoint (restored) and 50 after.
     assert solver.vecnormalize is not None
     assert solver.vecnormalize.ret_rms.count == pytest.approx(150, abs=1e-3)
-
-
-def test_resume_without_a_checkpoint_is_an_error(tmp_path):
-    with pytest.raises(ValueError, match="no checkpoint"):
-        train(short_config("td3", tmp_path / "td3", 100, resume=True))
 
 
 # ------------------------------------------------------------------------- the solver
@@ -248,34 +281,23 @@ def test_shipped_policy_loads_and_hits_targets_with_one_simulation():
 
 
 # ------------------------------------------------------------------------- CLI
-def test_cli_trains_and_resumes(tmp_path, capsys):
+def test_cli_trains_resumes_and_continues_a_trained_agent(tmp_path, capsys):
     out = tmp_path / "run"
-    hyper = short_hyperparams("td3", tmp_path)
-    args = [
-        "train",
-        "--algo",
-        "td3",
-        "--out",
-        str(out),
-        "--timesteps",
-        "100",
-        "--hyperparams",
-        str(hyper),
-        "--eval-freq",
-        "100",
-        "--eval-targets",
-        "3",
-        "--checkpoint-freq",
-        "100",
-        "--no-progress",
-        "--env-kwargs",
-        "fidelity=launch_map",
-        "launch_map_points=5",
-        f"overrides={json.dumps(COARSE)}",
-    ]
+    args = ["train", "--algo", "td3", "--out", str(out), "--timesteps", "100"]
+    args += ["--eval-freq", "100", "--eval-targets", "3", "--save-freq", "100", "--no-progress"]
+    args += ["--hyperparams", "learning_starts=50", "batch_size=32"]
+    args += ["--env-kwargs", "fidelity=launch_map", "launch_map_points=5"]
+    args += [f"overrides={json.dumps(COARSE)}"]
     assert cli(args) == 0
     assert "100 env steps" in capsys.readouterr().out
     args[args.index("--timesteps") + 1] = "200"
     assert cli([*args, "--resume"]) == 0
     assert json.loads((out / "card.json").read_text())["timesteps"] == 200
     assert math.isfinite(read_curve(out / "learning_curve.csv")[-1]["median_miss"])
+    # -i: rl-zoo3's final model and replay buffer, continued into another directory.
+    other = tmp_path / "more"
+    args[args.index("--out") + 1] = str(other)
+    args[args.index("--timesteps") + 1] = "300"
+    assert cli([*args, "-i", str(out / f"{ENV_ID}.zip")]) == 0
+    assert json.loads((other / "card.json").read_text())["timesteps"] == 300
+    assert [r["timesteps"] for r in read_curve(other / "learning_curve.csv")] == [300]

@@ -1,8 +1,11 @@
-# SAC hyperparameters in the rl-zoo3 layout (keyed by env id; ``python -m rl_zoo3.train --algo sac
-# --env YCatapult-v0 --gym-packages catapult_env --conf-file agents/hyperparams/sac.yml``).
+# SAC hyperparameters for rl-zoo3 (keyed by env id), read by `catapult train --algo sac`
+# and by `python -m rl_zoo3.train --algo sac --env YCatapult-v0 --gym-packages catapult_env
+# --conf-file agents/hyperparams/sac.yml` alike (docs/rl.md). policy_kwargs is a YAML mapping,
+# which rl-zoo3 passes on as it is.
 # One-step episodes: every transition is terminal, so gamma never enters the targets. The
 # entropy target is below SB3's default (-2, one nat per action component): a wide policy
-# averages the critic over a curved valley of zero miss, which biases its mean (docs/rl.md).
+# averages the critic over a curved valley of zero miss, which biases its mean (measured in
+# docs/inverse.md, "Training the policies").
 YCatapult-v0:
   n_timesteps: !!float 3e4
   policy: 'MlpPolicy'
@@ -15,5 +18,5 @@ YCatapult-v0:
   gamma: 0.0
   ent_coef: 'auto'
   target_entropy: -6.0
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  policy_kwargs: {net_arch: [64, 64]}
   normalize: false

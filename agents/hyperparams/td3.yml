@@ -1,5 +1,7 @@
-# TD3 hyperparameters in the rl-zoo3 layout (keyed by env id; ``python -m rl_zoo3.train --algo td3
-# --env YCatapult-v0 --gym-packages catapult_env --conf-file agents/hyperparams/td3.yml``).
+# TD3 hyperparameters for rl-zoo3 (keyed by env id), read by `catapult train --algo td3`
+# and by `python -m rl_zoo3.train --algo td3 --env YCatapult-v0 --gym-packages catapult_env
+# --conf-file agents/hyperparams/td3.yml` alike (docs/rl.md). policy_kwargs is a YAML mapping,
+# which rl-zoo3 passes on as it is.
 # One-step episodes: every transition is terminal, so gamma never enters the targets. The
 # target policy noise is small because the miss is a sharp V in the action: smoothing the
 # critic over a wide band blurs where its minimum lies.
@@ -17,5 +19,5 @@ YCatapult-v0:
   noise_std: 0.1
   target_policy_noise: 0.05
   target_noise_clip: 0.1
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  policy_kwargs: {net_arch: [64, 64]}
   normalize: false

@@ -1,0 +1,218 @@
+"""A trained Stable-Baselines3 policy as an inverse solver.
+
+:class:`PolicySolver` is the :class:`~agents.base.InverseSolver` of a saved model: one
+deterministic prediction and the checking simulation per target.
+:meth:`PolicySolver.policy_guess` gives the policy's action as the starting point of another
+solver. :func:`score_policy` aims a saved policy at held-out targets;
+``python -m agents.policy_solver MODEL.zip ... [--targets N] [--seed S] [--refine exact|fd]``
+prints it as a markdown table.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3 import PPO, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from agents.base import AimProblem, Found, InverseSolver, Launcher
+
+__all__ = ["ALGOS", "SHIPPED_POLICY", "PolicySolver", "eval_targets", "score_policy"]
+
+ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
+SHIPPED_POLICY = Path(__file__).parent / "policies" / "ycatapult_sac.zip"
+
+
+def check_algo(algo: str) -> str:
+    """``algo`` if it names one of :data:`ALGOS`, else a ValueError naming them."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
+    return algo
+
+
+def eval_targets(env_id: str, env_kwargs: Mapping[str, Any], n: int, seed: int) -> list:
+    """``n`` targets drawn by the env's own distribution after ``reset(seed=seed)`` (m)."""
+    env = gym.make(env_id, **env_kwargs)
+    targets = [env.reset(seed=seed)[1]["target"]]
+    targets += [env.reset()[1]["target"] for _ in range(n - 1)]
+    env.close()
+    return targets
+
+
+def find_card(path: Path) -> dict[str, Any]:
+    """The record of the model ``path``: ``NAME.json`` beside it (a shipped policy) or the
+    run directory's ``card.json`` (:func:`agents.training.train`); empty if neither exists."""
+    for card in (path.with_suffix(".json"), path.parent / "card.json"):
+        if card.exists():
+            return json.loads(card.read_text())
+    return {}
+
+
+class PolicySolver(InverseSolver):
+    """A trained policy as an inverse solver: the action for a target is the deterministic
+    prediction for the env's observation of that target, mapped to physical units; the only
+    simulation is the check the base class makes.
+
+    With domain randomisation the observed scene parameters are set to the nominal ones
+    (normalised value 0), the scene an :class:`AimProblem` from the env poses.
+    """
+
+    name = "policy"
+
+    def __init__(
+        self,
+        model: BaseAlgorithm,
+        env: gym.Env,
+        vecnormalize: VecNormalize | None = None,
+        name: str | None = None,
+    ) -> None:
+        self.model = model
+        self.env = env
+        self.vecnormalize = vecnormalize
+        if name is not None:
+            self.name = name
+
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        *,
+        algo: str | None = None,
+        env_id: str | None = None,
+        env_kwargs: Mapping[str, Any] | None = None,
+    ) -> PolicySolver:
+        """Load a model zip; ``algo``, ``env_id`` and ``env_kwargs`` default to those of its
+        card (:func:`find_card`). VecNormalize statistics are read from
+        ``NAME_vecnormalize.pkl`` beside it or from the run directory's ``ENV_ID/vecnormalize.pkl``
+        (where rl-zoo3 keeps them)."""
+        import catapult_env  # noqa: F401  (registers the env ids)
+
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"no policy model {path}: give the path of a saved model (.zip)")
+        card = find_card(path)
+        algo = check_algo(algo or card.get("algo", ""))
+        env_id = env_id or card.get("env_id", "YCatapult-v0")
+        kwargs = dict(card.get("env_kwargs", {}) if env_kwargs is None else env_kwargs)
+        env = gym.make(env_id, **kwargs)
+        model = ALGOS[algo].load(path, device="cpu")
+        candidates = (
+            path.with_name(f"{path.stem}_vecnormalize.pkl"),
+            path.parent / env_id / "vecnormalize.pkl",
+        )
+        stats = next((p for p in candidates if p.exists()), None)
+        norm = None
+        if stats is not None:
+            norm = VecNormalize.load(str(stats), DummyVecEnv([lambda: gym.make(env_id, **kwargs)]))
+            norm.training = False
+        return cls(model, env, norm, name=f"policy_{algo}")
+
+    @classmethod
+    def shipped(cls) -> PolicySolver:
+        """The policy shipped in ``agents/policies``."""
+        return cls.load(SHIPPED_POLICY)
+
+    def policy_guess(self, target: Any) -> dict[str, float]:
+        """The policy's physical action (m, rad, by component name) for ``target`` ((x,) or
+        (x, y), m), without simulating: a starting point for a local solver."""
+        obs, _ = self.env.reset(options={"target": np.atleast_1d(np.asarray(target, float))})
+        base = self.env.unwrapped
+        if base.domain_randomization:
+            obs[len(obs) - len(base.randomized) :] = 0.0
+        if self.vecnormalize is not None:
+            obs = self.vecnormalize.normalize_obs(obs)
+        action, _ = self.model.predict(obs, deterministic=True)
+        return base.physical_action(np.clip(action, -1.0, 1.0))
+
+    def _solve(self, problem: AimProblem, target: np.ndarray, launcher: Launcher) -> Found:
+        self._check_problem(problem)
+        if not problem.in_reach(target):
+            return Found(
+                None,
+                converged=False,
+                reachable=False,
+                message=f"target outside the reachable set {problem.downrange} m",
+            )
+        return Found(
+            problem.clip(self.policy_guess(target)), converged=True, message="policy prediction"
+        )
+
+    def _check_problem(self, problem: AimProblem) -> None:
+        bounds = self.env.unwrapped.bounds
+        same = list(bounds) == list(problem.bounds) and all(
+            np.allclose(bounds[k], problem.bounds[k]) for k in bounds
+        )
+        if not same:
+            raise ValueError(
+                f"the policy was trained on action bounds {bounds}, the problem "
+                f"has {dict(problem.bounds)}: build the problem from the same env"
+            )
+
+
+def score_policy(
+    path: str | Path, n_targets: int, seed: int, refine: str | None = None
+) -> dict[str, float]:
+    """Aim a saved policy through :class:`PolicySolver` at ``n_targets`` targets drawn by its
+    (full-fidelity) env after ``reset(seed=seed)``: median and 95th-percentile miss (m; a
+    failed launch counts as infinite), hit rate, simulations and wall time (s) per target.
+    ``refine="exact"`` or ``"fd"``: the hybrid, the policy's action as the start of
+    :class:`agents.classical.NewtonSolver` with those derivatives (to a 1 mm miss)."""
+    policy = PolicySolver.load(path)
+    solver: InverseSolver = policy
+    if refine is not None:
+        from agents.classical import NewtonSolver
+
+        solver = NewtonSolver(refine, initial=policy.policy_guess, tolerance=1e-3)
+    kwargs = dict(find_card(Path(path)).get("env_kwargs", {}))
+    for name in ("fidelity", "launch_map_points", "launch_map_file"):
+        kwargs.pop(name, None)
+    env_id = policy.env.spec.id if policy.env.spec else "YCatapult-v0"
+    problem = AimProblem.from_env(gym.make(env_id, **kwargs))
+    targets = eval_targets(env_id, kwargs, n_targets, seed)
+    solutions = [solver.solve(problem, t if problem.lateral else t[:1]) for t in targets]
+    misses = np.array([math.inf if s.miss is None else s.miss for s in solutions])
+    return {
+        "median_miss": float(np.median(misses)),
+        "p95_miss": float(np.percentile(misses, 95, method="higher")),
+        "hit_rate": float(np.mean(misses <= problem.hit_radius)),
+        "simulations": float(np.mean([s.simulations for s in solutions])),
+        "wall_s": float(np.mean([s.wall_time for s in solutions])),
+    }
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.policy_solver MODEL.zip ... [--targets N] [--seed S]
+    [--refine exact|fd]``: a markdown table of each policy (or hybrid) aimed at held-out
+    targets on the full simulator."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.policy_solver", description="aim saved policies at held-out targets"
+    )
+    parser.add_argument("models", nargs="+", metavar="MODEL.zip")
+    parser.add_argument("--targets", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=12345)
+    parser.add_argument("--refine", choices=["exact", "fd"], help="hybrid: Newton from the policy")
+    args = parser.parse_args(argv)
+    print("| policy | median miss (m) | p95 miss (m) | hit rate | simulations | wall (s) |")
+    print("|---|---|---|---|---|---|")
+    for model in args.models:
+        r = score_policy(model, args.targets, args.seed, args.refine)
+        label = model if args.refine is None else f"{model} + newton_{args.refine}"
+        print(
+            f"| {label} | {r['median_miss']:.3g} | {r['p95_miss']:.3g} | {r['hit_rate']:.2f} "
+            f"| {r['simulations']:.0f} | {r['wall_s']:.3f} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main())
