@@ -407,8 +407,9 @@ class CatapultExperiment(ExperimentManager):
         return Path(self.trained_agent).with_name(f"{prefix}_{kind}_{steps}_steps.pkl")
 
     def learn(self, model: BaseAlgorithm) -> None:
-        """Train to ``n_timesteps`` in all, a loaded agent's steps included; Ctrl-C saves a
-        checkpoint and raises :class:`TrainingInterrupted`."""
+        """Train to ``n_timesteps`` in all, a loaded agent's steps included, and checkpoint
+        the end too (so ``resume`` continues a run stopped by ``max_wall_s`` where it
+        stopped); Ctrl-C saves a checkpoint and raises :class:`TrainingInterrupted`."""
         done = int(model.num_timesteps) if self.continue_training else 0
         if self.continue_training:
             model.get_env().seed(self.seed + done)  # targets the loaded agent has not seen
@@ -426,6 +427,11 @@ class CatapultExperiment(ExperimentManager):
             raise TrainingInterrupted(saved, int(model.num_timesteps)) from None
         finally:
             model.get_env().close()
+        if last_checkpoint(Path(self.save_path)) != self._checkpoint_at(model.num_timesteps):
+            save_checkpoint(model, Path(self.save_path))
+
+    def _checkpoint_at(self, steps: int) -> Path:
+        return Path(self.save_path) / f"{CHECKPOINT_PREFIX}_{steps}_steps.zip"
 
 
 def _zoo_args(config: TrainConfig, trained_agent: str) -> dict[str, Any]:

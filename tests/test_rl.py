@@ -228,7 +228,7 @@ def test_ctrl_c_saves_a_checkpoint_and_its_replay_buffer_that_resume_continues(
     assert (out / "rl_model_replay_buffer_70_steps.pkl").exists()
     monkeypatch.undo()
     result = train(short_config("sac", out, 120, every=50, resume=True))
-    assert result.timesteps == 120
+    assert result.timesteps == 120 and (out / "rl_model_120_steps.zip").exists()  # the end too
     assert [r["timesteps"] for r in read_curve(out / "learning_curve.csv")] == [50, 100]
     model = SAC.load(out / "rl_model_100_steps.zip", device="cpu")
     model.load_replay_buffer(out / "rl_model_replay_buffer_100_steps.pkl")
