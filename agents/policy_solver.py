@@ -19,6 +19,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import yaml
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -48,12 +49,30 @@ def eval_targets(env_id: str, env_kwargs: Mapping[str, Any], n: int, seed: int) 
 
 
 def find_card(path: Path) -> dict[str, Any]:
-    """The record of the model ``path``: ``NAME.json`` beside it (a shipped policy) or the
-    run directory's ``card.json`` (:func:`agents.training.train`); empty if neither exists."""
+    """The record of the model ``path``: ``NAME.json`` beside it (a shipped policy), the run
+    directory's ``card.json`` (:func:`agents.training.train`), or the ``algo``, ``env_id`` and
+    ``env_kwargs`` of rl-zoo3's ``ENV_ID/args.yml`` there (``python -m rl_zoo3.train``);
+    empty if none exists."""
     for card in (path.with_suffix(".json"), path.parent / "card.json"):
         if card.exists():
             return json.loads(card.read_text())
+    for args in sorted(path.parent.glob("*/args.yml")):
+        data = yaml.load(args.read_text(), Loader=_ZooArgsLoader)
+        if data.get("env") == args.parent.name:
+            kwargs = data.get("env_kwargs") or {}
+            return {"algo": data["algo"], "env_id": data["env"], "env_kwargs": kwargs}
     return {}
+
+
+class _ZooArgsLoader(yaml.SafeLoader):
+    """The safe loader, plus the one Python tag of rl-zoo3's ``args.yml`` (an OrderedDict of
+    the arguments, read as a dict)."""
+
+
+_ZooArgsLoader.add_constructor(
+    "tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
+    lambda loader, node: dict(loader.construct_sequence(node, deep=True)[0]),
+)
 
 
 class PolicySolver(InverseSolver):

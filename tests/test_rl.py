@@ -157,8 +157,12 @@ def test_the_documented_rl_zoo3_command_trains_from_the_repository_yaml(tmp_path
     argv += ["launch_map_points:5", f"overrides:{COARSE!r}"]
     monkeypatch.setattr(sys, "argv", argv)
     zoo_train()
-    model = SAC.load(tmp_path / "sac" / f"{ENV_ID}_1" / f"{ENV_ID}.zip", device="cpu")
+    path = tmp_path / "sac" / f"{ENV_ID}_1" / f"{ENV_ID}.zip"
+    model = SAC.load(path, device="cpu")
     assert model.num_timesteps == 100 and model.target_entropy == -6.0
+    # PolicySolver reads the algorithm and env kwargs from rl-zoo3's args.yml.
+    solver = PolicySolver.load(path)
+    assert solver.name == "policy_sac" and solver.env.unwrapped.fidelity == "launch_map"
 
 
 # ------------------------------------------------------------------------- resuming
