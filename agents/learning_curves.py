@@ -62,11 +62,17 @@ def append_row(path: Path, row: Mapping[str, float]) -> None:
 
 
 def read_curve(path: Path) -> list[dict[str, float]]:
-    """The rows of a ``learning_curve.csv`` as floats (none if it does not exist yet)."""
+    """The rows of a ``learning_curve.csv`` as floats (none if it does not exist yet); a row
+    with fields missing (the last line of a run killed while writing it) is left out."""
     if not path.exists():
         return []
     with open(path, newline="") as stream:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(stream)]
+        rows = list(csv.DictReader(stream))
+    return [
+        {k: float(v) for k, v in row.items()}
+        for row in rows
+        if None not in row and all(row.get(k) not in (None, "") for k in CURVE_FIELDS)
+    ]
 
 
 def truncate_curve(path: Path, timesteps: int) -> float:

@@ -32,6 +32,8 @@ import re
 import shlex
 import sys
 import time
+import warnings
+import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -152,7 +154,12 @@ class MissEvalCallback(EvalCallback):
         path = Path(f"{self.log_path}.npz")
         if self.log_path is None or not path.exists():
             return
-        data = np.load(path)
+        try:
+            data = dict(np.load(path))
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # killed mid-write
+            message = f"{path} is unreadable ({exc}): the evaluations start afresh"
+            warnings.warn(message, stacklevel=2)
+            return
         keep = data["timesteps"] <= timesteps
         self.evaluations_timesteps = data["timesteps"][keep].tolist()
         self.evaluations_results = data["results"][keep].tolist()

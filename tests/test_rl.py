@@ -28,7 +28,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 
 import catapult_env  # noqa: F401  (registers the env ids)
 from agents.base import AimProblem, miss_distance
-from agents.learning_curves import read_curve
+from agents.learning_curves import append_row, curve_row, read_curve, truncate_curve
 from agents.policy_solver import ALGOS, SHIPPED_POLICY, PolicySolver, eval_targets
 from agents.training import (
     HYPERPARAMS_DIR,
@@ -203,6 +203,21 @@ def test_killed_run_resumes_from_its_last_checkpoint_with_its_replay_buffer(tmp_
     model.load_replay_buffer(out / f"rl_model_replay_buffer_{done + 50}_steps.pkl")
     assert model.replay_buffer.size() == (done - 1) + (50 - 1)
     assert len(np.load(out / "evaluations.npz")["timesteps"]) == len(rows)
+
+
+def test_a_torn_last_row_of_the_curve_is_left_out_and_repaired(tmp_path):
+    path = tmp_path / "learning_curve.csv"
+    for steps in (50, 100):
+        append_row(path, curve_row(steps, steps / 10, [0.1, 0.2, None], radius=0.15))
+    with open(path, "a") as stream:
+        stream.write("150,15.0,0.1")  # a run killed while writing its third row
+    rows = read_curve(path)
+    assert [r["timesteps"] for r in rows] == [50, 100]
+    assert rows[0]["median_miss"] == pytest.approx(0.2) and rows[0]["failures"] == 1
+    assert rows[0]["hit_rate"] == pytest.approx(1 / 3) and math.isinf(rows[0]["p95_miss"])
+    assert truncate_curve(path, 1000) == pytest.approx(10.0)  # the last whole row's wall time
+    append_row(path, curve_row(150, 15.0, [0.1], radius=0.15))
+    assert [r["timesteps"] for r in read_curve(path)] == [50, 100, 150]
 
 
 def _checkpoint_steps(out: Path) -> int:
