@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -109,9 +110,10 @@ class PolicySolver(InverseSolver):
         env_kwargs: Mapping[str, Any] | None = None,
     ) -> PolicySolver:
         """Load a model zip; ``algo``, ``env_id`` and ``env_kwargs`` default to those of its
-        card (:func:`find_card`). VecNormalize statistics are read from
-        ``NAME_vecnormalize.pkl`` beside it or from the run directory's ``ENV_ID/vecnormalize.pkl``
-        (where rl-zoo3 keeps them)."""
+        card (:func:`find_card`). VecNormalize statistics are read from those of a checkpoint
+        (``rl_model_vecnormalize_N_steps.pkl`` beside ``rl_model_N_steps.zip``), from
+        ``NAME_vecnormalize.pkl`` beside it or from the run directory's
+        ``ENV_ID/vecnormalize.pkl`` (where rl-zoo3 keeps them)."""
         import catapult_env  # noqa: F401  (registers the env ids)
 
         path = Path(path)
@@ -123,10 +125,14 @@ class PolicySolver(InverseSolver):
         kwargs = dict(card.get("env_kwargs", {}) if env_kwargs is None else env_kwargs)
         env = gym.make(env_id, **kwargs)
         model = ALGOS[algo].load(path, device="cpu")
-        candidates = (
+        candidates = [
             path.with_name(f"{path.stem}_vecnormalize.pkl"),
             path.parent / env_id / "vecnormalize.pkl",
-        )
+        ]
+        checkpoint = re.fullmatch(r"(.+)_(\d+)_steps", path.stem)
+        if checkpoint is not None:  # a checkpoint's own statistics come first
+            prefix, steps = checkpoint.groups()
+            candidates.insert(0, path.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl"))
         stats = next((p for p in candidates if p.exists()), None)
         norm = None
         if stats is not None:

@@ -434,11 +434,10 @@ class CatapultExperiment(ExperimentManager):
             raise TrainingInterrupted(saved, int(model.num_timesteps)) from None
         finally:
             model.get_env().close()
-        if last_checkpoint(Path(self.save_path)) != self._checkpoint_at(model.num_timesteps):
-            save_checkpoint(model, Path(self.save_path))
-
-    def _checkpoint_at(self, steps: int) -> Path:
-        return Path(self.save_path) / f"{CHECKPOINT_PREFIX}_{steps}_steps.zip"
+        folder = Path(self.save_path)
+        end = folder / f"{CHECKPOINT_PREFIX}_{model.num_timesteps}_steps.zip"
+        if last_checkpoint(folder) != end:
+            save_checkpoint(model, folder)
 
 
 def _zoo_args(config: TrainConfig, trained_agent: str) -> dict[str, Any]:

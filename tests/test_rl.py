@@ -265,6 +265,8 @@ def test_vecnormalize_statistics_are_saved_resumed_and_loaded(tmp_path):
     # 150 rewards seen in all: 100 before the checkpoint (restored) and 50 after.
     assert solver.vecnormalize is not None
     assert solver.vecnormalize.ret_rms.count == pytest.approx(150, abs=1e-3)
+    checkpoint = PolicySolver.load(out / "rl_model_100_steps.zip")  # with its own statistics
+    assert checkpoint.vecnormalize.ret_rms.count == pytest.approx(100, abs=1e-3)
 
 
 # ------------------------------------------------------------------------- the solver
