@@ -1,7 +1,8 @@
 """The hit-the-target problem that every aiming method solves, and the record of one solve.
 
 An :class:`AimProblem` is a scene, the physical box of actions (the environment's, so classical
-solvers and policies search the same set) and the reachable targets. An :class:`InverseSolver`
+solvers and policies search the same set) and the reachable targets (the environment's
+:class:`~physics.scenes.reach.Reach`, estimated once). An :class:`InverseSolver`
 turns a target into a :class:`Solution`: the action, and what it cost. Every solve is charged
 for each full simulation it makes through its :class:`Launcher`, including the one that checks
 the returned action, so ``simulations`` compares methods fairly.
@@ -21,6 +22,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from physics.launch import LaunchResult
+from physics.scenes.base import Scene
+from physics.scenes.reach import Reach
 from physics.validation import check_finite_array, check_positive
 
 __all__ = [
@@ -49,19 +52,18 @@ class AimProblem:
     """A scene to aim, the box of actions to aim it with and the targets it can reach.
 
     Attributes:
-        scene: has ``launch(**action) -> LaunchResult`` (``YCatapult``, ``BeamCatapult``).
+        scene: a :class:`~physics.scenes.base.Scene` (``YCatapult``, ``BeamCatapult``).
         bounds: physical range of each action component, by the scene's argument name, in the
             environment's order, e.g. ``{"pull": (0.03, 0.3), "angle": (0.0, 1.047)}`` (m, rad).
-        downrange: (lo, hi), the reachable interval of downrange distances (m).
+        reach: the reachable targets: the downrange interval (m) and, with yaw, the fan's
+            half-angle (rad).
         hit_radius: a miss within this distance (m) is a hit.
-        bearing: half-angle (rad) of the fan of reachable target directions; 0 without yaw.
     """
 
-    scene: Any
+    scene: Scene
     bounds: Mapping[str, tuple[float, float]]
-    downrange: tuple[float, float]
+    reach: Reach
     hit_radius: float
-    bearing: float = 0.0
 
     def __post_init__(self) -> None:
         check_positive("hit_radius", self.hit_radius)
@@ -77,10 +79,19 @@ class AimProblem:
         return cls(
             scene=env.scene_class(env.params),
             bounds=dict(env.bounds),
-            downrange=env.reachable.downrange,
+            reach=env.reachable,
             hit_radius=env.hit_radius,
-            bearing=env.reachable.bearing,
         )
+
+    @property
+    def downrange(self) -> tuple[float, float]:
+        """(lo, hi), the reachable interval of downrange distances (m)."""
+        return self.reach.downrange
+
+    @property
+    def bearing(self) -> float:
+        """Half-angle (rad) of the fan of reachable target directions; 0 without yaw."""
+        return self.reach.bearing
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -99,12 +110,8 @@ class AimProblem:
 
     def in_reach(self, target: np.ndarray) -> bool:
         """Whether a target lies in the reachable set: its distance within ``downrange`` and,
-        with yaw, its bearing within ``bearing``."""
-        lo, hi = self.downrange
-        if not self.lateral:
-            return lo <= target[0] <= hi
-        distance, bearing = math.hypot(*target), abs(math.atan2(target[1], target[0]))
-        return lo <= distance <= hi and bearing <= self.bearing
+        with yaw, its bearing within ``bearing`` (:meth:`~physics.scenes.reach.Reach.contains`)."""
+        return self.reach.contains(target)
 
     def clip(self, action: Mapping[str, float]) -> dict[str, float]:
         """The action with every component clipped into its bounds."""

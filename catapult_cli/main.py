@@ -134,16 +134,13 @@ def run_demo(args: argparse.Namespace) -> int:
 
 
 def _plot(model, out, tip_path, filename: str) -> None:
-    import matplotlib
+    from catapult_plot import draw_rods, pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(12.5, 4.5))
     picks = np.linspace(0, len(out.states) - 1, 7).astype(int)
     for k in picks:
-        x = model.positions(out.states[k])
-        ax.plot(x[:, 0], x[:, 2], lw=2, label=f"t = {out.t[k]:.3f} s")
+        draw_rods(ax, model, out.states[k], label=f"t = {out.t[k]:.3f} s", lw=2)
     ax.plot(tip_path[:, 0], tip_path[:, 2], "k:", lw=1, label="tip path")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
@@ -305,18 +302,15 @@ def _print_launch(r) -> None:
 
 
 def _plot_beam_launch(launch, filename: str) -> None:
-    import matplotlib
+    from catapult_plot import draw_rods, pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     model, r = launch.model, launch.result
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    x = model.positions(launch.hold)
-    ax.plot(x[:, 0], x[:, 2], lw=2.5, color="tab:blue", label="beam at the hold")
+    draw_rods(ax, model, launch.hold, label="beam at the hold", lw=2.5, color="tab:blue")
     if launch.release is not None:
-        x = model.positions(launch.release)
-        ax.plot(x[:, 0], x[:, 2], lw=2.5, color="tab:orange", label="beam at separation")
+        style = {"lw": 2.5, "color": "tab:orange"}
+        draw_rods(ax, model, launch.release, label="beam at separation", **style)
     if r.trajectory:
         path = np.array(r.trajectory)
         ax.plot(path[:, 0], path[:, 2], "k--", lw=1, label="flight")
@@ -354,58 +348,28 @@ def _print_y_launch(r) -> None:
 
 def _y_figure(rows: int):
     """pyplot and a figure of ``rows`` x 2 axes."""
-    import matplotlib
+    from catapult_plot import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, axes = plt.subplots(rows, 2, figsize=(11, 4.2 * rows), squeeze=False)
     return plt, fig, axes
 
 
-# (horizontal, vertical) coordinates of each view: x downrange, y to the left, z up.
-VIEWS = {"side": (0, 2), "top": (0, 1), "front": (1, 2)}
 # The Y's states in the launch plot: colour, line style and the frame's line width (the band's
 # is half of it), the rest shape widest so that the others drawn over it leave it visible.
 Y_STATES = (("at rest", "0.6", "-", 4.5), ("held", "tab:blue", "-", 2.5))
 Y_SEPARATION = ("at separation", "tab:orange", "--", 2.0)
 
 
-def _frame_axes(ax, title: str, view: str, points: np.ndarray, margin: float) -> None:
-    """Title, unit labels and equal-scale limits around ``points`` in a view of ``VIEWS``."""
-    h, v = VIEWS[view]
-    ax.set_title(title)
-    ax.set_xlabel(f"{'xyz'[h]} (m)")
-    ax.set_ylabel(f"{'xyz'[v]} (m)")
-    low, high = points.min(axis=0) - margin, points.max(axis=0) + margin
-    ax.set_xlim(low[h], high[h])
-    ax.set_ylim(min(low[v], 0.0) if v == 2 else low[v], high[v])
-    ax.set_aspect("equal", adjustable="box")
-    if v == 2:
-        ax.axhline(0.0, color="0.5", lw=1)
-
-
-def _draw_y(ax, launch, state, view: str, rods=None, label=None, **style) -> list:
-    """Draw ``rods`` (default: every rod) at ``state`` in a view of ``VIEWS``; returns the
-    lines."""
-    h, v = VIEWS[view]
-    x = launch.model.positions(state)
-    lines = []
-    for k, rod in enumerate(launch.model.network.rods if rods is None else rods):
-        p = x[list(rod.nodes)]
-        lines += ax.plot(p[:, h], p[:, v], label=label if k == 0 else None, **style)
-    return lines
-
-
 def _plot_y_launch(launch, filename: str) -> None:
     """The Y (frame and band) at rest, held and at separation in side, top and front views
     (top row), and the flight from the side and from above (bottom row)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
+    from catapult_plot import VIEWS, draw_rods, pyplot, view_axes
+
+    plt = pyplot()
+    model = launch.model
     r, rig = launch.result, launch.rig
     states = [(launch.model.rest_state(), *Y_STATES[0]), (launch.hold, *Y_STATES[1])]
     if launch.release is not None:
@@ -418,18 +382,19 @@ def _plot_y_launch(launch, filename: str) -> None:
     far = [fig.add_subplot(grid[1, 3 * k : 3 * k + 3]) for k in range(2)]
     for ax, view in zip(near, ("side", "top", "front"), strict=True):
         for state, _, colour, style, width in states:
-            _draw_y(ax, launch, state, view, rig.frame, color=colour, ls=style, lw=width)
-            _draw_y(ax, launch, state, view, (rig.string,), color=colour, ls=style, lw=width / 2)
+            draw_rods(ax, model, state, view, rig.frame, color=colour, ls=style, lw=width)
+            band = (rig.string,)
+            draw_rods(ax, model, state, view, band, color=colour, ls=style, lw=width / 2)
         title = "the Y, front view (from downrange)" if view == "front" else f"the Y, {view} view"
-        _frame_axes(ax, title, view, structure, 0.03)
+        view_axes(ax, title, view, structure, 0.03)
     for ax, view in zip(far, ("side", "top"), strict=True):
         for state, _, colour, style, width in states:
-            _draw_y(ax, launch, state, view, color=colour, ls=style, lw=width / 2)
+            draw_rods(ax, model, state, view, color=colour, ls=style, lw=width / 2)
         if len(path):
             h, v = VIEWS[view]
             ax.plot(path[:, h], path[:, v], "k--", lw=1)
             ax.plot(path[-1, h], path[-1, v], "rv", ms=8)
-        _frame_axes(ax, f"flight, {view} view", view, np.vstack([structure, path]), 0.5)
+        view_axes(ax, f"flight, {view} view", view, np.vstack([structure, path]), 0.5)
     handles = [Line2D([], [], color=c, ls=s, lw=w, label=name) for name, c, s, w in Y_STATES]
     if launch.release is not None:
         name, c, s, w = Y_SEPARATION
@@ -453,7 +418,9 @@ def _animate_y_launch(launch, filename: str, fps: int = 15) -> None:
     (right)."""
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    r = launch.result
+    from catapult_plot import draw_rods, move_rods, view_axes
+
+    r, model = launch.result, launch.model
     plt, fig, axes = _y_figure(1)
     near, far = axes[0]
     states = launch.release_path[:: max(1, math.ceil(len(launch.release_path) / 20))]
@@ -461,22 +428,20 @@ def _animate_y_launch(launch, filename: str, fps: int = 15) -> None:
     path = np.array(r.trajectory) if r.trajectory else np.zeros((0, 3))
     path = path[np.unique(np.linspace(0, len(path) - 1, min(len(path), 20)).astype(int))]
     structure = np.vstack([launch.model.positions(s) for s in states])
-    _frame_axes(near, "Structure, side view", "side", structure, 0.05)
-    _frame_axes(far, "Flight, side view", "side", np.vstack([structure, path]), 0.5)
+    view_axes(near, "Structure, side view", "side", structure, 0.05)
+    view_axes(far, "Flight, side view", "side", np.vstack([structure, path]), 0.5)
     if len(path):
         far.plot(path[:, 0], path[:, 2], "k:", lw=0.8, label="flight path")
         far.legend(fontsize=8, loc="upper right")
-    rods = _draw_y(near, launch, states[0], "side", color="tab:blue", lw=2)
-    rods_far = _draw_y(far, launch, states[0], "side", color="tab:blue", lw=1)
+    rods = draw_rods(near, model, states[0], "side", color="tab:blue", lw=2)
+    rods_far = draw_rods(far, model, states[0], "side", color="tab:blue", lw=1)
     birds = [ax.plot([], [], "ro", ms=5)[0] for ax in (near, far)]
     pouch, t0 = launch.rig.pouch, launch.hold.time
 
     def frame(k: int) -> list:
         if k < len(states):
-            x = launch.model.positions(states[k])
-            for line, rod in zip(rods + rods_far, 2 * launch.model.network.rods, strict=True):
-                line.set_data(x[list(rod.nodes), 0], x[list(rod.nodes), 2])
-            bird = x[pouch]
+            move_rods(rods + rods_far, model, states[k], 2 * model.network.rods)
+            bird = model.positions(states[k])[pouch]
             near.set_title(f"Structure, side view, t = {1e3 * (states[k].time - t0):.0f} ms")
         else:
             bird = path[k - len(states)]

@@ -6,13 +6,10 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from catapult_env import CatapultEnv, pull_bounds
+from catapult_env.base import CatapultEnv, pull_bounds
 from physics.scenes.beam import (
-    FIDELITIES,
     MAX_CLAMP_ANGLE_DEG,
-    PRESETS,
     BeamCatapult,
-    with_fidelity,
 )
 from physics.validation import check_range
 
@@ -179,10 +176,7 @@ class BeamCatapultEnv(CatapultEnv):
     """
 
     scene_class = BeamCatapult
-    presets = PRESETS
     randomized = ("bird_mass", "youngs_modulus")
-    fidelities = tuple(FIDELITIES)
-    with_fidelity = staticmethod(with_fidelity)
 
     def __init__(
         self,

@@ -65,7 +65,7 @@ from gymnasium import logger as gym_logger
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
-from catapult_env import CatapultEnv
+from catapult_env.base import CatapultEnv
 from catapult_env.beam_env import BeamCatapultEnv
 from catapult_env.ycatapult_env import YCatapultEnv
 from physics.validation import check_finite_array, check_int_at_least

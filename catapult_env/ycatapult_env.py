@@ -6,14 +6,11 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from catapult_env import CatapultEnv, pull_bounds
+from catapult_env.base import CatapultEnv, pull_bounds
 from physics.scenes.ycatapult import (
-    FIDELITIES,
     MAX_ANGLE_DEG,
     MAX_YAW_DEG,
-    PRESETS,
     YCatapult,
-    with_fidelity,
 )
 from physics.validation import check_range
 
@@ -202,10 +199,7 @@ class YCatapultEnv(CatapultEnv):
     """
 
     scene_class = YCatapult
-    presets = PRESETS
     randomized = ("bird_mass", "string_youngs_modulus")
-    fidelities = tuple(FIDELITIES)
-    with_fidelity = staticmethod(with_fidelity)
 
     def __init__(
         self,

@@ -52,7 +52,7 @@ import numpy as np
 
 from agents.records import RecordFile
 from physics.launch import LaunchResult
-from physics.scenes import beam, ycatapult
+from physics.scenes import SCENES, Scene, get_scene
 from physics.validation import check_int_at_least, check_range
 from studies.progress import ProgressBar
 
@@ -68,34 +68,6 @@ RESULT_COLUMNS = tuple(
 )
 FAILED_STATUSES = ("failed", "error")
 PARENT_POLL_S = 0.5  # how often a pool worker checks that the sweep process is alive
-
-
-class _Scene(NamedTuple):
-    """What the sweep needs to know of a scene."""
-
-    cls: type
-    params: type
-    presets: dict
-    default_preset: str
-    actions: dict[str, float]  # default pull (m), angle (deg), yaw (deg)
-
-
-SCENES: dict[str, _Scene] = {
-    "y": _Scene(
-        ycatapult.YCatapult,
-        ycatapult.YParams,
-        ycatapult.PRESETS,
-        ycatapult.DEFAULT_PRESET,
-        {
-            "pull": ycatapult.PAPER_ACTION["pull"],
-            "angle": math.degrees(ycatapult.PAPER_ACTION["angle"]),
-            "yaw": 0.0,
-        },
-    ),
-    "beam": _Scene(
-        beam.BeamCatapult, beam.BeamParams, beam.PRESETS, "default", {"pull": 0.2, "angle": 0.0}
-    ),
-}
 
 
 @dataclass
@@ -239,17 +211,18 @@ def plan_sweep(spec: SweepSpec) -> Plan:
     Raises ValueError for an unknown scene, preset or name (listing the valid names), a value of
     the wrong type, or a point whose parameters or action the scene rejects.
     """
-    info = _scene(spec.scene)
+    info = get_scene(spec.scene)
     kinds = _kinds(info)
-    parameters = [f.name for f in fields(info.params)]
+    parameters = [f.name for f in fields(info.params_type)]
     unknown = [
         *sorted(set(spec.vary) - set(kinds)),
         *sorted(set(spec.overrides) - set(parameters)),
-        *sorted(set(spec.actions) - set(info.actions)),
+        *sorted(set(spec.actions) - set(info.action_units)),
     ]
     if unknown:
         raise ValueError(
-            f"unknown {spec.scene} sweep name(s) {unknown}; valid: actions {list(info.actions)} "
+            f"unknown {spec.scene} sweep name(s) {unknown}; valid: actions "
+            f"{list(info.action_units)} "
             f"(pull in m, angles in deg) and parameters {parameters}"
         )
     both = sorted(set(spec.vary) & (set(spec.overrides) | set(spec.actions)))
@@ -263,8 +236,8 @@ def plan_sweep(spec: SweepSpec) -> Plan:
         vary={k: expand_values(k, kinds[k], v) for k, v in spec.vary.items()},
     )
     base = _preset(info, spec.preset).with_values(**resolved.overrides)
-    varied_params = [k for k in resolved.vary if k not in info.actions]
-    columns = (*info.actions, *varied_params)
+    varied_params = [k for k in resolved.vary if k not in info.action_units]
+    columns = (*info.action_units, *varied_params)
     points = [
         _point(info, base, resolved, dict(zip(resolved.vary, combo, strict=True)), columns)
         for combo in itertools.product(*resolved.vary.values())
@@ -272,10 +245,14 @@ def plan_sweep(spec: SweepSpec) -> Plan:
     return Plan(resolved, columns, points)
 
 
-def _point(info: _Scene, base: Any, spec: SweepSpec, values: dict, columns: tuple) -> Point:
+def _point(
+    info: type[Scene], base: Any, spec: SweepSpec, values: dict, columns: tuple
+) -> Point:
     """Build and check one grid point."""
-    actions = info.actions | spec.actions | {k: v for k, v in values.items() if k in info.actions}
-    changes = {k: v for k, v in values.items() if k not in info.actions}
+    names = info.action_units
+    actions = _default_actions(info) | spec.actions
+    actions |= {k: v for k, v in values.items() if k in names}
+    changes = {k: v for k, v in values.items() if k not in names}
     try:
         params = base.with_values(**changes)
         _check_action(info, params, actions)
@@ -286,30 +263,34 @@ def _point(info: _Scene, base: Any, spec: SweepSpec, values: dict, columns: tupl
     return Point({c: _cell(inputs[c]) for c in columns}, params, actions)
 
 
-def _check_action(info: _Scene, params: Any, actions: dict[str, float]) -> None:
-    """The checks the scene makes of its action when it launches, with angles in degrees."""
-    if info.cls is ycatapult.YCatapult:
-        check_range("angle (deg)", actions["angle"], 0.0, ycatapult.MAX_ANGLE_DEG)
-        limit = ycatapult.MAX_YAW_DEG
-        check_range("yaw (deg)", actions["yaw"], -limit, limit)
-        ycatapult.YCatapult(params).pull_target(actions["pull"], *_radians(actions))
-    else:  # as BeamCatapult.simulate checks them
-        check_range("angle (deg)", actions["angle"], 0.0, beam.MAX_CLAMP_ANGLE_DEG)
-        check_range("pull", actions["pull"], 0.0, 0.8 * params.length, lo_inclusive=False)
+def _default_actions(info: type[Scene]) -> dict[str, float]:
+    """The scene's default action in the sweep's units (m, angles in deg)."""
+    return {k: _from_si(info, k, v) for k, v in info.default_action.items()}
 
 
-def _radians(actions: dict[str, float]) -> list[float]:
-    """The angle (and yaw) of an action in rad, in the scene's ``launch`` order."""
-    return [math.radians(actions[k]) for k in ("angle", "yaw") if k in actions]
+def _from_si(info: type[Scene], name: str, value: float) -> float:
+    return math.degrees(value) if info.action_units[name] == "rad" else value
 
 
-def _scene(name: str) -> _Scene:
-    if name not in SCENES:
-        raise ValueError(f"scene must be one of {sorted(SCENES)}, got {name!r}")
-    return SCENES[name]
+def _check_action(info: type[Scene], params: Any, actions: dict[str, float]) -> None:
+    """The checks the scene makes of its action when it launches, the ranges of angles in
+    degrees."""
+    scene = info(params)
+    for name, (lo, hi) in scene.action_bounds().items():
+        if info.action_units[name] == "rad":
+            check_range(f"{name} (deg)", actions[name], math.degrees(lo), math.degrees(hi))
+    scene.check_action(**_si(info, actions))
 
 
-def _preset(info: _Scene, name: str) -> Any:
+def _si(info: type[Scene], actions: dict[str, float]) -> dict[str, float]:
+    """An action in SI units (angles in rad), in the scene's ``launch`` order."""
+    return {
+        k: math.radians(actions[k]) if unit == "rad" else actions[k]
+        for k, unit in info.action_units.items()
+    }
+
+
+def _preset(info: type[Scene], name: str) -> Any:
     key = info.default_preset if name == "default" else name
     if key not in info.presets:
         raise ValueError(
@@ -318,11 +299,12 @@ def _preset(info: _Scene, name: str) -> Any:
     return info.presets[key]
 
 
-def _kinds(info: _Scene) -> dict[str, type]:
+def _kinds(info: type[Scene]) -> dict[str, type]:
     """Name -> float, int, bool or str, for the actions and every parameter field."""
-    hints = get_type_hints(info.params)
-    kinds = dict.fromkeys(info.actions, float)
-    for name, hint in hints.items():
+    hints = get_type_hints(info.params_type)
+    kinds = dict.fromkeys(info.action_units, float)
+    for name in (f.name for f in fields(info.params_type)):
+        hint = hints[name]
         if isinstance(hint, UnionType):  # ``float | None``
             hint = next(a for a in get_args(hint) if a is not type(None))
         kinds[name] = hint
@@ -336,7 +318,7 @@ def launch_point(scene: str, params: Any, actions: dict[str, float]) -> dict[str
     info = SCENES[scene]
     started = time.perf_counter()
     try:
-        result = info.cls(params).launch(actions["pull"], *_radians(actions))
+        result = info(params).launch(**_si(info, actions))
     except Exception as exc:
         result = LaunchResult(scene=scene, status="error", message=f"{type(exc).__name__}: {exc}")
     result.wall_time = time.perf_counter() - started

@@ -39,7 +39,8 @@ the cheaper fidelity levels (``with_fidelity``) and their errors are in ``docs/a
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, field, replace
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -49,9 +50,9 @@ from physics.errors import SolverError
 from physics.flight import Drag, fly
 from physics.launch import LaunchResult
 from physics.materials import Material, get_material
-from physics.model import STANDARD_GRAVITY, Model
+from physics.model import Model
 from physics.network import RodNetwork
-from physics.newton import DEFAULT_NEWTON, NewtonOptions
+from physics.scenes.base import Observer, SceneParams
 from physics.sections import Rectangle
 from physics.state import Loads, RodState
 from physics.statics import Pull, solve_static
@@ -67,9 +68,17 @@ BALANCE_TOLERANCE = 0.01  # energy balance at separation, as a fraction of the s
 SELF_WEIGHT_BUCKLING = 7.837  # q L^3 / EI at which a clamped column buckles under its weight
 
 
+# Fidelity levels: cheaper models of the same launch. The beam is planar already (two
+# coordinates per node, no twist). Errors and speed-ups against "full": docs/accuracy.md.
+FIDELITIES = ("full", "coarse", "adaptive")
+COARSE_DT_FACTOR = 4.0
+ADAPTIVE_TOLERANCE = 1e-6  # m of local position error per step
+
+
 @dataclass(frozen=True)
-class BeamParams:
-    """Parameters of the beam catapult (SI units).
+class BeamParams(SceneParams):
+    """Parameters of the beam catapult (SI units); the numerics (scheme, time step, Newton
+    tolerances, drag, ``with_values``, ``with_fidelity``) are :class:`SceneParams`'.
 
     Attributes:
         length: beam length (m).
@@ -79,18 +88,17 @@ class BeamParams:
         n_nodes: nodes along the beam (>= 3).
         bird_mass: kg. bird_diameter: m (for drag).
         base_height: height of the clamp above the ground (m).
-        gravity: m/s^2.
-        drag: quadratic air drag in flight; drag_coefficient, air_density (kg/m^3).
-        scheme, dt: time integrator and step (s) of the release.
-        max_time: longest release simulated before reporting "no_release" (s).
-        pull_increments: load steps of the static pull.
         release_duration: time over which the hand's force falls to zero when it lets go (s).
-        newton_rtol, newton_xtol: Newton tolerances of the pull and of every time step
-            (relative residual and relative correction, ``physics.newton.NewtonOptions``).
-        adaptive_tolerance: None (fixed steps of ``dt``, default) or the local position error
-            (m) per step that adaptive time steps keep to, starting from ``dt``
-            (``physics.dynamics.integrate``'s ``error_tolerance``; second-order schemes).
+        dt: 0.2 ms by default; pull_increments: 10.
+
+    ``with_fidelity`` levels (``FIDELITIES``): ``"coarse"`` steps ``COARSE_DT_FACTOR`` times
+    longer, ``"adaptive"`` keeps a local error of ``ADAPTIVE_TOLERANCE`` (m) per step.
     """
+
+    scene_name: ClassVar[str] = "beam"
+    fidelities: ClassVar[tuple[str, ...]] = FIDELITIES
+    coarse_dt_factor: ClassVar[float] = COARSE_DT_FACTOR
+    adaptive_error: ClassVar[float] = ADAPTIVE_TOLERANCE
 
     length: float = 1.0
     width: float = 0.03
@@ -102,55 +110,27 @@ class BeamParams:
     bird_mass: float = 0.01
     bird_diameter: float = 0.04
     base_height: float = 0.0
-    gravity: float = STANDARD_GRAVITY
-    drag: bool = False
-    drag_coefficient: float = 0.47
-    air_density: float = 1.225
-    scheme: str = "implicit_midpoint"
-    dt: float = 2e-4
-    max_time: float = 1.0
-    pull_increments: int = 10
     release_duration: float = 0.025
-    newton_rtol: float = DEFAULT_NEWTON.rtol
-    newton_xtol: float = DEFAULT_NEWTON.xtol
-    adaptive_tolerance: float | None = None
+    dt: float = field(default=2e-4, kw_only=True)
+    pull_increments: int = field(default=10, kw_only=True)
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         for name in (
             "length",
             "width",
             "thickness",
             "bird_mass",
             "bird_diameter",
-            "dt",
-            "max_time",
             "release_duration",
-            "newton_rtol",
-            "newton_xtol",
         ):
             check_positive(name, getattr(self, name))
-        check_positive("gravity", self.gravity)
-        for name in ("base_height", "drag_coefficient", "air_density"):
-            check_nonnegative(name, getattr(self, name))
-        if self.adaptive_tolerance is not None:
-            check_positive("adaptive_tolerance", self.adaptive_tolerance)
-            if self.scheme == "implicit_euler":
-                raise ValueError("adaptive_tolerance needs scheme implicit_midpoint or newmark")
+        check_nonnegative("base_height", self.base_height)
         for name in ("youngs_modulus", "density"):
             if getattr(self, name) is not None:
                 check_positive(name, getattr(self, name))
         check_int_at_least("n_nodes", self.n_nodes, 3)
-        check_int_at_least("pull_increments", self.pull_increments, 1)
         get_material(self.material)
-        if self.scheme not in ("implicit_euler", "implicit_midpoint", "newmark"):
-            raise ValueError(
-                f"scheme must be implicit_euler, implicit_midpoint or newmark, got {self.scheme!r}"
-            )
-
-    @property
-    def newton(self) -> NewtonOptions:
-        """The Newton tolerances as solver options."""
-        return replace(DEFAULT_NEWTON, rtol=self.newton_rtol, xtol=self.newton_xtol)
 
     @property
     def resolved_material(self) -> Material:
@@ -161,40 +141,12 @@ class BeamParams:
             density=self.density or base.density,
         )
 
-    def with_values(self, **changes) -> BeamParams:
-        """A copy with some fields changed (validated); unknown names are rejected."""
-        unknown = set(changes) - set(asdict(self))
-        if unknown:
-            raise ValueError(
-                f"unknown beam parameter(s) {sorted(unknown)}; valid: {sorted(asdict(self))}"
-            )
-        return replace(self, **changes)
-
 
 PRESETS: dict[str, BeamParams] = {
     "default": BeamParams(),
     # The seed's own numerics: implicit Euler with dt = 0.01 s.
     "seed": BeamParams(scheme="implicit_euler", dt=0.01),
 }
-
-# Fidelity levels: cheaper models of the same launch. The beam is planar already (two
-# coordinates per node, no twist). Errors and speed-ups against "full": docs/accuracy.md.
-FIDELITIES = ("full", "coarse", "adaptive")
-COARSE_DT_FACTOR = 4.0
-ADAPTIVE_TOLERANCE = 1e-6  # m of local position error per step
-
-
-def with_fidelity(params: BeamParams, level: str) -> BeamParams:
-    """``params`` at a fidelity level: ``"full"`` as given; ``"coarse"`` with a time step
-    ``COARSE_DT_FACTOR`` times longer; ``"adaptive"`` with adaptive time steps from ``dt``
-    keeping a local error of ``ADAPTIVE_TOLERANCE`` (m; the scheme must be second order)."""
-    if level == "full":
-        return params
-    if level == "coarse":
-        return params.with_values(dt=COARSE_DT_FACTOR * params.dt)
-    if level == "adaptive":
-        return params.with_values(adaptive_tolerance=ADAPTIVE_TOLERANCE)
-    raise ValueError(f"fidelity must be one of {list(FIDELITIES)}, got {level!r}")
 
 
 @dataclass
@@ -208,23 +160,56 @@ class BeamLaunch:
     release_path: list[RodState]
 
 
-class BeamCatapult:
-    """The beam catapult scene: ``launch(pull, angle)`` -> :class:`LaunchResult`."""
+class BeamRig(NamedTuple):
+    """Where things are in a built model: the tip node (carrying the bird) and the one before."""
 
-    name = "beam"
+    tip: int
+    prev: int
+
+
+class BeamCatapult:
+    """The beam catapult scene: ``launch(pull, angle)`` -> :class:`LaunchResult`
+    (a :class:`~physics.scenes.base.Scene`)."""
+
+    name: ClassVar[str] = "beam"
+    params_type: ClassVar[type[BeamParams]] = BeamParams
+    presets: ClassVar[dict[str, BeamParams]] = PRESETS
+    default_preset: ClassVar[str] = "default"
+    action_units: ClassVar[dict[str, str]] = {"pull": "m", "angle": "rad"}
+    # The beam studies' action: a 0.2 m pull on an upright clamp.
+    default_action: ClassVar[dict[str, float]] = {"pull": 0.2, "angle": 0.0}
+    fidelities: ClassVar[tuple[str, ...]] = FIDELITIES
 
     def __init__(self, params: BeamParams | None = None) -> None:
         self.params = params or BeamParams()
+
+    def action_bounds(self) -> dict[str, tuple[float, float]]:
+        """Pull (m): up to 0.8 beam lengths (exclusive of 0); clamp angle (rad): 0 to
+        ``MAX_CLAMP_ANGLE_DEG``."""
+        return {
+            "pull": (0.0, 0.8 * self.params.length),
+            "angle": (0.0, float(np.radians(MAX_CLAMP_ANGLE_DEG))),
+        }
+
+    def check_action(self, pull: float, angle: float) -> None:
+        """ValueError for a pull or clamp angle outside :meth:`action_bounds`."""
+        bounds = self.action_bounds()
+        check_range("pull", pull, *bounds["pull"], lo_inclusive=False)
+        check_range("clamp angle", angle, *bounds["angle"])
 
     def launch(self, pull: float, angle: float) -> LaunchResult:
         """Pull the tip back by ``pull`` (m) with the beam leaning back by ``angle`` (rad)."""
         return self.simulate(pull, angle).result
 
-    def simulate(self, pull: float, angle: float) -> BeamLaunch:
-        """As :meth:`launch`, keeping the model and states."""
+    def simulate(
+        self, pull: float, angle: float, *, observer: Observer | None = None
+    ) -> BeamLaunch:
+        """As :meth:`launch`, keeping the model and states. ``observer(model, rig, held)``
+        (a :class:`BeamRig`), if given, is called when the hand starts to let go and returns
+        the ``on_step`` callback of the release's :func:`~physics.dynamics.integrate`."""
         p = self.params
-        pull = check_range("pull", pull, 0.0, 0.8 * p.length, lo_inclusive=False)
-        angle = check_range("clamp angle", angle, 0.0, np.radians(MAX_CLAMP_ANGLE_DEG))
+        self.check_action(pull, angle)
+        pull, angle = float(pull), float(angle)
         started = time.perf_counter()
         model, tip, prev = self._build(angle)
         forward = np.array([np.cos(angle), np.sin(angle)])
@@ -244,7 +229,7 @@ class BeamCatapult:
         self._hand = (Loads(forces={tip: -forward * held.pull_force}), held.state.time)
         result.stored_energy = model.elastic_energy(held.state)
         result.warnings.extend(self._yield_warnings(model, held.state))
-        launch = self._release(model, held.state, tip, prev, forward, result)
+        launch = self._release(model, held.state, tip, prev, forward, result, observer)
         result.wall_time = time.perf_counter() - started
         return launch
 
@@ -265,16 +250,19 @@ class BeamCatapult:
         net.add_mass(rod.nodes[-1], p.bird_mass)
         return Model(net, gravity=p.gravity), rod.nodes[-1], rod.nodes[-2]
 
-    def _release(self, model, held, tip, prev, forward, result) -> BeamLaunch:
+    def _release(self, model, held, tip, prev, forward, result, observer=None) -> BeamLaunch:
         """Let go (the hand's force falls to zero over ``release_duration``) and follow the
         beam until the bird separates: the first time the contact force would turn tensile."""
         p = self.params
         stats = {"steps": 0, "newton_iterations": 0, "rejected_steps": 0}
         path: list[RodState] = []
-        separation = self._separation_event(model, tip, prev)
+        separation = self.separation_event(model, tip)
         result.solver = stats
+        on_step = observer(model, BeamRig(tip, prev), held) if observer is not None else None
         try:
-            out = self._run(model, held, held.time + p.max_time, [separation], stats, path)
+            out = self._run(
+                model, held, held.time + p.max_time, [separation], stats, path, on_step
+            )
         except SolverError as exc:
             result.status, result.message = "failed", f"release: {exc}"
             return BeamLaunch(result, model, held, None, path)
@@ -344,7 +332,7 @@ class BeamCatapult:
         """Fraction of the hand's force still acting at time ``t`` (s) after letting go at t0."""
         return max(0.0, 1.0 - (t - t0) / self.params.release_duration)
 
-    def _run(self, model, state, t_limit, events, stats, path):
+    def _run(self, model, state, t_limit, events, stats, path, on_step=None):
         """Integrate until a terminal event or ``t_limit``; raises
         :class:`~physics.errors.SolverError` if the solve failed."""
         p = self.params
@@ -362,6 +350,7 @@ class BeamCatapult:
             load_scale=lambda t: self._hand_scale(t, t0),
             options=p.newton,
             error_tolerance=p.adaptive_tolerance,
+            on_step=on_step,
         )
         stats["steps"] += out.n_steps
         stats["newton_iterations"] += out.n_newton
@@ -375,7 +364,14 @@ class BeamCatapult:
         t = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
         return x[1], np.array([t[1], -t[0]])  # tip position, forward normal
 
-    def _separation_event(self, model, tip, prev) -> Event:
+    def separation_event(self, model: Model, tip: int) -> Event:
+        """The terminal event of the release: the normal force of the beam's tip ``tip`` on
+        the bird (N) falls through zero, with the hand's force of the launch being simulated
+        (or the last one) still letting go."""
+        ends = {rod.nodes[-1]: rod.nodes[-2] for rod in model.network.rods}
+        if tip not in ends:
+            raise ValueError(f"node {tip} is not the tip of a rod of this model")
+        prev = ends[tip]
         tip_dofs = model.node_dofs[tip]
         hand, t0 = self._hand
         hand_force = model.dead_load_vector(hand) - model.gravity_vector

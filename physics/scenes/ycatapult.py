@@ -79,20 +79,20 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
-from typing import NamedTuple
+from dataclasses import dataclass, field
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from scipy.optimize import brentq
 
-from physics.dynamics import STEPPERS, Event, integrate
+from physics.dynamics import Event, integrate
 from physics.errors import SolverError
 from physics.flight import Drag, fly
 from physics.launch import LaunchResult
 from physics.materials import LATEX, WOOD, Material
-from physics.model import STANDARD_GRAVITY, Model
+from physics.model import Model
 from physics.network import STRETCH_LAWS, Rod, RodNetwork
-from physics.newton import DEFAULT_NEWTON, NewtonOptions
+from physics.scenes.base import SceneParams
 from physics.sections import HollowCircle, SolidCircle
 from physics.state import RodState
 from physics.statics import StaticResult, solve_static
@@ -113,10 +113,18 @@ REFINEMENT = 4.0  # time step division of a rerun whose energy balance does not 
 HOOKEAN_STRETCH_LIMIT = 1.2
 NEO_HOOKEAN_STRETCH_LIMIT = 4.0
 
+# Fidelity levels: cheaper models of the same launch. Errors and speed-ups against "full":
+# docs/accuracy.md. ("cable" leaves a cable string as it is.)
+FIDELITIES = ("full", "coarse", "adaptive", "cable")
+COARSE_DT_FACTOR = 2.0
+ADAPTIVE_TOLERANCE = 1e-4  # m of local position error per step
+
 
 @dataclass(frozen=True)
-class YParams:
-    """Parameters of the Y catapult (SI units; the defaults are the ``"paper"`` preset).
+class YParams(SceneParams):
+    """Parameters of the Y catapult (SI units; the defaults are the ``"paper"`` preset); the
+    numerics (scheme, time step, Newton tolerances, drag, ``with_values``, ``with_fidelity``)
+    are :class:`SceneParams`'.
 
     Attributes:
         stem_length, arm_length: m. y_angle: angle between the arms (rad), in (0, pi).
@@ -131,17 +139,17 @@ class YParams:
         prestretch: string strain when tied between the unloaded tips; > 0 for "cable".
         bird_mass: kg. bird_diameter: m (for drag).
         stem_nodes, arm_nodes, string_nodes: nodes per rod (string: odd, its middle is the pouch).
-        gravity: m/s^2.
-        drag: quadratic air drag in flight; drag_coefficient, air_density (kg/m^3).
-        scheme, dt: time integrator and step (s) of the release.
-        max_time: longest release simulated before reporting "no_release" (s).
-        pull_increments: load steps of the static pull.
-        newton_rtol, newton_xtol: Newton tolerances of the pull and of every time step
-            (relative residual and relative correction, ``physics.newton.NewtonOptions``).
-        adaptive_tolerance: None (fixed steps of ``dt``, default) or the local position error
-            (m) per step that adaptive time steps keep to, starting from ``dt``
-            (``physics.dynamics.integrate``'s ``error_tolerance``; second-order schemes).
+        dt: 5 ms by default.
+
+    ``with_fidelity`` levels (``FIDELITIES``): ``"coarse"`` steps ``COARSE_DT_FACTOR`` times
+    longer, ``"adaptive"`` keeps a local error of ``ADAPTIVE_TOLERANCE`` (m) per step,
+    ``"cable"`` makes the string a tension-only cable, without bending or twisting.
     """
+
+    scene_name: ClassVar[str] = "y"
+    fidelities: ClassVar[tuple[str, ...]] = FIDELITIES
+    coarse_dt_factor: ClassVar[float] = COARSE_DT_FACTOR
+    adaptive_error: ClassVar[float] = ADAPTIVE_TOLERANCE
 
     stem_length: float = 0.5
     arm_length: float = 0.6
@@ -163,19 +171,10 @@ class YParams:
     stem_nodes: int = 9
     arm_nodes: int = 11
     string_nodes: int = 31
-    gravity: float = STANDARD_GRAVITY
-    drag: bool = False
-    drag_coefficient: float = 0.47
-    air_density: float = 1.225
-    scheme: str = "implicit_midpoint"
-    dt: float = 5e-3
-    max_time: float = 1.0
-    pull_increments: int = 5
-    newton_rtol: float = DEFAULT_NEWTON.rtol
-    newton_xtol: float = DEFAULT_NEWTON.xtol
-    adaptive_tolerance: float | None = None
+    dt: float = field(default=5e-3, kw_only=True)
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         for name in (
             "stem_length",
             "arm_length",
@@ -187,19 +186,9 @@ class YParams:
             "string_density",
             "bird_mass",
             "bird_diameter",
-            "gravity",
-            "dt",
-            "max_time",
-            "newton_rtol",
-            "newton_xtol",
         ):
             check_positive(name, getattr(self, name))
-        if self.adaptive_tolerance is not None:
-            check_positive("adaptive_tolerance", self.adaptive_tolerance)
-            if self.scheme == "implicit_euler":
-                raise ValueError("adaptive_tolerance needs scheme implicit_midpoint or newmark")
-        for name in ("frame_r_in", "drag_coefficient", "air_density"):
-            check_nonnegative(name, getattr(self, name))
+        check_nonnegative("frame_r_in", self.frame_r_in)
         check_range("y_angle", self.y_angle, 0.0, math.pi, lo_inclusive=False, hi_inclusive=False)
         if not self.frame_r_in < self.frame_r_out:
             raise ValueError(
@@ -222,11 +211,13 @@ class YParams:
         check_int_at_least("string_nodes", self.string_nodes, 3)
         if self.string_nodes % 2 == 0:
             raise ValueError(f"string_nodes must be odd (the pouch), got {self.string_nodes}")
-        check_int_at_least("pull_increments", self.pull_increments, 1)
-        if self.scheme not in STEPPERS:
-            raise ValueError(f"scheme must be one of {sorted(STEPPERS)}, got {self.scheme!r}")
-        if not isinstance(self.drag, bool):
-            raise ValueError(f"drag must be True or False, got {self.drag!r}")
+
+    def with_fidelity(self, level: str) -> YParams:
+        """As :meth:`SceneParams.with_fidelity`, and ``"cable"``: the string as a tension-only
+        cable."""
+        if level == "cable":
+            return self.with_values(string_model="cable")
+        return super().with_fidelity(level)
 
     @property
     def catapult_height(self) -> float:
@@ -244,11 +235,6 @@ class YParams:
         return 2.0 * self.arm_length * math.sin(0.5 * self.y_angle)
 
     @property
-    def newton(self) -> NewtonOptions:
-        """The Newton tolerances as solver options."""
-        return replace(DEFAULT_NEWTON, rtol=self.newton_rtol, xtol=self.newton_xtol)
-
-    @property
     def frame_material(self) -> Material:
         """The material of stem and arms."""
         return Material(
@@ -261,15 +247,6 @@ class YParams:
         return Material(
             "y_string", self.string_youngs_modulus, self.string_density, self.string_poisson_ratio
         )
-
-    def with_values(self, **changes) -> YParams:
-        """A copy with some fields changed (validated); unknown names are rejected."""
-        unknown = set(changes) - set(asdict(self))
-        if unknown:
-            raise ValueError(
-                f"unknown y parameter(s) {sorted(unknown)}; valid: {sorted(asdict(self))}"
-            )
-        return replace(self, **changes)
 
 
 PRESETS: dict[str, YParams] = {
@@ -302,28 +279,6 @@ DEFAULT_PRESET = "paper"
 
 # Table I: launch angle 45 degrees, backward displacement 0.3 m (taken as the pull).
 PAPER_ACTION = {"pull": 0.3, "angle": math.radians(45.0)}
-
-# Fidelity levels: cheaper models of the same launch. Errors and speed-ups against "full":
-# docs/accuracy.md. ("cable" leaves a cable string as it is.)
-FIDELITIES = ("full", "coarse", "adaptive", "cable")
-COARSE_DT_FACTOR = 2.0
-ADAPTIVE_TOLERANCE = 1e-4  # m of local position error per step
-
-
-def with_fidelity(params: YParams, level: str) -> YParams:
-    """``params`` at a fidelity level: ``"full"`` as given; ``"coarse"`` with a time step
-    ``COARSE_DT_FACTOR`` times longer; ``"adaptive"`` with adaptive time steps from ``dt``
-    keeping a local error of ``ADAPTIVE_TOLERANCE`` (m; the scheme must be second order);
-    ``"cable"`` with the string as a tension-only cable, without bending or twisting."""
-    if level == "full":
-        return params
-    if level == "coarse":
-        return params.with_values(dt=COARSE_DT_FACTOR * params.dt)
-    if level == "adaptive":
-        return params.with_values(adaptive_tolerance=ADAPTIVE_TOLERANCE)
-    if level == "cable":
-        return params.with_values(string_model="cable")
-    raise ValueError(f"fidelity must be one of {list(FIDELITIES)}, got {level!r}")
 
 
 def launch_direction(angle: float, yaw: float = 0.0) -> np.ndarray:
@@ -380,13 +335,35 @@ def _tolerance_note(params: YParams) -> str:
 
 
 class YCatapult:
-    """The Y catapult scene: ``launch(pull, angle, yaw)`` -> :class:`LaunchResult`."""
+    """The Y catapult scene: ``launch(pull, angle, yaw)`` -> :class:`LaunchResult`
+    (a :class:`~physics.scenes.base.Scene`)."""
 
-    name = "y"
+    name: ClassVar[str] = "y"
+    params_type: ClassVar[type[YParams]] = YParams
+    presets: ClassVar[dict[str, YParams]] = PRESETS
+    default_preset: ClassVar[str] = DEFAULT_PRESET
+    action_units: ClassVar[dict[str, str]] = {"pull": "m", "angle": "rad", "yaw": "rad"}
+    default_action: ClassVar[dict[str, float]] = {**PAPER_ACTION, "yaw": 0.0}
+    fidelities: ClassVar[tuple[str, ...]] = FIDELITIES
 
     def __init__(self, params: YParams | None = None) -> None:
         self.params = params or YParams()
         self._template: tuple[Model, Rig] | None = None
+
+    def action_bounds(self) -> dict[str, tuple[float, float]]:
+        """Pull (m): up to the catapult height (exclusive of 0); pull angle (rad): 0 to
+        ``MAX_ANGLE_DEG``; yaw (rad): within ``MAX_YAW_DEG`` either way. A pull must also keep
+        the pouch above the ground (:meth:`check_action`)."""
+        return {
+            "pull": (0.0, self.params.catapult_height),
+            "angle": (0.0, math.radians(MAX_ANGLE_DEG)),
+            "yaw": (-math.radians(MAX_YAW_DEG), math.radians(MAX_YAW_DEG)),
+        }
+
+    def check_action(self, pull: float, angle: float, yaw: float = 0.0) -> None:
+        """ValueError for an action outside :meth:`action_bounds` or one that puts the pouch
+        below the ground."""
+        self.pull_target(pull, angle, yaw)
 
     def launch(self, pull: float, angle: float, yaw: float = 0.0) -> LaunchResult:
         """Pull the pouch back by ``pull`` (m) at ``angle`` (rad) above the horizontal, turned
@@ -482,9 +459,10 @@ class YCatapult:
     def pull_target(self, pull: float, angle: float, yaw: float = 0.0) -> np.ndarray:
         """Where the hand holds the pouch (m); checks the action."""
         p = self.params
-        pull = check_range("pull", pull, 0.0, p.catapult_height, lo_inclusive=False)
-        angle = check_range("pull angle", angle, 0.0, math.radians(MAX_ANGLE_DEG))
-        yaw = check_range("yaw", yaw, -math.radians(MAX_YAW_DEG), math.radians(MAX_YAW_DEG))
+        bounds = self.action_bounds()
+        pull = check_range("pull", pull, *bounds["pull"], lo_inclusive=False)
+        angle = check_range("pull angle", angle, *bounds["angle"])
+        yaw = check_range("yaw", yaw, *bounds["yaw"])
         target = self.pouch_rest() - pull * launch_direction(angle, yaw)
         if target[2] <= 0.0:
             raise ValueError(
