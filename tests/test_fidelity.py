@@ -141,7 +141,7 @@ def scene_of(module, params):
 @pytest.mark.parametrize(("module", "preset", "level", "bound", "worst"), LEVELS)
 def test_level_lands_within_its_stated_error(module, preset, level, bound, worst):
     params = module.PRESETS[preset]
-    full, reduced = scene_of(module, params), scene_of(module, module.with_fidelity(params, level))
+    full, reduced = scene_of(module, params), scene_of(module, params.with_fidelity(level))
     for pull, angle in (worst, OTHER_ACTION[module]):
         a = full.launch(pull, math.radians(angle))
         b = reduced.launch(pull, math.radians(angle))
@@ -156,7 +156,7 @@ def test_adaptive_steps_complete_where_fixed_steps_do_at_the_shortest_pulls(pull
     # only the first step.
     params = ycatapult.PRESETS["realistic"]
     full = YCatapult(params).launch(pull, math.radians(angle_deg))
-    adaptive = YCatapult(ycatapult.with_fidelity(params, "adaptive"))
+    adaptive = YCatapult(params.with_fidelity("adaptive"))
     result = adaptive.launch(pull, math.radians(angle_deg))
     assert full.status == result.status == "ok", result.message
     assert abs(result.energy["balance_error"]) < 0.01 * result.stored_energy
@@ -165,15 +165,15 @@ def test_adaptive_steps_complete_where_fixed_steps_do_at_the_shortest_pulls(pull
 
 def test_levels_change_only_what_they_name():
     p = ycatapult.PRESETS["paper"]
-    assert ycatapult.with_fidelity(p, "full") == p
-    assert ycatapult.with_fidelity(p, "coarse") == p.with_values(dt=2.0 * p.dt)
-    assert ycatapult.with_fidelity(p, "cable") == p.with_values(string_model="cable")
+    assert p.with_fidelity("full") == p
+    assert p.with_fidelity("coarse") == p.with_values(dt=2.0 * p.dt)
+    assert p.with_fidelity("cable") == p.with_values(string_model="cable")
     realistic = ycatapult.PRESETS["realistic"]
-    assert ycatapult.with_fidelity(realistic, "cable") == realistic  # already a cable
+    assert realistic.with_fidelity("cable") == realistic  # already a cable
     b = beam.PRESETS["default"]
-    assert beam.with_fidelity(b, "adaptive").adaptive_tolerance == beam.ADAPTIVE_TOLERANCE
+    assert b.with_fidelity("adaptive").adaptive_tolerance == beam.ADAPTIVE_TOLERANCE
     with pytest.raises(ValueError, match=r"fidelity must be one of \['full', 'coarse'"):
-        beam.with_fidelity(b, "cable")
+        b.with_fidelity("cable")
 
 
 # ---------------------------------------------------------------------------------- environments

@@ -24,6 +24,7 @@ from agents.classical import (
 from agents.preferred_hit import AngleChoiceSolver, Preference, SurrogateSolver
 from catapult_cli.main import main
 from physics.launch_map import LaunchMap
+from physics.scenes.reach import Reach
 from physics.scenes.ycatapult import PRESETS, YCatapult
 from studies.aiming import (
     Method,
@@ -49,12 +50,12 @@ def scene() -> YCatapult:
 
 @pytest.fixture(scope="module")
 def problem(scene) -> AimProblem:
-    return AimProblem(scene, BOUNDS, downrange=(0.2, 23.0), hit_radius=0.45)
+    return AimProblem(scene, BOUNDS, reach=Reach((0.2, 23.0)), hit_radius=0.45)
 
 
 @pytest.fixture(scope="module")
 def yaw_problem(scene) -> AimProblem:
-    return AimProblem(scene, YAW_BOUNDS, (0.2, 23.0), 0.45, bearing=math.radians(9.0))
+    return AimProblem(scene, YAW_BOUNDS, Reach((0.2, 23.0), math.radians(9.0)), 0.45)
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +104,7 @@ def test_newton_with_forward_sensitivities_needs_fewer_simulations(problem):
 def test_launcher_jacobian_matches_central_differences_column_by_column():
     # Tight Newton tolerances make the launch smooth enough to difference (physics/sensitivity).
     tight = PRESETS["realistic"].with_values(**COARSE, newton_rtol=1e-11, newton_xtol=1e-13)
-    problem = AimProblem(YCatapult(tight), YAW_BOUNDS, (0.2, 23.0), 0.45, math.radians(9.0))
+    problem = AimProblem(YCatapult(tight), YAW_BOUNDS, Reach((0.2, 23.0), math.radians(9.0)), 0.45)
     action = {"pull": 0.2, "angle": 0.6, "yaw": 0.1}
     landing, jac = Launcher(problem).jacobian(action)
     launcher = Launcher(problem)
@@ -219,7 +220,7 @@ def test_surrogate_inverts_the_map_with_one_simulation(problem, launch_map, scen
         check_solution(problem, solution, target, None)
         assert solution.simulations == 1
         assert solution.miss < 0.02  # the 12 x 8 map's interpolation error
-    other = AimProblem(YCatapult(PRESETS["realistic"]), BOUNDS, (0.2, 23.0), 0.45)
+    other = AimProblem(YCatapult(PRESETS["realistic"]), BOUNDS, Reach((0.2, 23.0)), 0.45)
     with pytest.raises(ValueError, match="other parameters"):
         solver.solve(other, [7.0])
 

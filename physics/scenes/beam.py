@@ -39,6 +39,7 @@ the cheaper fidelity levels (``with_fidelity``) and their errors are in ``docs/a
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import ClassVar, NamedTuple
 
@@ -172,12 +173,12 @@ class BeamCatapult:
     (a :class:`~physics.scenes.base.Scene`)."""
 
     name: ClassVar[str] = "beam"
-    params_type: ClassVar[type[BeamParams]] = BeamParams
-    presets: ClassVar[dict[str, BeamParams]] = PRESETS
+    params_type: ClassVar[type[SceneParams]] = BeamParams
+    presets: ClassVar[Mapping[str, SceneParams]] = PRESETS
     default_preset: ClassVar[str] = "default"
-    action_units: ClassVar[dict[str, str]] = {"pull": "m", "angle": "rad"}
+    action_units: ClassVar[Mapping[str, str]] = {"pull": "m", "angle": "rad"}
     # The beam studies' action: a 0.2 m pull on an upright clamp.
-    default_action: ClassVar[dict[str, float]] = {"pull": 0.2, "angle": 0.0}
+    default_action: ClassVar[Mapping[str, float]] = {"pull": 0.2, "angle": 0.0}
     fidelities: ClassVar[tuple[str, ...]] = FIDELITIES
 
     def __init__(self, params: BeamParams | None = None) -> None:

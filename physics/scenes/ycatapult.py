@@ -78,7 +78,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import ClassVar, NamedTuple
 
@@ -339,11 +339,11 @@ class YCatapult:
     (a :class:`~physics.scenes.base.Scene`)."""
 
     name: ClassVar[str] = "y"
-    params_type: ClassVar[type[YParams]] = YParams
-    presets: ClassVar[dict[str, YParams]] = PRESETS
+    params_type: ClassVar[type[SceneParams]] = YParams
+    presets: ClassVar[Mapping[str, SceneParams]] = PRESETS
     default_preset: ClassVar[str] = DEFAULT_PRESET
-    action_units: ClassVar[dict[str, str]] = {"pull": "m", "angle": "rad", "yaw": "rad"}
-    default_action: ClassVar[dict[str, float]] = {**PAPER_ACTION, "yaw": 0.0}
+    action_units: ClassVar[Mapping[str, str]] = {"pull": "m", "angle": "rad", "yaw": "rad"}
+    default_action: ClassVar[Mapping[str, float]] = {**PAPER_ACTION, "yaw": 0.0}
     fidelities: ClassVar[tuple[str, ...]] = FIDELITIES
 
     def __init__(self, params: YParams | None = None) -> None:
