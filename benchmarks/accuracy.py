@@ -486,7 +486,7 @@ def fidelity_rows(out: Path) -> list[dict]:
         full = [_timed(full_scene, action) for action in grid]
         full_cpu = sum(cpu for _, cpu in full)
         for level in env.fidelities[1:]:
-            scene = env.scene_class(env.with_fidelity(env.params, level))
+            scene = env.scene_class(env.params.with_fidelity(level))
             runs = [_timed(scene, action) for action in grid]
             rows.append(
                 _fidelity_row(scene_name, preset, level, grid, full, runs, full_cpu, 0.0, 0)

@@ -109,7 +109,7 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> None:
         _check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         _check_choice("reward_type", reward_type, REWARD_TYPES)
-        _check_choice("fidelity", fidelity, (*self.scene_class.fidelities, LAUNCH_MAP))
+        _check_choice("fidelity", fidelity, (*self.fidelities, LAUNCH_MAP))
         if not isinstance(domain_randomization, bool):
             raise ValueError(
                 f"domain_randomization must be True or False, got {domain_randomization!r}"
@@ -166,8 +166,9 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @property
     def fidelities(self) -> tuple[str, ...]:
-        """The scene's fidelity levels, ``"full"`` first, then ``"launch_map"``."""
-        return (*self.scene_class.fidelities, LAUNCH_MAP)
+        """The scene's fidelity levels, ``"full"`` first (``fidelity`` also takes
+        ``"launch_map"``)."""
+        return self.scene_class.fidelities
 
     @classmethod
     def scene_params(

@@ -139,7 +139,7 @@ def test_reach_contains_its_interval_and_fan():
 # ---------------------------------------------------------------------------------- a third scene
 def test_env_base_wraps_a_third_scene(springboard):
     env = SpringboardEnv(render_mode="rgb_array")
-    assert env.fidelities == (*springboard.fidelities, "launch_map")
+    assert env.fidelities == springboard.fidelities == ("full", "coarse", "adaptive")
     assert env.reachable.launches == 8  # the grid: 2 pulls x 4 angles, estimated once
     lo, hi = env.reachable.downrange
     assert 0.0 < hi - lo

@@ -108,7 +108,10 @@ def estimate_reach(
     launches complete, or if the corners share no interval."""
     lateral = "yaw" in bounds
     plain, yawed = reach_grid(bounds)
-    lows, highs, bearings, failures = [], [], [], 0
+    lows: list[float] = []
+    highs: list[float] = []
+    bearings: list[float] = []
+    failures = 0
     for params in corners:
         ranges = [p[0] for p in grid_landings(scene_class, params, plain) if p]
         offsets = grid_landings(scene_class, params, yawed)
@@ -127,7 +130,7 @@ def estimate_reach(
             )
         lows.append(min(ranges))
         highs.append(max(ranges))
-        bearings.extend(widest if lateral else [])
+        bearings.extend(w for w in widest if lateral and w is not None)
     lo, hi = max(lows), min(highs)
     if not lo < hi:
         raise ValueError(
