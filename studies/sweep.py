@@ -52,7 +52,7 @@ import numpy as np
 
 from agents.records import RecordFile
 from physics.launch import LaunchResult
-from physics.scenes import SCENES, Scene, get_scene
+from physics.scenes import SCENES, Scene, SceneParams, get_scene
 from physics.validation import check_int_at_least, check_range
 from studies.progress import ProgressBar
 
@@ -100,7 +100,7 @@ class Point(NamedTuple):
     """One launch of a sweep."""
 
     inputs: dict[str, str]  # input column -> cell
-    params: Any  # YParams or BeamParams
+    params: SceneParams  # the scene's, e.g. YParams or BeamParams
     actions: dict[str, float]  # pull (m), angle (deg), yaw (deg)
 
 
@@ -246,7 +246,7 @@ def plan_sweep(spec: SweepSpec) -> Plan:
 
 
 def _point(
-    info: type[Scene], base: Any, spec: SweepSpec, values: dict, columns: tuple
+    info: type[Scene], base: SceneParams, spec: SweepSpec, values: dict, columns: tuple
 ) -> Point:
     """Build and check one grid point."""
     names = info.action_units
@@ -272,7 +272,7 @@ def _from_si(info: type[Scene], name: str, value: float) -> float:
     return math.degrees(value) if info.action_units[name] == "rad" else value
 
 
-def _check_action(info: type[Scene], params: Any, actions: dict[str, float]) -> None:
+def _check_action(info: type[Scene], params: SceneParams, actions: dict[str, float]) -> None:
     """The checks the scene makes of its action when it launches, the ranges of angles in
     degrees."""
     scene = info(params)
@@ -290,7 +290,7 @@ def _si(info: type[Scene], actions: dict[str, float]) -> dict[str, float]:
     }
 
 
-def _preset(info: type[Scene], name: str) -> Any:
+def _preset(info: type[Scene], name: str) -> SceneParams:
     key = info.default_preset if name == "default" else name
     if key not in info.presets:
         raise ValueError(
@@ -312,7 +312,7 @@ def _kinds(info: type[Scene]) -> dict[str, type]:
 
 
 # ----------------------------------------------------------------------------- one launch
-def launch_point(scene: str, params: Any, actions: dict[str, float]) -> dict[str, str]:
+def launch_point(scene: str, params: SceneParams, actions: dict[str, float]) -> dict[str, str]:
     """Launch once (pull m, angle and yaw deg) and return the result cells; an exception is a
     row with status "error" and the exception as its message."""
     info = SCENES[scene]
