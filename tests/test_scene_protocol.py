@@ -183,3 +183,30 @@ def test_sweep_runs_a_third_scene(springboard, tmp_path):
         direct = springboard(params).launch(0.1, math.radians(20.0))
         assert row["scene"] == "springboard" and row["status"] == "ok"
         assert float(row["range"]) == direct.range
+
+
+def test_beam_observer_and_separation_event():
+    """The beam's release calls the observer once with its rig and held state and steps its
+    callback with every accepted step; its public separation event is the contact force, which
+    pushes at the hold and has fallen to zero at the located separation."""
+    calls, steps = [], []
+
+    def observer(model, rig, held):
+        calls.append((model, rig, held))
+        return lambda stepper, old, new, step: steps.append(step)
+
+    scene = BeamCatapult(BeamParams(n_nodes=15, dt=5e-4))
+    with pytest.raises(ValueError, match="call simulate first"):
+        scene.separation_event(scene._build(0.3)[0], 14)
+    launch = scene.simulate(0.1, 0.3, observer=observer)
+    assert launch.result.status == "ok", launch.result.message
+    ((model, rig, held),) = calls
+    assert model is launch.model and held is launch.hold
+    assert (rig.tip, rig.prev) == tuple(model.network.rods[0].nodes[-1:-3:-1])
+    assert len(steps) == launch.result.solver["steps"]
+    contact = scene.separation_event(model, rig.tip).function
+    at_hold = contact(launch.hold)
+    assert at_hold > 0.0
+    assert abs(contact(launch.release)) < 1e-6 * at_hold
+    with pytest.raises(ValueError, match="not the tip of a rod"):
+        scene.separation_event(model, rig.prev)

@@ -373,6 +373,8 @@ class BeamCatapult:
         if tip not in ends:
             raise ValueError(f"node {tip} is not the tip of a rod of this model")
         prev = ends[tip]
+        if not hasattr(self, "_hand"):  # set by simulate once the pull holds
+            raise ValueError("separation_event needs the hand of a launch: call simulate first")
         tip_dofs = model.node_dofs[tip]
         hand, t0 = self._hand
         hand_force = model.dead_load_vector(hand) - model.gravity_vector

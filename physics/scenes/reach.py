@@ -80,7 +80,9 @@ def grid_landings(
     landings: list[tuple[float, float] | None] = []
     for action in actions:
         result = scene.launch(**dict(action))
-        landings.append((result.range, result.lateral) if result.status == "ok" else None)
+        x, y = result.range, result.lateral
+        ok = result.status == "ok"
+        landings.append((x, y) if ok and x is not None and y is not None else None)
     return tuple(landings)
 
 
