@@ -38,10 +38,11 @@ the cheaper fidelity levels (``with_fidelity``) and their errors are in ``docs/a
 
 from __future__ import annotations
 
+import math
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
-from typing import NamedTuple
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -51,9 +52,9 @@ from physics.errors import SolverError
 from physics.flight import Drag, fly
 from physics.launch import LaunchResult
 from physics.materials import Material, get_material
-from physics.model import STANDARD_GRAVITY, Model
+from physics.model import Model
 from physics.network import RodNetwork
-from physics.newton import DEFAULT_NEWTON, NewtonOptions
+from physics.scenes.base import Observer, SceneParams
 from physics.scenes.sensitivity import ReleaseLinearization
 from physics.sections import Rectangle
 from physics.sensitivity import band_matmul, pull_sensitivity
@@ -71,9 +72,17 @@ BALANCE_TOLERANCE = 0.01  # energy balance at separation, as a fraction of the s
 SELF_WEIGHT_BUCKLING = 7.837  # q L^3 / EI at which a clamped column buckles under its weight
 
 
+# Fidelity levels: cheaper models of the same launch. The beam is planar already (two
+# coordinates per node, no twist). Errors and speed-ups against "full": docs/accuracy.md.
+FIDELITIES = ("full", "coarse", "adaptive")
+COARSE_DT_FACTOR = 4.0
+ADAPTIVE_TOLERANCE = 1e-6  # m of local position error per step
+
+
 @dataclass(frozen=True)
-class BeamParams:
-    """Parameters of the beam catapult (SI units).
+class BeamParams(SceneParams):
+    """Parameters of the beam catapult (SI units); the numerics (scheme, time step, Newton
+    tolerances, drag, ``with_values``, ``with_fidelity``) are :class:`SceneParams`'.
 
     Attributes:
         length: beam length (m).
@@ -83,18 +92,17 @@ class BeamParams:
         n_nodes: nodes along the beam (>= 3).
         bird_mass: kg. bird_diameter: m (for drag).
         base_height: height of the clamp above the ground (m).
-        gravity: m/s^2.
-        drag: quadratic air drag in flight; drag_coefficient, air_density (kg/m^3).
-        scheme, dt: time integrator and step (s) of the release.
-        max_time: longest release simulated before reporting "no_release" (s).
-        pull_increments: load steps of the static pull.
         release_duration: time over which the hand's force falls to zero when it lets go (s).
-        newton_rtol, newton_xtol: Newton tolerances of the pull and of every time step
-            (relative residual and relative correction, ``physics.newton.NewtonOptions``).
-        adaptive_tolerance: None (fixed steps of ``dt``, default) or the local position error
-            (m) per step that adaptive time steps keep to, starting from ``dt``
-            (``physics.dynamics.integrate``'s ``error_tolerance``; second-order schemes).
+        dt: 0.2 ms by default; pull_increments: 10.
+
+    ``with_fidelity`` levels (``FIDELITIES``): ``"coarse"`` steps ``COARSE_DT_FACTOR`` times
+    longer, ``"adaptive"`` keeps a local error of ``ADAPTIVE_TOLERANCE`` (m) per step.
     """
+
+    scene_name: ClassVar[str] = "beam"
+    fidelities: ClassVar[tuple[str, ...]] = FIDELITIES
+    coarse_dt_factor: ClassVar[float] = COARSE_DT_FACTOR
+    adaptive_error: ClassVar[float] = ADAPTIVE_TOLERANCE
 
     length: float = 1.0
     width: float = 0.03
@@ -106,55 +114,27 @@ class BeamParams:
     bird_mass: float = 0.01
     bird_diameter: float = 0.04
     base_height: float = 0.0
-    gravity: float = STANDARD_GRAVITY
-    drag: bool = False
-    drag_coefficient: float = 0.47
-    air_density: float = 1.225
-    scheme: str = "implicit_midpoint"
-    dt: float = 2e-4
-    max_time: float = 1.0
-    pull_increments: int = 10
     release_duration: float = 0.025
-    newton_rtol: float = DEFAULT_NEWTON.rtol
-    newton_xtol: float = DEFAULT_NEWTON.xtol
-    adaptive_tolerance: float | None = None
+    dt: float = field(default=2e-4, kw_only=True)
+    pull_increments: int = field(default=10, kw_only=True)
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         for name in (
             "length",
             "width",
             "thickness",
             "bird_mass",
             "bird_diameter",
-            "dt",
-            "max_time",
             "release_duration",
-            "newton_rtol",
-            "newton_xtol",
         ):
             check_positive(name, getattr(self, name))
-        check_positive("gravity", self.gravity)
-        for name in ("base_height", "drag_coefficient", "air_density"):
-            check_nonnegative(name, getattr(self, name))
-        if self.adaptive_tolerance is not None:
-            check_positive("adaptive_tolerance", self.adaptive_tolerance)
-            if self.scheme == "implicit_euler":
-                raise ValueError("adaptive_tolerance needs scheme implicit_midpoint or newmark")
+        check_nonnegative("base_height", self.base_height)
         for name in ("youngs_modulus", "density"):
             if getattr(self, name) is not None:
                 check_positive(name, getattr(self, name))
         check_int_at_least("n_nodes", self.n_nodes, 3)
-        check_int_at_least("pull_increments", self.pull_increments, 1)
         get_material(self.material)
-        if self.scheme not in ("implicit_euler", "implicit_midpoint", "newmark"):
-            raise ValueError(
-                f"scheme must be implicit_euler, implicit_midpoint or newmark, got {self.scheme!r}"
-            )
-
-    @property
-    def newton(self) -> NewtonOptions:
-        """The Newton tolerances as solver options."""
-        return replace(DEFAULT_NEWTON, rtol=self.newton_rtol, xtol=self.newton_xtol)
 
     @property
     def resolved_material(self) -> Material:
@@ -165,45 +145,12 @@ class BeamParams:
             density=self.density or base.density,
         )
 
-    def with_values(self, **changes) -> BeamParams:
-        """A copy with some fields changed (validated); unknown names are rejected."""
-        unknown = set(changes) - set(asdict(self))
-        if unknown:
-            raise ValueError(
-                f"unknown beam parameter(s) {sorted(unknown)}; valid: {sorted(asdict(self))}"
-            )
-        return replace(self, **changes)
-
 
 PRESETS: dict[str, BeamParams] = {
     "default": BeamParams(),
     # The seed's own numerics: implicit Euler with dt = 0.01 s.
     "seed": BeamParams(scheme="implicit_euler", dt=0.01),
 }
-
-# Fidelity levels: cheaper models of the same launch. The beam is planar already (two
-# coordinates per node, no twist). Errors and speed-ups against "full": docs/accuracy.md.
-FIDELITIES = ("full", "coarse", "adaptive")
-COARSE_DT_FACTOR = 4.0
-ADAPTIVE_TOLERANCE = 1e-6  # m of local position error per step
-
-
-def with_fidelity(params: BeamParams, level: str) -> BeamParams:
-    """``params`` at a fidelity level: ``"full"`` as given; ``"coarse"`` with a time step
-    ``COARSE_DT_FACTOR`` times longer; ``"adaptive"`` with adaptive time steps from ``dt``
-    keeping a local error of ``ADAPTIVE_TOLERANCE`` (m; the scheme must be second order)."""
-    if level == "full":
-        return params
-    if level == "coarse":
-        return params.with_values(dt=COARSE_DT_FACTOR * params.dt)
-    if level == "adaptive":
-        return params.with_values(adaptive_tolerance=ADAPTIVE_TOLERANCE)
-    raise ValueError(f"fidelity must be one of {list(FIDELITIES)}, got {level!r}")
-
-
-# Called when the hand starts to let go, with the release's linearisation (for the sensitivities
-# of physics.scenes.sensitivity): returns the release's on_step callback.
-Observer = Callable[[ReleaseLinearization], Callable | None]
 
 
 class Hand(NamedTuple):
@@ -226,13 +173,35 @@ class BeamLaunch:
 
 
 class BeamCatapult:
-    """The beam catapult scene: ``launch(pull, angle)`` -> :class:`LaunchResult`."""
+    """The beam catapult scene: ``launch(pull, angle)`` -> :class:`LaunchResult`
+    (a :class:`~physics.scenes.base.Scene`)."""
 
-    name = "beam"
-    action_names = ("pull", "angle")
+    name: ClassVar[str] = "beam"
+    action_names: ClassVar[tuple[str, ...]] = ("pull", "angle")
+    params_type: ClassVar[type[SceneParams]] = BeamParams
+    presets: ClassVar[Mapping[str, SceneParams]] = PRESETS
+    default_preset: ClassVar[str] = "default"
+    action_units: ClassVar[Mapping[str, str]] = {"pull": "m", "angle": "rad"}
+    # The beam studies' action: a 0.2 m pull on an upright clamp.
+    default_action: ClassVar[Mapping[str, float]] = {"pull": 0.2, "angle": 0.0}
+    fidelities: ClassVar[tuple[str, ...]] = FIDELITIES
 
     def __init__(self, params: BeamParams | None = None) -> None:
         self.params = params or BeamParams()
+
+    def action_bounds(self) -> dict[str, tuple[float, float]]:
+        """Pull (m): up to 0.8 beam lengths (exclusive of 0); clamp angle (rad): 0 to
+        ``MAX_CLAMP_ANGLE_DEG``."""
+        return {
+            "pull": (0.0, 0.8 * self.params.length),
+            "angle": (0.0, float(np.radians(MAX_CLAMP_ANGLE_DEG))),
+        }
+
+    def check_action(self, pull: float, angle: float) -> None:
+        """ValueError for a pull or clamp angle outside :meth:`action_bounds`."""
+        bounds = self.action_bounds()
+        check_range("pull", pull, *bounds["pull"], lo_inclusive=False)
+        check_range("clamp angle", angle, *bounds["angle"])
 
     def launch(self, pull: float, angle: float) -> LaunchResult:
         """Pull the tip back by ``pull`` (m) with the beam leaning back by ``angle`` (rad)."""
@@ -249,8 +218,8 @@ class BeamCatapult:
         sensitivities).
         """
         p = self.params
-        pull = check_range("pull", pull, 0.0, 0.8 * p.length, lo_inclusive=False)
-        angle = check_range("clamp angle", angle, 0.0, np.radians(MAX_CLAMP_ANGLE_DEG))
+        self.check_action(pull, angle)
+        pull, angle = float(pull), float(angle)
         started = time.perf_counter()
         model, tip, prev = self._build(angle)
         forward = np.array([np.cos(angle), np.sin(angle)])
@@ -300,7 +269,7 @@ class BeamCatapult:
         p = self.params
         stats = {"steps": 0, "newton_iterations": 0, "rejected_steps": 0}
         path: list[RodState] = []
-        separation = self._separation_event(model, hand, tip, prev)
+        separation = self.separation_event(model, tip, hand)
         result.solver = stats
         try:
             out = self._run(
@@ -495,7 +464,17 @@ class BeamCatapult:
         t = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
         return x[1], np.array([t[1], -t[0]])  # tip position, forward normal
 
-    def _separation_event(self, model, hand, tip, prev) -> Event:
+    def separation_event(self, model: Model, tip: int, hand: Hand | None = None) -> Event:
+        """The terminal event of the release: the normal force of the beam's tip ``tip`` on
+        the bird (N) falls through zero. ``hand``: the hand's force still letting go (as a
+        launch's release has it); None for the beam alone. Raises ValueError if ``tip`` is not
+        the end node of a rod of ``model``."""
+        ends = {rod.nodes[-1]: rod.nodes[-2] for rod in model.network.rods}
+        if tip not in ends:
+            raise ValueError(f"node {tip} is not the tip of a rod of this model")
+        prev = ends[tip]
+        if hand is None:  # the beam alone: no hand force left to let go
+            hand = Hand(Loads(), start=-math.inf)
         tip_dofs = model.node_dofs[tip]
         t0 = hand.start
         hand_force = model.dead_load_vector(hand.loads) - model.gravity_vector
