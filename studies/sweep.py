@@ -10,11 +10,11 @@ scene's parameters (``YParams``, ``BeamParams``; SI units, angles in rad) or an 
 0) and, for the beam, the beam studies' 0.2 m pull on an upright clamp.
 
 :func:`run_sweep` checks every point before it launches any (a bad name, with the valid ones, or a
-value out of range raises ValueError), holds the output (an :class:`agents.records.RecordFile`: a
-second sweep on the same file while this one runs stops at once with
+value out of range raises ValueError), holds the output (an :class:`agents.records.ResultsTable`:
+a second sweep on the same file while this one runs stops at once with
 :class:`~agents.records.FileInUseError`, naming this process), saves the resolved spec beside the
-output as ``FILE.spec.json`` and writes one CSV row per launch: the inputs (every action, then the
-varied parameters), then every :class:`~physics.launch.LaunchResult` field but the trajectory,
+output as ``FILE.spec.json`` (a sweep with another spec is refused) and writes one CSV row per
+launch: the inputs (every action, then the varied parameters), then every :class:`~physics.launch.LaunchResult` field but the trajectory,
 vectors as ``_x``, ``_y``, ``_z`` columns, dicts and lists as JSON, and ``wall_time`` (s) measured
 around the launch. A launch that fails keeps its row: the scene's status ("failed", "no_release")
 and message, or status "error" with the exception. Rows are appended and flushed one by one by the
@@ -30,8 +30,6 @@ Both run the same function on the same inputs, so their rows are identical but f
 
 from __future__ import annotations
 
-import csv
-import io
 import itertools
 import json
 import math
@@ -50,7 +48,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple, get_args, get_type_hints
 
 import numpy as np
 
-from agents.records import RecordFile
+from agents.records import ResultsTable, cell, spec_path
 from physics.launch import LaunchResult
 from physics.scenes import beam, ycatapult
 from physics.validation import check_int_at_least, check_range
@@ -186,7 +184,7 @@ def expand_values(name: str, kind: type, values: Any) -> list:
     out = [coerce(name, kind, v) for v in raw]
     if not out:
         raise ValueError(f"{name}: no values")
-    if len({_cell(v) for v in out}) < len(out):
+    if len({cell(v) for v in out}) < len(out):
         raise ValueError(f"{name}: repeated values in {out}")
     return out
 
@@ -283,7 +281,7 @@ def _point(info: _Scene, base: Any, spec: SweepSpec, values: dict, columns: tupl
         where = ", ".join(f"{k}={v!r}" for k, v in values.items())
         raise ValueError(f"at {where}: {exc}") from None
     inputs = actions | changes
-    return Point({c: _cell(inputs[c]) for c in columns}, params, actions)
+    return Point({c: cell(inputs[c]) for c in columns}, params, actions)
 
 
 def _check_action(info: _Scene, params: Any, actions: dict[str, float]) -> None:
@@ -349,29 +347,13 @@ def result_cells(result: LaunchResult) -> dict[str, str]:
     for name, value in result.to_dict().items():
         if name in VECTOR_FIELDS:
             xyz = value if value is not None else [None] * 3
-            cells.update({f"{name}_{a}": _cell(v) for a, v in zip("xyz", xyz, strict=True)})
+            cells.update({f"{name}_{a}": cell(v) for a, v in zip("xyz", xyz, strict=True)})
         else:
-            cells[name] = _cell(value)
+            cells[name] = cell(value)
     return cells
 
 
-def _cell(value: Any) -> str:
-    """One CSV cell on one line: "" for None, repr for floats, JSON for lists and dicts."""
-    if value is None:
-        return ""
-    if isinstance(value, list | dict):
-        return json.dumps(value, separators=(",", ":"))
-    if isinstance(value, float):
-        return repr(value)
-    return " ".join(str(value).splitlines())
-
-
 # ----------------------------------------------------------------------------- the file
-def spec_path(out: Path) -> Path:
-    """Where the spec of the sweep writing ``out`` is saved: ``out`` + ``.spec.json``."""
-    return Path(f"{out}.spec.json")
-
-
 def load_spec(path: Path) -> SweepSpec:
     """A spec from a JSON file (a saved ``FILE.spec.json`` or one written by hand)."""
     return SweepSpec.from_dict(json.loads(Path(path).read_text()))
@@ -401,36 +383,6 @@ def _close(a: Any, b: Any) -> bool:
     return a == b and type(a) is type(b)
 
 
-def _claim(records: RecordFile, plan: Plan) -> set[tuple[str, ...]]:
-    """Tie the held file to this sweep (save or check its spec and header) and return the keys
-    of the rows already in it."""
-    out = records.path
-    saved = spec_path(out)
-    spec = plan.spec.to_dict()
-    if saved.exists() and json.loads(saved.read_text()) != spec:
-        raise ValueError(f"{out} belongs to another sweep (see {saved}); choose another output")
-    rows = csv.reader(records.lines)
-    header = next(rows, None)
-    if header is not None and tuple(header) != plan.columns:
-        raise ValueError(f"{out} has other columns than this sweep; choose another output")
-    if not saved.exists():
-        tmp = saved.with_suffix(".tmp")
-        tmp.write_text(json.dumps(spec, indent=2) + "\n")
-        tmp.replace(saved)
-    if header is None:
-        records.append(_csv_line(plan.columns))
-        return set()
-    n = len(plan.input_columns)
-    return {tuple(row[:n]) for row in rows}
-
-
-def _csv_line(cells: Iterable[str]) -> str:
-    """One CSV row as a line (cells hold no newlines)."""
-    buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="").writerow(cells)
-    return buffer.getvalue()
-
-
 # ----------------------------------------------------------------------------- running
 def run_sweep(
     spec: SweepSpec,
@@ -457,10 +409,12 @@ def run_sweep(
         "workers", (os.cpu_count() or 1) if workers is None else workers, 1
     )
     plan = plan_sweep(spec)
-    with RecordFile(out) as records:
-        plan = _saved_plan(out, plan)
-        done = _claim(records, plan)
-        todo = [p for p in plan.points if tuple(p.inputs.values()) not in done]
+    plan = _saved_plan(out, plan)
+    table = ResultsTable(
+        out, plan.columns, key=plan.input_columns, spec=plan.spec.to_dict(), what="sweep"
+    )
+    with table:
+        todo = [p for p in plan.points if table.get(p.inputs) is None]
         failures = warned = written = 0
         own = not isinstance(progress, ProgressBar)
         bar = ProgressBar("sweep", "launch", bool(progress) and bool(todo)) if own else progress
@@ -471,7 +425,7 @@ def run_sweep(
         try:
             with closing(rows):
                 for index, cells in rows:
-                    records.append(_csv_line([*inputs[index].values(), *cells.values()]))
+                    table.append(inputs[index] | cells)
                     written += 1
                     failures += cells["status"] in FAILED_STATUSES
                     warned += cells["warnings"] not in ("", "[]")
