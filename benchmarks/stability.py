@@ -64,7 +64,7 @@ import signal
 import time
 from collections import Counter
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,6 +72,7 @@ import numpy as np
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
+from agents.records import ResultsTable  # noqa: E402
 from physics.dynamics import STEPPERS  # noqa: E402
 from physics.launch import LaunchResult  # noqa: E402
 from physics.materials import LATEX  # noqa: E402
@@ -85,6 +86,7 @@ from physics.scenes.ycatapult import (  # noqa: E402
     YLaunch,
     YParams,
 )
+from studies.progress import ProgressBar  # noqa: E402
 
 ANGLE = PAPER_ACTION["angle"]
 PULL = PAPER_ACTION["pull"]
@@ -338,27 +340,32 @@ def describe(result: LaunchResult, scheme: str) -> dict:
 
 
 def run_grid(
-    quick: bool = False, seconds: float = TIME_LIMIT, out: Path | None = None
+    quick: bool = False,
+    seconds: float = TIME_LIMIT,
+    out: Path | None = None,
+    progress: bool = False,
 ) -> list[dict]:
     """Rows of every case of the (quick) grid, each bounded by ``seconds`` (s) of wall time.
 
-    With ``out`` (a JSON-lines file), each row is appended as soon as it is computed and the rows
-    already there are reused, so an interrupted run resumes where it stopped."""
-    done = {}
-    if out is not None and out.exists():
-        for line in out.read_text().splitlines():
-            if line.strip():
-                row = json.loads(line)
-                done[row["key"]] = row
-    rows = []
-    for case in grid(quick):
-        if case.key not in done:
-            done[case.key] = run_case(case, seconds)
-            if out is not None:
-                with out.open("a") as stream:
-                    stream.write(json.dumps(done[case.key]) + "\n")
-        rows.append(done[case.key])
-    return rows
+    With ``out`` (a JSON-lines :class:`~agents.records.ResultsTable`), each row is appended as
+    soon as it is computed and the rows already there are reused, so an interrupted run resumes
+    where it stopped; the time limit is its spec (a rerun with another is refused)."""
+    cases = grid(quick)
+    table = None
+    if out is not None:
+        table = ResultsTable(out, key=("key",), spec={"time_limit_s": seconds}, what="grid")
+    with table if table is not None else nullcontext(), ProgressBar(
+        "stability", "case", enabled=progress
+    ) as bar:
+        done = {} if table is None else {row["key"]: row for row in table.rows}
+        bar.expect(sum(case.key not in done for case in cases))
+        for case in cases:
+            if case.key not in done:
+                done[case.key] = run_case(case, seconds)
+                if table is not None:
+                    table.append(done[case.key])
+                bar.advance(case.family)
+    return [done[case.key] for case in cases]
 
 
 # ---------------------------------------------------------------------------------- report
@@ -377,30 +384,40 @@ def family_summary(rows: list[dict]) -> list[dict]:
     """Per scene and family: counts by status, the largest |balance| of the converged cases of
     the second-order schemes, the lowest and highest balance of implicit Euler's, and the longest
     wall time (s)."""
-    groups: dict[tuple[str, str], list[dict]] = {}
-    for row in rows:
-        groups.setdefault((row["scene"], row["case"]), []).append(row)
-    out = []
-    for (scene, family), members in groups.items():
-        counts = Counter(r["status"] for r in members)
-        ok = [r for r in members if r["status"] == "ok"]
-        balances = [abs(r["balance"]) for r in ok if r["scheme"] != "implicit_euler"]
-        euler = [r["balance"] for r in ok if r["scheme"] == "implicit_euler"]
-        out.append(
-            {
-                "scene": scene,
-                "case": family,
-                "cases": len(members),
-                "ok": counts["ok"],
-                "failed": counts["failed"],
-                "no_release": counts["no_release"],
-                "defect": counts["defect"],
-                "max_balance": max(balances, default=None),
-                "euler_balance": (min(euler), max(euler)) if euler else None,
-                "max_wall_s": max(r["wall_s"] for r in members),
-            }
-        )
-    return out
+    import pandas as pd
+
+    frame = pd.DataFrame.from_records(rows)
+    ok, euler = frame["status"] == "ok", frame["scheme"] == "implicit_euler"
+    balance = frame["balance"].astype(float)
+    frame = frame.assign(
+        **{status: frame["status"] == status for status in ("ok", "failed", "no_release", "defect")},
+        second_order=balance.abs().where(ok & ~euler),
+        euler=balance.where(ok & euler),
+    )
+    stats = frame.groupby(["scene", "case"], sort=False).agg(
+        cases=("status", "size"),
+        ok=("ok", "sum"),
+        failed=("failed", "sum"),
+        no_release=("no_release", "sum"),
+        defect=("defect", "sum"),
+        max_balance=("second_order", "max"),
+        euler_low=("euler", "min"),
+        euler_high=("euler", "max"),
+        max_wall_s=("wall_s", "max"),
+    )
+    return [
+        {
+            "scene": scene,
+            "case": family,
+            **{k: int(s[k]) for k in ("cases", "ok", "failed", "no_release", "defect")},
+            "max_balance": None if pd.isna(s.max_balance) else float(s.max_balance),
+            "euler_balance": (
+                None if pd.isna(s.euler_low) else (float(s.euler_low), float(s.euler_high))
+            ),
+            "max_wall_s": float(s.max_wall_s),
+        }
+        for (scene, family), s in stats.iterrows()
+    ]
 
 
 def _number(value: float | None, spec: str) -> str:
@@ -432,36 +449,49 @@ def _cell(value: float | None, spec: str) -> str:
 
 def markdown(rows: list[dict]) -> str:
     """The per-family summary and every row, as markdown tables."""
-    lines = [
-        "| scene | case | cases | ok | failed | no_release | defects "
-        "| max abs dE/E, midpoint and Newmark (ok) | dE/E, implicit Euler (ok) | max wall (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+    families = [
+        {
+            "scene": f["scene"],
+            "case": f["case"],
+            "cases": f["cases"],
+            "ok": f["ok"],
+            "failed": f["failed"],
+            "no_release": f["no_release"],
+            "defects": f["defect"],
+            "max abs dE/E, midpoint and Newmark (ok)": _cell(f["max_balance"], ".1e"),
+            "dE/E, implicit Euler (ok)": (
+                "-" if f["euler_balance"] is None
+                else "{:.1e} to {:.1e}".format(*f["euler_balance"])
+            ),
+            "max wall (s)": f"{f['max_wall_s']:.2f}",
+        }
+        for f in family_summary(rows)
     ]
-    for s in family_summary(rows):
-        euler = s["euler_balance"]
-        euler_cell = "-" if euler is None else f"{euler[0]:.1e} to {euler[1]:.1e}"
-        lines.append(
-            f"| {s['scene']} | {s['case']} | {s['cases']} | {s['ok']} | {s['failed']} "
-            f"| {s['no_release']} | {s['defect']} | {_cell(s['max_balance'], '.1e')} "
-            f"| {euler_cell} | {s['max_wall_s']:.2f} |"
-        )
-    lines += [
-        "",
-        summary(rows),
-        "",
-        "| scene | case | preset | string | scheme | value | pull (m) | status | range (m) "
-        "| dE/E | strain | wall (s) | message |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    cases = [
+        {
+            "scene": r["scene"],
+            "case": r["case"],
+            "preset": r["preset"],
+            "string": r["string_model"],
+            "scheme": r["scheme"],
+            "value": f"{r['value']:.3g}",
+            "pull (m)": f"{r['pull_m']:.3f}",
+            "status": r["status"],
+            "range (m)": _cell(r["range_m"], ".3f"),
+            "dE/E": _cell(r["balance"], ".1e"),
+            "strain": _cell(r["strain"], ".3f"),
+            "wall (s)": f"{r['wall_s']:.2f}",
+            "message": r["message"].replace("|", "/"),
+        }
+        for r in rows
     ]
-    for r in rows:
-        message = r["message"].replace("|", "/")
-        lines.append(
-            f"| {r['scene']} | {r['case']} | {r['preset']} | {r['string_model']} "
-            f"| {r['scheme']} | {r['value']:.3g} | {r['pull_m']:.3f} | {r['status']} "
-            f"| {_cell(r['range_m'], '.3f')} | {_cell(r['balance'], '.1e')} "
-            f"| {_cell(r['strain'], '.3f')} | {r['wall_s']:.2f} | {message} |"
-        )
-    return "\n".join(lines) + "\n"
+    return "\n\n".join((_markdown(families), summary(rows), _markdown(cases))) + "\n"
+
+
+def _markdown(records: list[dict]) -> str:
+    import pandas as pd
+
+    return pd.DataFrame.from_records(records).to_markdown(index=False, disable_numparse=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -474,8 +504,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, help="JSON-lines file of rows; a rerun resumes")
     parser.add_argument("--markdown", type=Path, help="write the tables as markdown here")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     args = parser.parse_args(argv)
-    rows = run_grid(args.quick, args.time_limit, args.out)
+    rows = run_grid(args.quick, args.time_limit, args.out, progress=not args.no_progress)
     if args.json:
         print(json.dumps(rows, indent=2))
     else:

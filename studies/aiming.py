@@ -6,7 +6,7 @@ bearing uniform in the fan with yaw) from ``numpy.random.default_rng(seed)``; th
 environments draw their targets from their own seeded generators, so these are held out.
 
 :func:`run` solves every target with every method and appends one JSON line per (method,
-target) to ``results.jsonl`` in the output directory (an :class:`~agents.records.RecordFile`:
+target) to ``results.jsonl`` in the output directory (an :class:`~agents.records.ResultsTable`:
 one writer at a time, a line cut short by an interruption cut off before the next is written);
 a rerun skips what is there, so an interrupted comparison resumes. :func:`summarise` turns the
 rows into the table (median and 95th-percentile miss, hit rate within the hit radius,
@@ -34,7 +34,8 @@ import numpy as np
 from agents.base import AimProblem, InverseSolver, Solution
 from agents.classical import BrentSolver, NewtonSolver, SecantSolver, SeedEnergySolver
 from agents.preferred_hit import AngleChoiceSolver, SurrogateSolver
-from agents.records import RecordFile
+from agents import records
+from agents.records import ResultsTable
 from physics.launch_map import LaunchMap
 from physics.validation import check_int_at_least
 
@@ -251,10 +252,8 @@ def run(
     ``progress(method, done, total)``, if given, is called before the first solve (``done``
     0) and after every solve, with the counts of this run's solves."""
     path = Path(out) / RESULTS
-    with RecordFile(path) as records:
-        rows = _parse_rows(records.lines)
-        done = {(r["method"], r["index"]): r for r in rows}
-        for row in rows:
+    with ResultsTable(path, key=("method", "index"), what="comparison") as table:
+        for row in table.rows:
             index = row["index"]
             if index < len(targets) and not np.allclose(row["target"], targets[index]):
                 raise ValueError(
@@ -265,16 +264,15 @@ def run(
             (method, index)
             for method in methods
             for index in range(len(targets))
-            if (method.name, index) not in done
+            if table.get({"method": method.name, "index": index}) is None
         ]
         for count, (method, index) in enumerate(todo):
             if progress is not None and count == 0:
                 progress(method.name, 0, len(todo))
-            line = json.dumps(_row(method, index, method.solver.solve(problem, targets[index])))
-            records.append(line)
-            done[(method.name, index)] = json.loads(line)  # as a rerun reads it
+            table.append(_row(method, index, method.solver.solve(problem, targets[index])))
             if progress is not None:
                 progress(method.name, count + 1, len(todo))
+        done = {table.key_of(row): row for row in table.rows}
     return [done[(m.name, i)] for m in methods for i in range(len(targets))]
 
 
@@ -292,21 +290,9 @@ def _row(method: Method, index: int, solution: Solution) -> dict[str, Any]:
 
 
 def read_rows(path: str | Path) -> list[dict[str, Any]]:
-    """The rows of a results file (none if it does not exist), without writing to it; a line
-    that does not parse (cut short by an interruption) is left out."""
-    path = Path(path)
-    return _parse_rows(path.read_text().splitlines()) if path.exists() else []
-
-
-def _parse_rows(lines: Iterable[str]) -> list[dict[str, Any]]:
-    """The rows of JSON lines; a line that does not parse is left out (its solve is redone)."""
-    rows = []
-    for line in lines:
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return rows
+    """The rows of a results file (none if it does not exist), without writing to it; a last
+    line cut short by an interruption is left out."""
+    return records.read_rows(path)
 
 
 # ---------------------------------------------------------------------------------- reporting
@@ -330,46 +316,73 @@ class Summary:
 
 def summarise(rows: Iterable[Mapping[str, Any]], hit_radius: float) -> list[Summary]:
     """Per method, in the order first seen."""
-    by_method: dict[str, list[Mapping[str, Any]]] = {}
-    for row in rows:
-        by_method.setdefault(row["method"], []).append(row)
-    out = []
-    for name, group in by_method.items():
-        miss = np.array([math.inf if r["miss"] is None else r["miss"] for r in group])
-        out.append(
-            Summary(
-                method=name,
-                targets=len(group),
-                median_miss=float(np.median(miss)),
-                p95_miss=float(np.percentile(miss, 95, method="higher")),
-                hit_rate=float(np.mean(miss <= hit_radius)),
-                within_1mm=float(np.mean(miss <= 1e-3)),
-                unreachable=sum(not r["reachable"] for r in group),
-                simulations=float(np.mean([r["simulations"] for r in group])),
-                wall_time=float(np.mean([r["wall_time"] for r in group])),
-                build_simulations=group[-1]["build_simulations"],
-                build_wall_time=group[-1]["build_wall_time"],
-            )
+    import pandas as pd
+
+    frame = pd.DataFrame.from_records(list(rows))
+    if frame.empty:
+        return []
+    miss = frame["miss"].astype(float).fillna(math.inf)  # no miss: an infinite one
+    frame = frame.assign(
+        miss=miss,
+        hit=miss <= hit_radius,
+        within_1mm=miss <= 1e-3,
+        unreachable=~frame["reachable"].astype(bool),
+    )
+    stats = frame.groupby("method", sort=False).agg(
+        targets=("miss", "size"),
+        median_miss=("miss", "median"),
+        p95_miss=("miss", lambda m: m.quantile(0.95, interpolation="higher")),
+        hit_rate=("hit", "mean"),
+        within_1mm=("within_1mm", "mean"),
+        unreachable=("unreachable", "sum"),
+        simulations=("simulations", "mean"),
+        wall_time=("wall_time", "mean"),
+        build_simulations=("build_simulations", lambda b: b.iloc[-1]),
+        build_wall_time=("build_wall_time", lambda b: b.iloc[-1]),
+    )
+    return [
+        Summary(
+            method=str(method),
+            targets=int(s.targets),
+            median_miss=float(s.median_miss),
+            p95_miss=float(s.p95_miss),
+            hit_rate=float(s.hit_rate),
+            within_1mm=float(s.within_1mm),
+            unreachable=int(s.unreachable),
+            simulations=float(s.simulations),
+            wall_time=float(s.wall_time),
+            build_simulations=_optional(s.build_simulations, int),
+            build_wall_time=_optional(s.build_wall_time, float),
         )
-    return out
+        for method, s in stats.iterrows()
+    ]
+
+
+def _optional(value: Any, kind: type) -> Any:
+    """``value`` as ``kind``, None for a missing one (None or NaN in a DataFrame)."""
+    return None if value is None or (isinstance(value, float) and math.isnan(value)) else kind(value)
 
 
 def table(summaries: Sequence[Summary], hit_radius: float) -> str:
     """The comparison as a markdown table."""
-    lines = [
-        f"| method | targets | median miss (m) | p95 miss (m) | hit rate (<= {hit_radius:.3g} m) "
-        "| within 1 mm | reported unreachable | simulations / target | wall time / target (s) "
-        "| build or training: simulations | build or training: wall time (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for s in summaries:
-        lines.append(
-            f"| {s.method} | {s.targets} | {s.median_miss:.2e} | {s.p95_miss:.2e} | "
-            f"{s.hit_rate:.3f} | {s.within_1mm:.3f} | {s.unreachable} | {s.simulations:.2f} | "
-            f"{s.wall_time:.3f} | {_known(s.build_simulations, 'd')} | "
-            f"{_known(s.build_wall_time, '.1f')} |"
-        )
-    return "\n".join(lines) + "\n"
+    import pandas as pd
+
+    columns: dict[str, Callable[[Summary], str]] = {
+        "method": lambda s: s.method,
+        "targets": lambda s: str(s.targets),
+        "median miss (m)": lambda s: f"{s.median_miss:.2e}",
+        "p95 miss (m)": lambda s: f"{s.p95_miss:.2e}",
+        f"hit rate (<= {hit_radius:.3g} m)": lambda s: f"{s.hit_rate:.3f}",
+        "within 1 mm": lambda s: f"{s.within_1mm:.3f}",
+        "reported unreachable": lambda s: str(s.unreachable),
+        "simulations / target": lambda s: f"{s.simulations:.2f}",
+        "wall time / target (s)": lambda s: f"{s.wall_time:.3f}",
+        "build or training: simulations": lambda s: _known(s.build_simulations, "d"),
+        "build or training: wall time (s)": lambda s: _known(s.build_wall_time, ".1f"),
+    }
+    cells = [{name: show(s) for name, show in columns.items()} for s in summaries]
+    frame = pd.DataFrame(cells, columns=list(columns))
+    return frame.to_markdown(index=False, disable_numparse=True) + "\n"
 
 
 def _known(value: float | None, spec: str) -> str:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -295,7 +296,7 @@ def test_run_resumes_and_policies_plug_in_by_name(problem, tmp_path):
     assert [s.method for s in summaries] == ["dummy_model.zip", "hybrid"]
     assert summaries[0].build_simulations == 1000 and summaries[0].simulations == 1.0
     assert summaries[1].median_miss <= DEFAULT_TOLERANCE and summaries[1].hit_rate == 1.0
-    assert "| hybrid | 3 |" in table(summaries, problem.hit_radius)
+    assert re.search(r"\| hybrid +\| 3 +\|", table(summaries, problem.hit_radius))
     with pytest.raises(ValueError, match="other targets"):
         run(problem, [policy], targets + 1.0, tmp_path)
     with pytest.raises(ValueError, match="unknown method"):
@@ -345,7 +346,8 @@ def test_cli_evaluates_resumably_and_writes_table_and_plot(tmp_path, capsys):
     ]
     assert main(args) == 0
     printed = capsys.readouterr().out
-    assert "| newton_fd | 2 |" in printed and "| seed | 2 |" in printed
+    assert re.search(r"\| newton_fd +\| 2 +\|", printed)
+    assert re.search(r"\| seed +\| 2 +\|", printed)
     rows = read_rows(tmp_path / "results.jsonl")
     assert len(rows) == 4 and {r["method"] for r in rows} == {"seed", "newton_fd"}
     assert (tmp_path / "comparison.png").stat().st_size > 0

@@ -70,7 +70,7 @@ def test_summary_counts_and_exit_code(quick_rows, monkeypatch, capsys):
     line = summary(quick_rows)
     defects = sum(r["status"] == "defect" for r in quick_rows)
     assert line.startswith(f"{len(quick_rows)} cases:") and line.endswith(f"{defects} defects")
-    monkeypatch.setattr(stability, "run_grid", lambda quick, seconds, out: quick_rows)
+    monkeypatch.setattr(stability, "run_grid", lambda quick, seconds, out, progress: quick_rows)
     assert stability.main(["--quick"]) == int(defects > 0)
     assert line in capsys.readouterr().out
 
@@ -82,7 +82,7 @@ def test_markdown_has_a_row_per_case_and_the_summary(quick_rows, tmp_path, monke
     table_rows += [line for line in text.splitlines() if line.startswith("| beam ")]
     n_families = len(stability.FAMILIES) + len(stability.BEAM_FAMILIES)
     assert len(table_rows) == len(quick_rows) + n_families
-    monkeypatch.setattr(stability, "run_grid", lambda quick, seconds, out: quick_rows)
+    monkeypatch.setattr(stability, "run_grid", lambda quick, seconds, out, progress: quick_rows)
     stability.main(["--quick", "--markdown", str(tmp_path / "t.md")])
     assert (tmp_path / "t.md").read_text() == text
 
