@@ -25,8 +25,8 @@ pull, release, flight) on one thread, the minimum of ``--repeats`` launches afte
 runs only), ``cpu_s``: on a shared machine, wall time varies by a factor of 2 with the other
 processes' load, CPU time far less.
 
-Every run is one row of ``accuracy_runs.csv``, written as it finishes: a rerun skips the rows
-already there (delete the file to start over). Each case gets a log-log plot
+Every run is one row of ``accuracy_runs.csv`` (an :class:`agents.records.ResultsTable`), written
+as it finishes: a rerun skips the rows already there (delete the file to start over). Each case gets a log-log plot
 ``accuracy_<case>.png``, with its Pareto front (no other run both faster and more accurate).
 
 ``--fidelity`` measures every fidelity level of the environments (``with_fidelity`` of each
@@ -60,7 +60,6 @@ to ``accuracy_front.png``.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import os
 import sys
@@ -72,7 +71,9 @@ from pathlib import Path
 for _name in ("NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
     os.environ.setdefault(_name, "1")  # one thread: CPU time is then the work of one core
 
+from agents.records import ResultsTable, read_rows  # noqa: E402
 from physics.scenes import beam, ycatapult  # noqa: E402
+from studies.progress import ProgressBar  # noqa: E402
 
 SCHEMES = ("implicit_euler", "implicit_midpoint", "newmark")
 DT_FACTORS = (16.0, 8.0, 4.0, 2.0, 1.0, 0.5, 0.25)
@@ -103,6 +104,7 @@ FIELDS = (
     "cpu_s",
     "message",
 )
+KEY = FIELDS[:6]  # the columns that identify a run (Run.key)
 
 
 @dataclass(frozen=True)
@@ -241,7 +243,7 @@ def measure(run: Run, repeats: int) -> dict:
             started = time.process_time()
             result = scene.launch(**run.case.action)
             cpus.append(time.process_time() - started)
-    row = dict(zip(FIELDS, (*run.key, result.status), strict=False))
+    row = dict.fromkeys(FIELDS, "") | dict(zip(FIELDS, (*run.key, result.status), strict=False))
     row["dt_used_s"] = f"{result.solver.get('dt', params.dt):g}"  # a Y launch may refine it
     row["newton_rtol"] = f"{params.newton_rtol:g}"
     row["message"] = "; ".join(m for m in (retried, result.message) if m)
@@ -260,30 +262,22 @@ def measure(run: Run, repeats: int) -> dict:
 
 
 def load_rows(path: Path) -> dict[tuple[str, ...], dict]:
-    if not path.exists():
-        return {}
-    with path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    return {tuple(r[k] for k in FIELDS[:6]): r for r in rows}
+    """The rows of a runs CSV by key, read without writing to it (none if it does not exist)."""
+    return {tuple(r[k] for k in KEY): r for r in read_rows(path)}
 
 
 def run_all(runs: Iterable[Run], path: Path, repeats: int) -> dict[tuple[str, ...], dict]:
-    """Measure the runs not yet in the CSV at ``path``, appending each row as it finishes."""
-    done = load_rows(path)
-    new_file = not path.exists()
-    with path.open("a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=FIELDS)
-        if new_file:
-            writer.writeheader()
-        for run in runs:
-            if run.key in done:
-                continue
-            row = measure(run, repeats)
-            writer.writerow(row)
-            f.flush()
-            done[run.key] = row
-            print(f"  {' '.join(run.key):<60} {row['status']:<10} {row['cpu_s']:>9} s", flush=True)
-    return done
+    """Measure the runs not yet in the CSV at ``path`` (a :class:`~agents.records.ResultsTable`
+    keyed by ``KEY``), appending each row as it finishes; returns every row by key."""
+    runs = list(runs)
+    with ResultsTable(path, FIELDS, key=KEY, what="benchmark") as table:
+        todo = [run for run in runs if table.get(dict(zip(KEY, run.key, strict=True))) is None]
+        with ProgressBar(path.stem, "run", enabled=bool(todo)) as bar:
+            bar.expect(len(todo))
+            for run in todo:
+                row = table.append(measure(run, repeats))
+                bar.advance(f"{' '.join(run.key)}: {row['status']}, {row['cpu_s']} s")
+        return {table.key_of(row): row for row in table.rows}
 
 
 @dataclass
@@ -468,10 +462,13 @@ FIDELITY_SCENES = (("beam", "default"), ("y", "realistic"), ("y", "paper"))
 def fidelity_rows(out: Path) -> list[dict]:
     """Every fidelity level against "full" (see the module docstring); writes the CSV."""
     import numpy as np
+    import pandas as pd
 
     from physics.launch_map import LaunchMap
 
     rows = []
+    bar = ProgressBar("fidelity", "scene")
+    bar.expect(len(FIDELITY_SCENES))
     for scene_name, preset in FIDELITY_SCENES:
         env = _env(scene_name, preset)
         bounds = env.bounds
@@ -505,11 +502,9 @@ def fidelity_rows(out: Path) -> list[dict]:
                 scene_name, preset, "launch_map", grid, full, runs, full_cpu, build, MAP_POINTS**2
             )
         )
-        print(f"  {scene_name} {preset}: done", flush=True)
-    with (out / "accuracy_fidelity.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+        bar.advance(f"{scene_name} {preset}")
+    bar.close()
+    pd.DataFrame.from_records(rows).to_csv(out / "accuracy_fidelity.csv", index=False)
     return rows
 
 
@@ -627,8 +622,7 @@ def front_case(
     own = "beam" if scene_name == "beam" else f"y_{preset}_{env.params.string_model}"
     base = next(c for c in cases() if c.name == own)
     refs = tuple(FRONT_REFERENCE[own] if reference_factors is None else reference_factors)
-    by_candidate: dict[tuple[str, str, bool], list[float | None]] = {}
-    cpus: dict[tuple[str, str, bool], list[float]] = {}
+    launches: list[dict] = []  # one per candidate and action
     changes = []
     for action in front_actions(env.bounds, n_actions):
         name = f"{base.name} pull {action['pull']:.4f} angle {math.degrees(action['angle']):.2f}"
@@ -645,11 +639,18 @@ def front_case(
         measured = [r for r in rows if r["kind"] != "reference"]
         lands = {id(p.row): p for p in errors(measured, reference)}  # the completed launches
         for row in measured:
-            key = (row["dt_s"], row["nodes"], row["kind"] == "default")
             point = lands.get(id(row))
-            by_candidate.setdefault(key, []).append(point.landing_error if point else None)
-            cpus.setdefault(key, []).append(float(row["cpu_s"]))
-    candidates = [_candidate(key, by_candidate[key], cpus[key]) for key in by_candidate]
+            launches.append(
+                {
+                    "dt": float(row["dt_s"]),
+                    "nodes": row["nodes"],
+                    "default": row["kind"] == "default",
+                    "error": point.landing_error if point else math.inf,  # a failed launch
+                    "failed": point is None,
+                    "cpu": float(row["cpu_s"]),
+                }
+            )
+    candidates = _candidates(launches)
     for attr in ("max", "median"):
         marks = pareto([(c.cpu, getattr(c, f"{attr}_error")) for c in candidates])
         for c, on in zip(candidates, marks, strict=True):
@@ -657,20 +658,34 @@ def front_case(
     return base.name, candidates, changes
 
 
-def _candidate(key: tuple[str, str, bool], lands: list, cpus: list[float]) -> Candidate:
-    """A failed launch counts as an infinite error."""
-    import statistics
+def _candidates(launches: list[dict]) -> list[Candidate]:
+    """Per setting of the numerics (dt, nodes, default), in the order first seen: the largest
+    and the median landing error over the actions (a failed launch's is infinite), the mean
+    CPU time and the failures."""
+    import pandas as pd
 
-    values = [math.inf if e is None else e for e in lands]
-    return Candidate(
-        dt=float(key[0]),
-        nodes=key[1],
-        default=key[2],
-        max_error=max(values),
-        median_error=statistics.median(values),
-        cpu=statistics.fmean(cpus),
-        failed=sum(e is None for e in lands),
+    stats = (
+        pd.DataFrame.from_records(launches)
+        .groupby(["dt", "nodes", "default"], sort=False)
+        .agg(
+            max_error=("error", "max"),
+            median_error=("error", "median"),
+            cpu=("cpu", "mean"),
+            failed=("failed", "sum"),
+        )
     )
+    return [
+        Candidate(
+            dt=float(dt),
+            nodes=str(nodes),
+            default=bool(default),
+            max_error=float(c.max_error),
+            median_error=float(c.median_error),
+            cpu=float(c.cpu),
+            failed=int(c.failed),
+        )
+        for (dt, nodes, default), c in stats.iterrows()
+    ]
 
 
 def front_report(name: str, candidates: list[Candidate], changes: list[float]) -> str:
@@ -819,7 +834,6 @@ def main(argv: list[str] | None = None) -> None:
     chosen = [c for c in cases() if not args.case or c.name in args.case]
     done: dict[tuple[str, ...], dict] = {}
     for case in chosen:
-        print(f"{case.name}:", flush=True)
         done.update(run_all(plan(case, args.quick), csv_path, args.repeats))
     summary = []
     for case in chosen:
