@@ -25,9 +25,10 @@ pull, release, flight) on one thread, the minimum of ``--repeats`` launches afte
 runs only), ``cpu_s``: on a shared machine, wall time varies by a factor of 2 with the other
 processes' load, CPU time far less.
 
-Every run is one row of ``accuracy_runs.csv`` (an :class:`agents.records.ResultsTable`), written
-as it finishes: a rerun skips the rows already there (delete the file to start over). Each case gets a log-log plot
-``accuracy_<case>.png``, with its Pareto front (no other run both faster and more accurate).
+Every run is one row of ``accuracy_runs.csv`` (an :class:`agents.records.ResultsTable`), written as
+it finishes: a rerun skips the rows already there (delete the file to start over). Each case gets a
+log-log plot ``accuracy_<case>.png``, with its Pareto front (no other run both faster and more
+accurate).
 
 ``--fidelity`` measures every fidelity level of the environments (``with_fidelity`` of each
 scene, and the launch map) against ``"full"`` on the beam's default preset and the Y's realistic

@@ -390,7 +390,7 @@ def family_summary(rows: list[dict]) -> list[dict]:
     ok, euler = frame["status"] == "ok", frame["scheme"] == "implicit_euler"
     balance = frame["balance"].astype(float)
     frame = frame.assign(
-        **{status: frame["status"] == status for status in ("ok", "failed", "no_release", "defect")},
+        **{name: frame["status"] == name for name in ("ok", "failed", "no_release", "defect")},
         second_order=balance.abs().where(ok & ~euler),
         euler=balance.where(ok & euler),
     )

@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
+from agents import records
 from agents.base import AimProblem, InverseSolver, Solution
 from agents.classical import BrentSolver, NewtonSolver, SecantSolver, SeedEnergySolver
 from agents.preferred_hit import AngleChoiceSolver, SurrogateSolver
-from agents import records
 from agents.records import ResultsTable
 from physics.launch_map import LaunchMap
 from physics.validation import check_int_at_least
@@ -360,7 +360,8 @@ def summarise(rows: Iterable[Mapping[str, Any]], hit_radius: float) -> list[Summ
 
 def _optional(value: Any, kind: type) -> Any:
     """``value`` as ``kind``, None for a missing one (None or NaN in a DataFrame)."""
-    return None if value is None or (isinstance(value, float) and math.isnan(value)) else kind(value)
+    missing = value is None or (isinstance(value, float) and math.isnan(value))
+    return None if missing else kind(value)
 
 
 def table(summaries: Sequence[Summary], hit_radius: float) -> str:

@@ -10,18 +10,19 @@ scene's parameters (``YParams``, ``BeamParams``; SI units, angles in rad) or an 
 0) and, for the beam, the beam studies' 0.2 m pull on an upright clamp.
 
 :func:`run_sweep` checks every point before it launches any (a bad name, with the valid ones, or a
-value out of range raises ValueError), holds the output (an :class:`agents.records.ResultsTable`:
-a second sweep on the same file while this one runs stops at once with
+value out of range raises ValueError), holds the output (an :class:`agents.records.ResultsTable`: a
+second sweep on the same file while this one runs stops at once with
 :class:`~agents.records.FileInUseError`, naming this process), saves the resolved spec beside the
 output as ``FILE.spec.json`` (a sweep with another spec is refused) and writes one CSV row per
-launch: the inputs (every action, then the varied parameters), then every :class:`~physics.launch.LaunchResult` field but the trajectory,
-vectors as ``_x``, ``_y``, ``_z`` columns, dicts and lists as JSON, and ``wall_time`` (s) measured
-around the launch. A launch that fails keeps its row: the scene's status ("failed", "no_release")
-and message, or status "error" with the exception. Rows are appended and flushed one by one by the
-parent process only, so a sweep stopped at any moment (Ctrl-C, SIGKILL, a lost worker) resumes from
-its file: rows are keyed by their input cells, finished points are skipped, and a half-written last
-line is dropped. Cells hold one line each (newlines in messages become spaces); floats are written
-with ``repr``, which reads back exactly.
+launch: the inputs (every action, then the varied parameters), then every
+:class:`~physics.launch.LaunchResult` field but the trajectory, vectors as ``_x``, ``_y``, ``_z``
+columns, dicts and lists as JSON, and ``wall_time`` (s) measured around the launch. A launch that
+fails keeps its row: the scene's status ("failed", "no_release") and message, or status "error"
+with the exception. Rows are appended and flushed one by one by the parent process only, so a sweep
+stopped at any moment (Ctrl-C, SIGKILL, a lost worker) resumes from its file: rows are keyed by
+their input cells, finished points are skipped, and a half-written last line is dropped. Cells hold
+one line each (newlines in messages become spaces); floats are written with ``repr``, which reads
+back exactly.
 
 Launches run on a local process pool (every core by default) or, given a
 ``dask.distributed.Client``, on its cluster, whose workers must be able to import this package.
