@@ -16,8 +16,6 @@ Units are SI (m, s, kg, J); angles are in degrees.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -27,8 +25,10 @@ from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pandas as pd
 from scipy.optimize import minimize_scalar
 
+from agents.records import ResultsTable
 from physics.flight import vacuum_time_of_flight
 from physics.scenes.beam import MAX_CLAMP_ANGLE_DEG, PRESETS, BeamCatapult, BeamParams
 from studies.progress import ProgressBar
@@ -100,15 +100,6 @@ def _failed_row(status: str, message: str) -> Row:
     return row
 
 
-def _cell(value: float | str) -> str:
-    """CSV text of a value; floats are written exactly (``repr``) so keys round-trip."""
-    if isinstance(value, str):
-        return value
-    if isinstance(value, int | np.integer):
-        return str(int(value))
-    return repr(float(value))
-
-
 def _value(cell: str) -> float | str:
     try:
         return float(cell)
@@ -116,62 +107,34 @@ def _value(cell: str) -> float | str:
         return cell
 
 
-class PointTable:
-    """A CSV of study points, keyed by some of its columns and appended one row at a time.
+class PointTable(ResultsTable):
+    """A study's CSV: a :class:`~agents.records.ResultsTable` keyed by some of its columns, whose
+    points are computed when first asked for (a context manager).
 
-    Rows already in the file are reused, so a rerun computes only the missing points. A row cut
-    off mid-write by an interruption is dropped; a file with other columns is refused. Each
-    computed row advances ``bar``; :meth:`plan` announces the points still to compute.
+    Rows already in the file are reused, so a rerun computes only the missing points; a row cut
+    off mid-write by an interruption is dropped, a file with other columns refused, a second
+    writer stopped (:class:`~agents.records.FileInUseError`). Each computed row advances
+    ``bar``; :meth:`plan` announces the points still to compute.
     """
 
     def __init__(
         self, path: Path, key: Sequence[str], values: Sequence[str], bar: ProgressBar
     ) -> None:
-        self.path = path
-        self.key = tuple(key)
-        self.columns = self.key + tuple(values)
-        self.rows = self._load()
+        super().__init__(path, (*key, *values), key=key, what="study")
         self.bar = bar
 
     def plan(self, keys: Sequence[dict[str, float | str]]) -> None:
         """Announce to the bar the points of ``keys`` (each a key as for :meth:`row`) that are
         not in the file yet."""
-        cells = {tuple(_cell(k[name]) for name in self.key) for k in keys}
-        self.bar.expect(len(cells - set(self.rows)))
+        self.bar.expect(self.missing(keys))
 
     def row(self, compute: Callable[[], Row], **key: float | str) -> Row:
         """The row at ``key``: read from the file, or computed by ``compute()`` and appended."""
-        cells = tuple(_cell(key[name]) for name in self.key)
-        if cells not in self.rows:
-            full = {**key, **compute()}
+        found = self.get(key)
+        if found is None:
+            found = self.append({**key, **compute()})
             self.bar.advance(self.path.stem)
-            line = [_cell(full[c]) for c in self.columns]
-            with self.path.open("a", newline="") as f:
-                csv.writer(f, lineterminator="\n").writerow(line)
-            self.rows[cells] = dict(zip(self.columns, line, strict=True))
-        return {c: _value(v) for c, v in self.rows[cells].items()}
-
-    def _load(self) -> dict[tuple[str, ...], dict[str, str]]:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        text = self.path.read_text() if self.path.exists() else ""
-        complete = text[: text.rfind("\n") + 1]
-        if not complete:
-            self.path.write_text(",".join(self.columns) + "\n")
-            return {}
-        if complete != text:
-            self.path.write_text(complete)
-        reader = csv.reader(io.StringIO(complete))
-        header = tuple(next(reader))
-        if header != self.columns:
-            raise ValueError(
-                f"{self.path} has columns {list(header)}, expected {list(self.columns)}; "
-                "move it away to start this study afresh"
-            )
-        rows = {}
-        for line in reader:
-            row = dict(zip(self.columns, line, strict=True))
-            rows[tuple(row[c] for c in self.key)] = row
-        return rows
+        return {c: _value(v) for c, v in found.items()}
 
 
 def _column(rows: Sequence[Row], name: str) -> np.ndarray:
@@ -212,44 +175,46 @@ def vacuum_distance(speed: float, angle_deg: float, height: float, g: float) -> 
 def study_angle(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Range against clamp angle (grid), and the maximum-range clamp angle (bounded Brent)."""
     params = PRESETS["default"]
-    table = PointTable(
+    with PointTable(
         out / "beam_range_vs_angle.csv", ("clamp_angle_deg",), LAUNCH_COLUMNS, bar
-    )
+    ) as table:
 
-    def launch(deg: float) -> Row:
-        return table.row(partial(launch_row, params, PULL, deg), clamp_angle_deg=deg)
+        def launch(deg: float) -> Row:
+            return table.row(partial(launch_row, params, PULL, deg), clamp_angle_deg=deg)
 
-    angles = [float(a) for a in np.linspace(0.0, MAX_CLAMP_ANGLE_DEG, 6 if quick else 17)]
-    table.plan([{"clamp_angle_deg": a} for a in angles])
-    grid = [launch(a) for a in angles]
-    evaluations: list[Row] = []
+        angles = [float(a) for a in np.linspace(0.0, MAX_CLAMP_ANGLE_DEG, 6 if quick else 17)]
+        table.plan([{"clamp_angle_deg": a} for a in angles])
+        grid = [launch(a) for a in angles]
+        evaluations: list[Row] = []
 
-    def negative_range(deg: float) -> float:
-        table.plan([{"clamp_angle_deg": float(deg)}])  # the search's points come one by one
-        row = launch(float(deg))
-        evaluations.append(row)
-        if row["status"] != "ok":
-            raise RuntimeError(f"launch at {deg} deg failed: {row['message']}")
-        return -float(row["range_m"])
+        def negative_range(deg: float) -> float:
+            table.plan([{"clamp_angle_deg": float(deg)}])  # the search's points come one by one
+            row = launch(float(deg))
+            evaluations.append(row)
+            if row["status"] != "ok":
+                raise RuntimeError(f"launch at {deg} deg failed: {row['message']}")
+            return -float(row["range_m"])
 
-    opt = minimize_scalar(
-        negative_range,
-        bounds=(0.0, MAX_CLAMP_ANGLE_DEG),
-        method="bounded",
-        options={"xatol": OPTIMISER_XATOL_DEG},
-    )
-    # Brent never evaluates the bounds themselves: a maximum on a bound is taken from there.
-    candidates = [launch(float(opt.x)), launch(0.0), launch(MAX_CLAMP_ANGLE_DEG)]
-    best = max((r for r in candidates if r["status"] == "ok"), key=lambda r: r["range_m"])
-    summary = _angle_summary(grid, best, len(evaluations), params.gravity)
-    summary["brent_clamp_angle_deg"] = float(opt.x)
-    _plot_angle(grid, evaluations, best, summary, params.gravity, out / "beam_range_vs_angle.png")
-    return summary
+        opt = minimize_scalar(
+            negative_range,
+            bounds=(0.0, MAX_CLAMP_ANGLE_DEG),
+            method="bounded",
+            options={"xatol": OPTIMISER_XATOL_DEG},
+        )
+        # Brent never evaluates the bounds themselves: a maximum on a bound is taken from there.
+        candidates = [launch(float(opt.x)), launch(0.0), launch(MAX_CLAMP_ANGLE_DEG)]
+        best = max((r for r in candidates if r["status"] == "ok"), key=lambda r: r["range_m"])
+        summary = _angle_summary(grid, best, len(evaluations), params.gravity)
+        summary["brent_clamp_angle_deg"] = float(opt.x)
+        path = out / "beam_range_vs_angle.png"
+        _plot_angle(grid, evaluations, best, summary, params.gravity, path)
+        return summary
 
 
 def _angle_summary(grid: list[Row], best: Row, n_evaluations: int, g: float) -> dict:
-    ok = [row for row in grid if row["status"] == "ok"]
-    grid_best = max(ok, key=lambda row: row["range_m"])
+    frame = pd.DataFrame.from_records(grid)
+    ok = frame[frame["status"] == "ok"]
+    grid_best = ok.loc[ok["range_m"].idxmax()]
     speed, height = float(best["release_speed_m_s"]), float(best["release_z_m"])
     theta = vacuum_optimum_angle(speed, height, g)
     return {
@@ -267,7 +232,7 @@ def _angle_summary(grid: list[Row], best: Row, n_evaluations: int, g: float) -> 
         "grid_best_range_m": grid_best["range_m"],
         "vacuum_optimum_launch_angle_deg": theta,
         "vacuum_flight_distance_at_optimum_m": vacuum_distance(speed, theta, height, g),
-        "failed_clamp_angles_deg": [r["clamp_angle_deg"] for r in grid if r["status"] != "ok"],
+        "failed_clamp_angles_deg": frame.loc[frame["status"] != "ok", "clamp_angle_deg"].tolist(),
     }
 
 
@@ -315,17 +280,17 @@ def _plot_angle(
 # ----------------------------------------------------------------------------- 2. materials
 def study_materials(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Range, release speed and efficiency against clamp angle for several materials."""
-    table = PointTable(
+    with PointTable(
         out / "beam_materials.csv",
         ("material", "clamp_angle_deg"),
         ("youngs_modulus_pa", "density_kg_m3", "wave_speed_m_s", "beam_mass_kg", *LAUNCH_COLUMNS),
         bar,
-    )
-    angles = [0.0, 30.0] if quick else [float(a) for a in np.arange(0.0, 61.0, 10.0)]
-    table.plan([{"material": n, "clamp_angle_deg": a} for n in MATERIALS for a in angles])
-    rows = {name: [_material_row(table, name, a) for a in angles] for name in MATERIALS}
-    _plot_materials(rows, out / "beam_materials.png")
-    return {name: _material_summary(rs) for name, rs in rows.items()}
+    ) as table:
+        angles = [0.0, 30.0] if quick else [float(a) for a in np.arange(0.0, 61.0, 10.0)]
+        table.plan([{"material": n, "clamp_angle_deg": a} for n in MATERIALS for a in angles])
+        rows = {name: [_material_row(table, name, a) for a in angles] for name in MATERIALS}
+        _plot_materials(rows, out / "beam_materials.png")
+        return {name: _material_summary(rs) for name, rs in rows.items()}
 
 
 def _material_row(table: PointTable, name: str, clamp_deg: float) -> Row:
@@ -345,8 +310,9 @@ def _material_row(table: PointTable, name: str, clamp_deg: float) -> Row:
 
 
 def _material_summary(rows: list[Row]) -> dict:
-    ok = [row for row in rows if row["status"] == "ok"]
-    best = max(ok, key=lambda row: row["range_m"])
+    frame = pd.DataFrame.from_records(rows)
+    ok = frame[frame["status"] == "ok"]
+    best = ok.loc[ok["range_m"].idxmax()]
     upright = rows[0]
     keys = ("youngs_modulus_pa", "density_kg_m3", "wave_speed_m_s", "beam_mass_kg")
     return {
@@ -392,21 +358,23 @@ def study_slenderness(out: Path, quick: bool, bar: ProgressBar) -> dict:
     hand's release time at the default (``BeamParams.release_duration``) to show how much that
     choice matters.
     """
-    table = PointTable(
+    with PointTable(
         out / "beam_slenderness.csv",
         ("hand_release", "slenderness"),
         ("length_m", "pull_m", "dt_s", "release_duration_s", *LAUNCH_COLUMNS),
         bar,
-    )
-    ratios = [100.0, 300.0, 500.0] if quick else [float(r) for r in np.arange(100.0, 501.0, 50.0)]
-    table.plan([{"hand_release": h, "slenderness": r} for h in ("scaled", "fixed") for r in ratios])
-    rows = {hand: [_slender_row(table, hand, r) for r in ratios] for hand in ("scaled", "fixed")}
-    _plot_slenderness(rows, out / "beam_slenderness.png")
-    keys = ("length_m", "range_m", "release_speed_m_s", "efficiency", "release_time_s")
-    return {
-        hand: {float(row["slenderness"]): {k: row[k] for k in keys} for row in rs}
-        for hand, rs in rows.items()
-    }
+    ) as table:
+        full = [float(r) for r in np.arange(100.0, 501.0, 50.0)]
+        ratios = [100.0, 300.0, 500.0] if quick else full
+        hands = ("scaled", "fixed")
+        table.plan([{"hand_release": h, "slenderness": r} for h in hands for r in ratios])
+        rows = {hand: [_slender_row(table, hand, r) for r in ratios] for hand in hands}
+        _plot_slenderness(rows, out / "beam_slenderness.png")
+        keys = ("length_m", "range_m", "release_speed_m_s", "efficiency", "release_time_s")
+        return {
+            hand: {float(row["slenderness"]): {k: row[k] for k in keys} for row in rs}
+            for hand, rs in rows.items()
+        }
 
 
 def _slender_row(table: PointTable, hand: str, ratio: float) -> Row:
@@ -462,19 +430,19 @@ def numerics_settings() -> dict[str, BeamParams]:
 def study_numerics(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Range, release time and speed with the seed's numerics and with converged settings."""
     settings = numerics_settings()
-    table = PointTable(
+    with PointTable(
         out / "beam_seed_numerics.csv",
         ("setting", "clamp_angle_deg"),
         ("scheme", "dt_s", "n_nodes", *LAUNCH_COLUMNS),
         bar,
-    )
-    angles = [0.0, 40.0] if quick else [0.0, 20.0, 40.0, 60.0]
-    table.plan([{"setting": n, "clamp_angle_deg": a} for n in settings for a in angles])
-    rows = {
-        name: [_numerics_row(table, name, p, a) for a in angles] for name, p in settings.items()
-    }
-    _plot_numerics(rows, out / "beam_seed_numerics.png")
-    return {float(a): _numerics_summary(rows, k) for k, a in enumerate(angles)}
+    ) as table:
+        angles = [0.0, 40.0] if quick else [0.0, 20.0, 40.0, 60.0]
+        table.plan([{"setting": n, "clamp_angle_deg": a} for n in settings for a in angles])
+        rows = {
+            name: [_numerics_row(table, name, p, a) for a in angles] for name, p in settings.items()
+        }
+        _plot_numerics(rows, out / "beam_seed_numerics.png")
+        return {float(a): _numerics_summary(rows, k) for k, a in enumerate(angles)}
 
 
 def _numerics_row(table: PointTable, name: str, params: BeamParams, clamp_deg: float) -> Row:
@@ -490,20 +458,12 @@ def _numerics_row(table: PointTable, name: str, params: BeamParams, clamp_deg: f
 
 
 def _numerics_summary(rows: dict[str, list[Row]], k: int) -> dict:
-    ref = rows["reference"][k]
-    out: dict = {}
-    for name, rs in rows.items():
-        row = rs[k]
-        error = float(row["range_m"]) - float(ref["range_m"])
-        out[name] = {
-            "range_m": row["range_m"],
-            "release_time_s": row["release_time_s"],
-            "release_speed_m_s": row["release_speed_m_s"],
-            "efficiency": row["efficiency"],
-            "range_error_m": error,
-            "range_error_pct": 100.0 * error / abs(float(ref["range_m"])),
-        }
-    return out
+    frame = pd.DataFrame.from_records([rs[k] for rs in rows.values()], index=list(rows))
+    reference = frame.at["reference", "range_m"]
+    frame["range_error_m"] = frame["range_m"] - reference
+    frame["range_error_pct"] = 100.0 * frame["range_error_m"] / abs(reference)
+    keys = ["range_m", "release_time_s", "release_speed_m_s", "efficiency", "range_error_m"]
+    return frame[[*keys, "range_error_pct"]].to_dict(orient="index")
 
 
 def _plot_numerics(rows: dict[str, list[Row]], path: Path) -> None:
@@ -533,20 +493,20 @@ def _plot_numerics(rows: dict[str, list[Row]], path: Path) -> None:
 # ----------------------------------------------------------------------------- 5. bird mass
 def study_bird_mass(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Release angle, efficiency and range against the bird's mass (clamp upright, pull 0.2 m)."""
-    table = PointTable(out / "beam_bird_mass.csv", ("bird_mass_kg",), LAUNCH_COLUMNS, bar)
-    masses = [0.01, 0.1] if quick else [0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5]
-    table.plan([{"bird_mass_kg": m} for m in masses])
-    base = PRESETS["default"]
-    rows = [
-        table.row(
-            partial(launch_row, base.with_values(bird_mass=m), PULL, UPRIGHT_DEG),
-            bird_mass_kg=m,
-        )
-        for m in masses
-    ]
-    _plot_bird_mass(rows, out / "beam_bird_mass.png")
-    keys = ("range_m", "release_angle_deg", "release_time_s", "release_speed_m_s", "efficiency")
-    return {float(row["bird_mass_kg"]): {k: row[k] for k in keys} for row in rows}
+    with PointTable(out / "beam_bird_mass.csv", ("bird_mass_kg",), LAUNCH_COLUMNS, bar) as table:
+        masses = [0.01, 0.1] if quick else [0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5]
+        table.plan([{"bird_mass_kg": m} for m in masses])
+        base = PRESETS["default"]
+        rows = [
+            table.row(
+                partial(launch_row, base.with_values(bird_mass=m), PULL, UPRIGHT_DEG),
+                bird_mass_kg=m,
+            )
+            for m in masses
+        ]
+        _plot_bird_mass(rows, out / "beam_bird_mass.png")
+        keys = ("range_m", "release_angle_deg", "release_time_s", "release_speed_m_s", "efficiency")
+        return {float(row["bird_mass_kg"]): {k: row[k] for k in keys} for row in rows}
 
 
 def _plot_bird_mass(rows: list[Row], path: Path) -> None:
@@ -571,23 +531,23 @@ def _plot_bird_mass(rows: list[Row], path: Path) -> None:
 # ----------------------------------------------------------------------------- 6. hand release
 def study_hand_release(out: Path, quick: bool, bar: ProgressBar) -> dict:
     """Release time, speed and range against the time over which the hand lets go (s)."""
-    table = PointTable(
+    with PointTable(
         out / "beam_hand_release.csv", ("release_duration_s",), LAUNCH_COLUMNS, bar
-    )
-    full = (1, 2, 3, 4, 4.5, 5, 6, 8, 12, 16, 18, 19, 20, 25, 30, 40, 60, 100)
-    ms = [4.0, 5.0] if quick else [float(t) for t in full]
-    table.plan([{"release_duration_s": 1e-3 * t} for t in ms])
-    base = PRESETS["default"]
-    rows = [
-        table.row(
-            partial(launch_row, base.with_values(release_duration=1e-3 * t), PULL, UPRIGHT_DEG),
-            release_duration_s=1e-3 * t,
-        )
-        for t in ms
-    ]
-    _plot_hand_release(rows, base.release_duration, out / "beam_hand_release.png")
-    keys = ("range_m", "release_time_s", "release_speed_m_s", "efficiency", "release_angle_deg")
-    return {float(row["release_duration_s"]): {k: row[k] for k in keys} for row in rows}
+    ) as table:
+        full = (1, 2, 3, 4, 4.5, 5, 6, 8, 12, 16, 18, 19, 20, 25, 30, 40, 60, 100)
+        ms = [4.0, 5.0] if quick else [float(t) for t in full]
+        table.plan([{"release_duration_s": 1e-3 * t} for t in ms])
+        base = PRESETS["default"]
+        rows = [
+            table.row(
+                partial(launch_row, base.with_values(release_duration=1e-3 * t), PULL, UPRIGHT_DEG),
+                release_duration_s=1e-3 * t,
+            )
+            for t in ms
+        ]
+        _plot_hand_release(rows, base.release_duration, out / "beam_hand_release.png")
+        keys = ("range_m", "release_time_s", "release_speed_m_s", "efficiency", "release_angle_deg")
+        return {float(row["release_duration_s"]): {k: row[k] for k in keys} for row in rows}
 
 
 def _plot_hand_release(rows: list[Row], default: float, path: Path) -> None:
