@@ -46,6 +46,7 @@ __all__ = [
     "RecordFile",
     "ResultsTable",
     "cell",
+    "cells_frame",
     "read_frame",
     "read_rows",
     "spec_path",
@@ -359,20 +360,28 @@ def _parse(lines: Sequence[str], jsonl: bool) -> list[dict[str, Any]]:
     return list(csv.DictReader(lines))
 
 
-def _frame(rows: list[dict[str, Any]], columns: Sequence[str] | None, jsonl: bool) -> pd.DataFrame:
+def cells_frame(
+    rows: Sequence[Mapping[str, str]], columns: Sequence[str] | None = None
+) -> pd.DataFrame:
+    """CSV rows (dicts of cells) as a DataFrame: a column whose cells are all numbers or empty
+    becomes numbers (empty cells NaN; ``repr`` floats read back exactly), others stay text."""
     import pandas as pd
 
-    frame = pd.DataFrame.from_records(rows, columns=columns)
-    if jsonl:
-        return frame
+    frame = pd.DataFrame.from_records(list(rows), columns=columns)
     for name in frame.columns:
-        values = frame[name].replace("", None)
         try:
-            numbers = pd.to_numeric(values)
+            frame[name] = pd.to_numeric(frame[name].replace("", None))
         except (ValueError, TypeError):
             continue
-        frame[name] = numbers
     return frame
+
+
+def _frame(rows: list[dict[str, Any]], columns: Sequence[str] | None, jsonl: bool) -> pd.DataFrame:
+    if jsonl:
+        import pandas as pd
+
+        return pd.DataFrame.from_records(rows)
+    return cells_frame(rows, columns)
 
 
 def _csv_line(cells: Iterable[str]) -> str:

@@ -20,7 +20,6 @@ rerun skips every launch already in the CSVs. Units are SI (m, kg, Pa, J); angle
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import time
@@ -28,7 +27,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
+from agents import records
 from physics.scenes.ycatapult import PAPER_ACTION, PRESETS, YParams
 from studies.beam_study import _pyplot, _save
 from studies.progress import ProgressBar
@@ -82,8 +83,7 @@ class Context:
 
 def read_rows(path: Path) -> list[Row]:
     """The rows of a sweep CSV as dicts of cells."""
-    with path.open(newline="", encoding="utf-8") as f:
-        return list(csv.DictReader(f))
+    return records.read_rows(path)
 
 
 def ok_rows(rows: Sequence[Row]) -> list[Row]:
@@ -107,9 +107,8 @@ def linear_fit(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
 def fit_summary(name: str, fit: dict[str, float], rows: Sequence[Row]) -> dict:
     """Our fit beside the seed's, with the count of launches by status."""
     seed = SEED_FITS.get(name)
-    statuses: dict[str, int] = {}
-    for row in rows:
-        statuses[row["status"]] = statuses.get(row["status"], 0) + 1
+    counts = pd.Series([row["status"] for row in rows], dtype=object).value_counts(sort=False)
+    statuses = {str(k): int(v) for k, v in counts.items()}
     extra = {"seed_slope": seed[0], "seed_intercept": seed[1]} if seed else {}
     return {**fit, **extra, "statuses": statuses}
 
@@ -174,15 +173,18 @@ def study_moduli(ctx: Context) -> dict:
     }
     rows = ctx.sweep(ctx.path("fig6_7_moduli", ".csv"), vary)
     _plot_moduli(rows, vary, ctx.path("fig6_7_moduli", ".png"), ctx.preset)
+    ok = records.cells_frame(ok_rows(rows), list(rows[0]))
+    by_mass = ok.groupby("bird_mass")["range"]
+    best = ok.loc[by_mass.idxmax()].set_index("bird_mass")  # the longest range of each mass
+    lowest = by_mass.min()
     summary: dict = {}
     for m in BIRD_MASSES:
-        ok = [row for row in ok_rows(rows) if float(row["bird_mass"]) == m]
-        best = max(ok, key=lambda row: float(row["range"]), default=None)
+        found = m in best.index
         summary[m] = {
-            "max_range_m": float(best["range"]) if best else math.nan,
-            "at_E_c_pa": float(best["frame_youngs_modulus"]) if best else math.nan,
-            "at_E_s_pa": float(best["string_youngs_modulus"]) if best else math.nan,
-            "min_range_m": min((float(row["range"]) for row in ok), default=math.nan),
+            "max_range_m": float(best.at[m, "range"]) if found else math.nan,
+            "at_E_c_pa": float(best.at[m, "frame_youngs_modulus"]) if found else math.nan,
+            "at_E_s_pa": float(best.at[m, "string_youngs_modulus"]) if found else math.nan,
+            "min_range_m": float(lowest[m]) if found else math.nan,
         }
     return summary
 
@@ -293,10 +295,7 @@ def study_height(ctx: Context) -> dict:
 
 def _write_rows(rows: Sequence[Row], path: Path) -> None:
     """Rows (same keys) to a CSV, replacing it: the gathered copy of per-height sweeps."""
-    with path.open("w", newline="", encoding="utf-8") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
+    pd.DataFrame.from_records(list(rows)).to_csv(path, index=False, lineterminator="\n")
 
 
 # ----------------------------------------------------------------------------- Figs. 10-12
