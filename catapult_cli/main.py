@@ -51,6 +51,7 @@ from agents.records import FileInUseError
 from physics import Model, Rectangle, RodNetwork, integrate, solve_static
 from physics.materials import SEED_STEEL
 from physics.validation import check_int_at_least, check_positive, check_range
+from studies.settings import parse_settings
 
 if TYPE_CHECKING:
     from studies.sweep import SweepSpec
@@ -170,28 +171,6 @@ def _plot(model, out, tip_path, filename: str) -> None:
     plt.close(fig)
 
 
-def parse_settings(pairs: list[str]) -> dict:
-    """``KEY=VALUE`` strings to a dict; values become int, float or bool where they parse."""
-    out = {}
-    for pair in pairs:
-        key, sep, raw = pair.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set expects KEY=VALUE, got {pair!r}")
-        out[key.strip()] = _parse_value(raw.strip())
-    return out
-
-
-def _parse_value(raw: str):
-    if raw.lower() in ("true", "false"):
-        return raw.lower() == "true"
-    for kind in (int, float):
-        try:
-            return kind(raw)
-        except ValueError:
-            pass
-    return raw
-
-
 def run_launch(args: argparse.Namespace) -> int:
     """One launch of either scene: the summary (or JSON), then the files asked for."""
     outputs = {
@@ -240,11 +219,11 @@ def parse_target(text: str | None, lateral: bool) -> np.ndarray | None:
 
 def _beam_launch(args: argparse.Namespace):
     from catapult_cli.html import Part
-    from physics.scenes.beam import MAX_CLAMP_ANGLE_DEG, PRESETS, BeamCatapult
+    from physics.scenes.beam import MAX_CLAMP_ANGLE_DEG, PRESETS, BeamCatapult, BeamParams
 
     if args.preset not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
-    params = PRESETS[args.preset].with_values(**parse_settings(args.set))
+    params = PRESETS[args.preset].with_values(**parse_settings(args.set, BeamParams))
     angle = np.radians(check_range("angle", args.angle, 0.0, MAX_CLAMP_ANGLE_DEG))
     launch = BeamCatapult(params).simulate(args.pull, angle)
     beam = tuple(launch.model.network.rods[0].nodes)
@@ -259,12 +238,13 @@ def _y_launch(args: argparse.Namespace):
         MAX_YAW_DEG,
         PRESETS,
         YCatapult,
+        YParams,
     )
 
     name = DEFAULT_PRESET if args.preset == "default" else args.preset
     if name not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {args.preset!r}")
-    params = PRESETS[name].with_values(**parse_settings(args.set))
+    params = PRESETS[name].with_values(**parse_settings(args.set, YParams))
     angle = np.radians(check_range("angle", args.angle, 0.0, MAX_ANGLE_DEG))
     yaw = 0.0 if args.yaw is None else args.yaw
     yaw = np.radians(check_range("yaw", yaw, -MAX_YAW_DEG, MAX_YAW_DEG))
@@ -536,7 +516,8 @@ def run_sweep_command(args: argparse.Namespace) -> int:
 def _sweep_spec(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
     """The spec and output file of ``catapult sweep``: from ``--resume``'s saved spec, or from
     ``--spec`` and the other options (which take precedence)."""
-    from studies.sweep import SweepSpec, load_spec, parse_param, spec_path
+    from studies.settings import split_pair
+    from studies.sweep import SweepSpec, load_spec, spec_path
 
     actions = {
         k: getattr(args, k) for k in ("pull", "angle", "yaw") if getattr(args, k) is not None
@@ -555,8 +536,8 @@ def _sweep_spec(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
     data.update({k: getattr(args, k) for k in ("scene", "preset") if getattr(args, k)})
     if "scene" not in data:
         raise ValueError("--scene is required (or --spec FILE with a scene)")
-    for key, given in (("overrides", args.set), ("vary", args.param)):
-        data[key] = data.get(key, {}) | dict(map(parse_param, given))
+    for key, option, given in (("overrides", "--set", args.set), ("vary", "--param", args.param)):
+        data[key] = data.get(key, {}) | dict(split_pair(pair, option) for pair in given)
     data["actions"] = data.get("actions", {}) | actions
     return SweepSpec.from_dict(data), Path(args.out)
 

@@ -44,8 +44,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import closing
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from types import UnionType
-from typing import TYPE_CHECKING, Any, NamedTuple, get_args, get_type_hints
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -54,6 +53,7 @@ from physics.launch import LaunchResult
 from physics.scenes import beam, ycatapult
 from physics.validation import check_int_at_least, check_range
 from studies.progress import ProgressBar
+from studies.settings import Kind, coerce, field_kinds
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -166,15 +166,7 @@ class SweepSummary:
 
 
 # ----------------------------------------------------------------------------- values and grid
-def parse_param(text: str) -> tuple[str, str]:
-    """``NAME=VALUES`` (``a,b,c`` or ``start:stop:num[:log]``) to ``(NAME, VALUES)``."""
-    name, sep, values = text.partition("=")
-    if not sep or not name.strip() or not values.strip():
-        raise ValueError(f"expected NAME=VALUES, got {text!r}")
-    return name.strip(), values.strip()
-
-
-def expand_values(name: str, kind: type, values: Any) -> list:
+def expand_values(name: str, kind: Kind | type, values: Any) -> list:
     """A list of values, a comma-separated string or a range string, as a list of ``kind``."""
     if isinstance(values, str):
         raw = _range(name, values) if ":" in values else [v.strip() for v in values.split(",")]
@@ -202,34 +194,6 @@ def _range(name: str, text: str) -> list[float]:
     if start <= 0.0 or stop <= 0.0:
         raise ValueError(f"{name}: a log range needs positive ends, got {text!r}")
     return np.geomspace(start, stop, num).tolist()
-
-
-def coerce(name: str, kind: type, value: Any) -> Any:
-    """``value`` (or its text) as a ``kind`` (float, int, bool or str); ValueError if it is not
-    one. Integers may come as floats within 1e-9 of an integer (from a range)."""
-    if isinstance(value, str) and kind is not str:
-        value = _parse(name, kind, value.strip())
-    if kind is bool and isinstance(value, bool):
-        return value
-    if kind is int and isinstance(value, int | float) and not isinstance(value, bool):
-        if math.isfinite(value) and abs(value - round(value)) <= 1e-9 * max(1.0, abs(value)):
-            return int(round(value))
-    if kind is float and isinstance(value, int | float) and not isinstance(value, bool):
-        return float(value)
-    if kind is str and isinstance(value, str):
-        return value
-    raise ValueError(f"{name} takes {kind.__name__} values, got {value!r}")
-
-
-def _parse(name: str, kind: type, text: str) -> Any:
-    if kind is bool:
-        if text.lower() not in ("true", "false"):
-            raise ValueError(f"{name} takes true or false, got {text!r}")
-        return text.lower() == "true"
-    try:
-        return float(text)
-    except ValueError:
-        raise ValueError(f"{name} takes {kind.__name__} values, got {text!r}") from None
 
 
 def plan_sweep(spec: SweepSpec) -> Plan:
@@ -317,15 +281,9 @@ def _preset(info: _Scene, name: str) -> Any:
     return info.presets[key]
 
 
-def _kinds(info: _Scene) -> dict[str, type]:
-    """Name -> float, int, bool or str, for the actions and every parameter field."""
-    hints = get_type_hints(info.params)
-    kinds = dict.fromkeys(info.actions, float)
-    for name, hint in hints.items():
-        if isinstance(hint, UnionType):  # ``float | None``
-            hint = next(a for a in get_args(hint) if a is not type(None))
-        kinds[name] = hint
-    return kinds
+def _kinds(info: _Scene) -> dict[str, Kind]:
+    """Name -> kind, for the actions (float) and every parameter field."""
+    return field_kinds(info.params, extra=dict.fromkeys(info.actions, float))
 
 
 # ----------------------------------------------------------------------------- one launch

@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from catapult_cli.main import main, parse_settings
+from catapult_cli.main import main
 
 
 def test_launch_json_has_the_documented_fields(capsys):
@@ -68,13 +68,12 @@ def test_bad_arguments_exit_with_a_message(argv, capsys):
     assert "error" in capsys.readouterr().err
 
 
-def test_settings_parse_numbers_and_flags():
-    assert parse_settings(["a=1", "b=2.5", "c=true", "d=seed_steel"]) == {
-        "a": 1,
-        "b": 2.5,
-        "c": True,
-        "d": "seed_steel",
-    }
+def test_bad_setting_is_an_error_naming_the_key(capsys):
+    argv = ["launch", "--pull", "0.1", "--angle", "20", "--set", "n_nodes=many"]
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "n_nodes takes int values, got 'many'" in capsys.readouterr().err
 
 
 def test_demo_writes_its_plot(tmp_path):
