@@ -65,8 +65,10 @@ import math
 import os
 import sys
 import time
+import timeit
 from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 for _name in ("NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
@@ -238,12 +240,12 @@ def measure(run: Run, repeats: int) -> dict:
             retried = f"rerun with {increments} pull increments"
             if result.status == "ok":
                 break
-    cpus = [time.process_time() - started]
-    if cpus[0] < 1.0:
-        for _ in range(repeats):
-            started = time.process_time()
-            result = scene.launch(**run.case.action)
-            cpus.append(time.process_time() - started)
+    cpus = [time.process_time() - started]  # timed once: an expensive run is launched once
+    if cpus[0] < 1.0:  # a cheap run: the least of more launches
+        launch = partial(scene.launch, **run.case.action)
+        cpus += timeit.repeat(
+            launch, setup="gc.enable()", timer=time.process_time, repeat=repeats, number=1
+        )
     row = dict.fromkeys(FIELDS, "") | dict(zip(FIELDS, (*run.key, result.status), strict=False))
     row["dt_used_s"] = f"{result.solver.get('dt', params.dt):g}"  # a Y launch may refine it
     row["newton_rtol"] = f"{params.newton_rtol:g}"
@@ -525,11 +527,15 @@ def _within(bounds: tuple[float, float], fractions):
 def _timed(scene, action: dict[str, float], repeats: int = 2) -> tuple[tuple | None, float]:
     """Landing (x, y) (None if the launch did not complete) and CPU time (s) of a launch, the
     least of ``repeats``."""
-    cpus = []
-    for _ in range(repeats):
-        started = time.process_time()
-        result = scene.launch(**action)
-        cpus.append(time.process_time() - started)
+    results: list = []
+    cpus = timeit.repeat(
+        lambda: results.append(scene.launch(**action)),
+        setup="gc.enable()",  # the collector runs, as it does outside a benchmark
+        timer=time.process_time,
+        repeat=repeats,
+        number=1,
+    )
+    result = results[-1]
     return ((result.range, result.lateral) if result.status == "ok" else None), min(cpus)
 
 

@@ -23,6 +23,7 @@ import json
 import os
 import statistics
 import time
+import timeit
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
@@ -59,16 +60,19 @@ CASES = {"cantilever3d_n51": cantilever3d_n51, "beam2d_n50": beam2d_n50}
 
 def run_case(name: str, steps: int = 100, dt: float = 0.01, repeats: int = 10) -> dict:
     """Time ``steps`` implicit Euler steps of a case; returns one table row."""
-    started = time.perf_counter()
+    started = time.perf_counter()  # one call, the first: it includes the compilation
     model = CASES[name]()
     integrate(model, model.rest_state(), dt, dt, record_energies=False)
     first_call = time.perf_counter() - started
-    per_step, iters = [], 0.0
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = integrate(model, model.rest_state(), steps * dt, dt, record_energies=False)
-        per_step.append((time.perf_counter() - t0) / out.n_steps)
-        iters = out.n_newton / out.n_steps
+    out = integrate(model, model.rest_state(), steps * dt, dt, record_energies=False)
+    walls = timeit.repeat(
+        lambda: integrate(model, model.rest_state(), steps * dt, dt, record_energies=False),
+        setup="gc.enable()",  # the collector runs, as it does outside a benchmark
+        repeat=repeats,
+        number=1,
+    )
+    per_step = [wall / out.n_steps for wall in walls]
+    iters = out.n_newton / out.n_steps
     return {
         "case": name,
         "dofs": model.n_dofs,

@@ -36,13 +36,13 @@ N_ENVS = 2
 
 def single_rate(env_id: str, steps: int) -> tuple[float, float]:
     """(setup s, steps per second) of one environment."""
-    started = time.perf_counter()
+    started = time.perf_counter()  # one make, timed once: its cost is the first call's
     env = gym.make(env_id)
     setup = time.perf_counter() - started
     env.action_space.seed(0)
     env.reset(seed=0)
     env.step(env.action_space.sample())
-    started = time.perf_counter()
+    started = time.perf_counter()  # one long run of many steps: a rate, not a repeat
     for _ in range(steps):
         env.reset()
         env.step(env.action_space.sample())
@@ -63,7 +63,7 @@ def async_rate(env_id: str, steps: int) -> float:
         envs.action_space.seed(0)
         envs.reset(seed=0)
         envs.step(envs.action_space.sample())
-        started = time.perf_counter()
+        started = time.perf_counter()  # one long run of many steps: a rate, not a repeat
         for _ in range(steps):
             envs.step(envs.action_space.sample())
         return N_ENVS * steps / (time.perf_counter() - started)

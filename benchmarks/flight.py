@@ -35,6 +35,7 @@ import math
 import os
 import platform
 import time
+import timeit
 from collections.abc import Callable
 from datetime import date
 
@@ -187,10 +188,9 @@ def accuracy_rows(n: int) -> list[dict]:
 
 
 def _cpu_seconds(call: Callable[[], object], number: int) -> float:
-    start = time.process_time()
-    for _ in range(number):
-        call()
-    return (time.process_time() - start) / number
+    """CPU time (s) of one call, averaged over ``number`` calls."""
+    timer = timeit.Timer(call, setup="gc.enable()", timer=time.process_time)  # gc on, as in use
+    return timer.timeit(number) / number
 
 
 def speed_rows(repeats: int) -> list[dict]:

@@ -20,6 +20,8 @@ import json
 import os
 import statistics
 import time
+import timeit
+from functools import partial
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
@@ -40,14 +42,11 @@ def run_preset(name: str, repeats: int = 5, refine: int = 4) -> dict:
     """Time the default launch of a preset and compare its range with the reference's."""
     pull, angle = PAPER_ACTION["pull"], PAPER_ACTION["angle"]
     scene = YCatapult(PRESETS[name])
-    started = time.perf_counter()
+    started = time.perf_counter()  # one call, the first: it includes the compilation
     result = scene.launch(pull, angle)
     first_call = time.perf_counter() - started
-    walls = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = scene.launch(pull, angle)
-        walls.append(time.perf_counter() - t0)
+    launch = partial(scene.launch, pull, angle)
+    walls = timeit.repeat(launch, setup="gc.enable()", repeat=repeats, number=1)  # gc on
     reference = YCatapult(refined(PRESETS[name], refine)).launch(pull, angle)
     p = scene.params
     return {

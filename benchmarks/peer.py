@@ -183,7 +183,7 @@ def tip_error(case: Cantilever, t: np.ndarray, tip: np.ndarray) -> float:
 # ---------------------------------------------------------------------------------- this engine
 def run_ours(case: Cantilever, nodes: int, steps: int, planar: bool = True) -> Run:
     """This engine over one period in ``steps`` implicit midpoint steps with ``nodes`` nodes."""
-    started = time.perf_counter()
+    started = time.perf_counter()  # one whole simulation, model build included, timed once
     net = RodNetwork(planar=planar)
     end = [case.length, 0.0] if planar else [case.length, 0.0, 0.0]
     rod = net.add_rod(
@@ -259,7 +259,7 @@ def run_elastica(case: Cantilever, nodes: int, samples: int = 200, safety: float
             if current_step % self.every == 0:
                 self.record.append((time, -float(system.position_collection[2, -1])))
 
-    started = time.perf_counter()
+    started = time.perf_counter()  # one whole simulation, model build included, timed once
     elements = nodes - 1
     shear_modulus = case.youngs_modulus / (2.0 * (1.0 + case.poisson_ratio))
     limit = min(

@@ -23,7 +23,7 @@ import json
 import math
 import os
 import statistics
-import time
+import timeit
 from collections.abc import Callable
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
@@ -45,11 +45,7 @@ ACTIONS = {
 def median_time(call: Callable[[], object], repeats: int) -> tuple[float, object]:
     """Median wall time (s) of ``repeats`` calls after a warm-up call, and the last result."""
     out = call()
-    walls = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        out = call()
-        walls.append(time.perf_counter() - started)
+    walls = timeit.repeat(call, setup="gc.enable()", repeat=repeats, number=1)  # gc on, as in use
     return statistics.median(walls), out
 
 

@@ -76,6 +76,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from benchmarks.speed_worker import spread
+from studies.progress import ProgressBar
 
 HERE = Path(__file__).resolve().parent
 WORKER = HERE / "speed_worker.py"
@@ -417,20 +418,36 @@ def measure(
     every case's repeats, the trees alternating (see the module docstring)."""
     found = {t.label: Found() for t in trees}
     timed = [c for c in cases if c in REPEATS]
+    with ProgressBar("speed", "round") as bar:
+        bar.expect(rounds)
+        _measure(trees, cases, rounds, repeats, warm, found, timed, bar)
+    return found
+
+
+def _measure(
+    trees: list[Tree],
+    cases: list[str],
+    rounds: int,
+    repeats: dict[str, int],
+    warm: bool,
+    found: dict[str, Found],
+    timed: list[str],
+    bar: ProgressBar,
+) -> None:
+    """:func:`measure`'s rounds into ``found``, each advancing ``bar``."""
     if COLD in cases:
         for tree in trees:
-            _progress(f"cold first call on {tree.label} (compiles with an empty numba cache)")
+            bar.note(f"cold first call on {tree.label} (compiles with an empty numba cache)")
             with tempfile.TemporaryDirectory(prefix="speed-numba-") as cache:
                 probe(tree, "launch:y_realistic", found[tree.label], COLD, cache)
     if warm and timed:
         for tree in trees:
-            _progress(f"warming the numba cache of {tree.label}")
+            bar.note(f"warming the numba cache of {tree.label}")
             with Worker(tree) as worker:
                 for case in timed:
                     worker.ask("open", case)
                 worker.exit()
     for r in range(rounds):
-        started = time.perf_counter()
         for case in (c for c in PROBES if c in timed):
             for tree in alternate(trees, r):
                 probe(tree, case, found[tree.label], case)
@@ -449,12 +466,7 @@ def measure(
                     )
             for worker in workers:
                 worker.exit()
-        _progress(f"round {r + 1}/{rounds}: {time.perf_counter() - started:.0f} s")
-    return found
-
-
-def _progress(message: str) -> None:
-    print(f"[speed] {message}", file=sys.stderr, flush=True)
+        bar.advance()
 
 
 # ---------------------------------------------------------------------------- report
@@ -595,7 +607,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     cases = list(dict.fromkeys(args.case)) if args.case else default_cases
     repeats = {c: args.repeats or (1 if args.quick else n) for c, n in REPEATS.items()}
 
-    started = time.perf_counter()
+    started = time.perf_counter()  # the benchmark's own wall time, for its report
     date = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
     load_before = os.getloadavg()
     with contextlib.ExitStack() as stack:

@@ -315,7 +315,7 @@ def run_case(case: Case, seconds: float = TIME_LIMIT) -> dict:
         "wall_s": None,
         "message": "",
     }
-    started = time.perf_counter()
+    started = time.perf_counter()  # one case under its time limit: how long it took
     try:
         with time_limit(seconds):
             result, strain = _launch(case)

@@ -57,7 +57,7 @@ def serial(spec: SweepSpec) -> dict:
     """Every launch in this process, after a warm-up launch."""
     points = plan_sweep(spec).points
     launch_point(spec.scene, points[0].params, points[0].actions)
-    started = time.perf_counter()
+    started = time.perf_counter()  # the whole serial sweep, timed once: a rate
     walls = [float(launch_point(spec.scene, p.params, p.actions)["wall_time"]) for p in points]
     return _row("serial", 1, len(points), time.perf_counter() - started, walls)
 

@@ -79,7 +79,7 @@ class Config:
         """Make the env and take one untimed step (``setup_s`` counts both: an
         ``AsyncVectorEnv`` builds its sub-environments in the background)."""
         self.label, self.slots = label, slots
-        started = time.perf_counter()
+        started = time.perf_counter()  # one setup, timed once (it happens once per env)
         self.env = make()
         self.env.reset(seed=0)
         self.env.step(np.zeros(self.env.action_space.shape, dtype=np.float32))
@@ -100,7 +100,7 @@ class Config:
     def run(self, actions: np.ndarray) -> float:
         """Launches per second over ``actions`` (launches x action dimension)."""
         batches = actions.reshape(-1, self.slots, actions.shape[1])
-        started = time.perf_counter()
+        started = time.perf_counter()  # one long run over every action: a rate, each round
         for batch in batches:
             if self.vector:
                 self.env.step(batch)
@@ -144,7 +144,7 @@ def vector_configs(env_id: str, workers: int) -> list[Config]:
 
 def busy_loop(iterations: int = BUSY_ITERATIONS) -> float:
     """Wall time (s) of a pure-Python loop: work that only the cores limit."""
-    started = time.perf_counter()
+    started = time.perf_counter()  # the loop is the workload; the pool runs it in parallel
     total = 0
     for i in range(iterations):
         total += i * i
@@ -155,7 +155,7 @@ def ceiling(pool: multiprocessing.pool.Pool) -> float:
     """What the machine gives 2 processes now: 2 busy loops run side by side, in rate, as a
     multiple of one loop alone."""
     alone = busy_loop()
-    started = time.perf_counter()
+    started = time.perf_counter()  # two loops side by side, timed once as a whole
     pool.map(busy_loop, [BUSY_ITERATIONS] * 2)
     return 2.0 * alone / (time.perf_counter() - started)
 

@@ -3,7 +3,8 @@
 A :class:`ProgressBar` is created disabled or enabled; work is announced with :meth:`expect`
 (the total may grow as a run discovers more of it, e.g. a study's sweeps one after another)
 and counted with :meth:`advance`, or both at once with :meth:`update` for callbacks that report
-``(label, done, total)``. A disabled bar draws nothing and costs nothing.
+``(label, done, total)``; :meth:`note` prints a line above the bar. A disabled bar draws nothing
+and costs nothing.
 """
 
 from __future__ import annotations
@@ -49,6 +50,13 @@ class ProgressBar:
             if label:
                 bar.set_postfix_str(label, refresh=False)
             bar.update(n)
+
+    def note(self, message: str) -> None:
+        """A line of text on stderr above the bar (through tqdm, so the bar stays whole)."""
+        if self.enabled:
+            from tqdm import tqdm
+
+            tqdm.write(message, file=sys.stderr)
 
     def update(self, label: str, done: int, total: int) -> None:
         """``done`` of ``total`` units (a callback's report)."""
