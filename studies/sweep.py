@@ -3,12 +3,12 @@
 A sweep (:class:`SweepSpec`) names a scene (``"y"`` or ``"beam"``), a preset, fixed overrides of
 scene parameters and actions, and the names to vary, each with a list of values or a range
 ``"start:stop:num"`` (``numpy.linspace``) or ``"start:stop:num:log"`` (``numpy.geomspace``); the
-grid is the product of the lists, the last name varying fastest. A name is any field of the
-scene's parameters (``YParams``, ``BeamParams``; SI units, angles in rad; values typed by the
-field, :mod:`studies.settings`) or an action: ``pull``
-(m), ``angle`` (deg: the Y catapult's pull angle, the beam's clamp angle) and, for the Y catapult,
-``yaw`` (deg). Unset actions default to the Y catapult's Table I action (0.3 m at 45 degrees, yaw
-0) and, for the beam, the beam studies' 0.2 m pull on an upright clamp.
+grid is the product of the lists, the last name varying fastest. A name is any field of the scene's
+parameters (``YParams``, ``BeamParams``; SI units, angles in rad; values typed by the field,
+:mod:`studies.settings`) or an action: ``pull`` (m), ``angle`` (deg: the Y catapult's pull angle,
+the beam's clamp angle) and, for the Y catapult, ``yaw`` (deg). Unset actions default to the Y
+catapult's Table I action (0.3 m at 45 degrees, yaw 0) and, for the beam, the beam studies' 0.2 m
+pull on an upright clamp.
 
 :func:`run_sweep` checks every point before it launches any (a bad name, with the valid ones, or a
 value out of range raises ValueError), holds the output (an :class:`agents.records.ResultsTable`: a
