@@ -74,7 +74,7 @@ from pathlib import Path
 for _name in ("NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
     os.environ.setdefault(_name, "1")  # one thread: CPU time is then the work of one core
 
-from agents.records import ResultsTable, read_rows  # noqa: E402
+from agents.records import ResultsTable, cells_frame, read_rows  # noqa: E402
 from physics.scenes import beam, ycatapult  # noqa: E402
 from studies.progress import ProgressBar  # noqa: E402
 
@@ -296,17 +296,16 @@ class Point:
 
 def errors(rows: list[dict], reference: dict) -> list[Point]:
     """Errors of the completed runs; the Pareto front (in landing error and CPU time) marked."""
-    x0, y0 = float(reference["landing_x_m"]), float(reference["landing_y_m"])
-    v0 = float(reference["release_speed_m_s"])
+    import numpy as np
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    numbers = cells_frame(ok, FIELDS)
+    x0, y0, v0 = (float(reference[k]) for k in ("landing_x_m", "landing_y_m", "release_speed_m_s"))
+    landing = np.hypot(numbers["landing_x_m"] - x0, numbers["landing_y_m"] - y0)
+    speed = (numbers["release_speed_m_s"] - v0).abs()
     points = [
-        Point(
-            r,
-            math.hypot(float(r["landing_x_m"]) - x0, float(r["landing_y_m"]) - y0),
-            abs(float(r["release_speed_m_s"]) - v0),
-            float(r["cpu_s"]),
-        )
-        for r in rows
-        if r["status"] == "ok"
+        Point(row, float(land), float(v), float(cpu))
+        for row, land, v, cpu in zip(ok, landing, speed, numbers["cpu_s"], strict=True)
     ]
     front = pareto([(p.cpu, p.landing_error) for p in points])
     for p, on in zip(points, front, strict=True):
