@@ -33,7 +33,7 @@ import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import TYPE_CHECKING, Any, Self, TextIO
 
 import numpy as np
 from filelock import FileLock, Timeout
@@ -230,13 +230,13 @@ class ResultsTable:
         if missing:
             raise ValueError(f"key column(s) {missing} are not among the columns")
         self.key = tuple(key)
-        self.spec = None if spec is None else dict(spec)
+        self.spec = None if spec is None else json.loads(json.dumps(spec))  # as saved
         self.what = what
         self.rows: list[dict[str, Any]] = []
         self._index: dict[tuple, dict[str, Any]] = {}
         self._records = RecordFile(self.path)
 
-    def __enter__(self) -> ResultsTable:
+    def __enter__(self) -> Self:
         self._records.__enter__()
         try:
             self._claim()
@@ -252,9 +252,6 @@ class ResultsTable:
         traceback: TracebackType | None,
     ) -> None:
         self._records.__exit__(kind, error, traceback)
-
-    def __len__(self) -> int:
-        return len(self.rows)
 
     def key_of(self, row: Mapping[str, Any]) -> tuple:
         """The key of a row (or of a mapping holding at least the key columns)."""

@@ -29,7 +29,7 @@ def test_rows_are_flushed_as_appended_and_read_back_on_resume(tmp_path):
         assert read_rows(path) == [{"name": "a", "x": "0.1", "status": "ok", "range": "1.5"}]
         table.append({"name": "b", "x": 1 / 3, "status": "failed", "range": None})
     with ResultsTable(path, COLUMNS, key=("name", "x")) as table:
-        assert len(table) == 2
+        assert len(table.rows) == 2
         assert table.get({"name": "b", "x": 1 / 3})["status"] == "failed"  # repr: exact keys
         assert table.get({"name": "b", "x": 0.3333}) is None
         assert table.missing([{"name": "a", "x": 0.1}, {"name": "c", "x": 0.1}] * 2) == 1
@@ -70,8 +70,8 @@ def test_another_spec_or_other_columns_are_refused(tmp_path):
     with ResultsTable(path, COLUMNS, spec={"grid": [1, 2]}, what="sweep"):
         pass
     assert json.loads(spec_path(path).read_text()) == {"grid": [1, 2]}
-    with ResultsTable(path, COLUMNS, spec={"grid": [1, 2]}, what="sweep"):
-        pass  # the same spec resumes
+    with ResultsTable(path, COLUMNS, spec={"grid": (1, 2)}, what="sweep"):
+        pass  # the same spec (compared as JSON) resumes
     with pytest.raises(ValueError, match="belongs to another sweep"):
         with ResultsTable(path, COLUMNS, spec={"grid": [1, 3]}, what="sweep"):
             pass
