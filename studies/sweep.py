@@ -3,25 +3,27 @@
 A sweep (:class:`SweepSpec`) names a scene (``"y"`` or ``"beam"``), a preset, fixed overrides of
 scene parameters and actions, and the names to vary, each with a list of values or a range
 ``"start:stop:num"`` (``numpy.linspace``) or ``"start:stop:num:log"`` (``numpy.geomspace``); the
-grid is the product of the lists, the last name varying fastest. A name is any field of the
-scene's parameters (``YParams``, ``BeamParams``; SI units, angles in rad) or an action: ``pull``
-(m), ``angle`` (deg: the Y catapult's pull angle, the beam's clamp angle) and, for the Y catapult,
-``yaw`` (deg). Unset actions default to the Y catapult's Table I action (0.3 m at 45 degrees, yaw
-0) and, for the beam, the beam studies' 0.2 m pull on an upright clamp.
+grid is the product of the lists, the last name varying fastest. A name is any field of the scene's
+parameters (``YParams``, ``BeamParams``; SI units, angles in rad; values typed by the field,
+:mod:`studies.settings`) or an action: ``pull`` (m), ``angle`` (deg: the Y catapult's pull angle,
+the beam's clamp angle) and, for the Y catapult, ``yaw`` (deg). Unset actions default to the Y
+catapult's Table I action (0.3 m at 45 degrees, yaw 0) and, for the beam, the beam studies' 0.2 m
+pull on an upright clamp.
 
 :func:`run_sweep` checks every point before it launches any (a bad name, with the valid ones, or a
-value out of range raises ValueError), holds the output (an :class:`agents.records.RecordFile`: a
+value out of range raises ValueError), holds the output (an :class:`agents.records.ResultsTable`: a
 second sweep on the same file while this one runs stops at once with
 :class:`~agents.records.FileInUseError`, naming this process), saves the resolved spec beside the
-output as ``FILE.spec.json`` and writes one CSV row per launch: the inputs (every action, then the
-varied parameters), then every :class:`~physics.launch.LaunchResult` field but the trajectory,
-vectors as ``_x``, ``_y``, ``_z`` columns, dicts and lists as JSON, and ``wall_time`` (s) measured
-around the launch. A launch that fails keeps its row: the scene's status ("failed", "no_release")
-and message, or status "error" with the exception. Rows are appended and flushed one by one by the
-parent process only, so a sweep stopped at any moment (Ctrl-C, SIGKILL, a lost worker) resumes from
-its file: rows are keyed by their input cells, finished points are skipped, and a half-written last
-line is dropped. Cells hold one line each (newlines in messages become spaces); floats are written
-with ``repr``, which reads back exactly.
+output as ``FILE.spec.json`` (a sweep with another spec is refused) and writes one CSV row per
+launch: the inputs (every action, then the varied parameters), then every
+:class:`~physics.launch.LaunchResult` field but the trajectory, vectors as ``_x``, ``_y``, ``_z``
+columns, dicts and lists as JSON, and ``wall_time`` (s) measured around the launch. A launch that
+fails keeps its row: the scene's status ("failed", "no_release") and message, or status "error"
+with the exception. Rows are appended and flushed one by one by the parent process only, so a sweep
+stopped at any moment (Ctrl-C, SIGKILL, a lost worker) resumes from its file: rows are keyed by
+their input cells, finished points are skipped, and a half-written last line is dropped. Cells hold
+one line each (newlines in messages become spaces); floats are written with ``repr``, which reads
+back exactly.
 
 Launches run on a local process pool (every core by default) or, given a
 ``dask.distributed.Client``, on its cluster, whose workers must be able to import this package.
@@ -30,8 +32,6 @@ Both run the same function on the same inputs, so their rows are identical but f
 
 from __future__ import annotations
 
-import csv
-import io
 import itertools
 import json
 import math
@@ -45,16 +45,16 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import closing
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from types import UnionType
-from typing import TYPE_CHECKING, Any, NamedTuple, get_args, get_type_hints
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from agents.records import RecordFile
+from agents.records import ResultsTable, cell, spec_path
 from physics.launch import LaunchResult
 from physics.scenes import SCENES, Scene, SceneParams, get_scene
 from physics.validation import check_int_at_least, check_range
 from studies.progress import ProgressBar
+from studies.settings import Kind, coerce, field_kinds
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -139,15 +139,7 @@ class SweepSummary:
 
 
 # ----------------------------------------------------------------------------- values and grid
-def parse_param(text: str) -> tuple[str, str]:
-    """``NAME=VALUES`` (``a,b,c`` or ``start:stop:num[:log]``) to ``(NAME, VALUES)``."""
-    name, sep, values = text.partition("=")
-    if not sep or not name.strip() or not values.strip():
-        raise ValueError(f"expected NAME=VALUES, got {text!r}")
-    return name.strip(), values.strip()
-
-
-def expand_values(name: str, kind: type, values: Any) -> list:
+def expand_values(name: str, kind: Kind | type, values: Any) -> list:
     """A list of values, a comma-separated string or a range string, as a list of ``kind``."""
     if isinstance(values, str):
         raw = _range(name, values) if ":" in values else [v.strip() for v in values.split(",")]
@@ -158,7 +150,7 @@ def expand_values(name: str, kind: type, values: Any) -> list:
     out = [coerce(name, kind, v) for v in raw]
     if not out:
         raise ValueError(f"{name}: no values")
-    if len({_cell(v) for v in out}) < len(out):
+    if len({cell(v) for v in out}) < len(out):
         raise ValueError(f"{name}: repeated values in {out}")
     return out
 
@@ -175,34 +167,6 @@ def _range(name: str, text: str) -> list[float]:
     if start <= 0.0 or stop <= 0.0:
         raise ValueError(f"{name}: a log range needs positive ends, got {text!r}")
     return np.geomspace(start, stop, num).tolist()
-
-
-def coerce(name: str, kind: type, value: Any) -> Any:
-    """``value`` (or its text) as a ``kind`` (float, int, bool or str); ValueError if it is not
-    one. Integers may come as floats within 1e-9 of an integer (from a range)."""
-    if isinstance(value, str) and kind is not str:
-        value = _parse(name, kind, value.strip())
-    if kind is bool and isinstance(value, bool):
-        return value
-    if kind is int and isinstance(value, int | float) and not isinstance(value, bool):
-        if math.isfinite(value) and abs(value - round(value)) <= 1e-9 * max(1.0, abs(value)):
-            return int(round(value))
-    if kind is float and isinstance(value, int | float) and not isinstance(value, bool):
-        return float(value)
-    if kind is str and isinstance(value, str):
-        return value
-    raise ValueError(f"{name} takes {kind.__name__} values, got {value!r}")
-
-
-def _parse(name: str, kind: type, text: str) -> Any:
-    if kind is bool:
-        if text.lower() not in ("true", "false"):
-            raise ValueError(f"{name} takes true or false, got {text!r}")
-        return text.lower() == "true"
-    try:
-        return float(text)
-    except ValueError:
-        raise ValueError(f"{name} takes {kind.__name__} values, got {text!r}") from None
 
 
 def plan_sweep(spec: SweepSpec) -> Plan:
@@ -260,7 +224,7 @@ def _point(
         where = ", ".join(f"{k}={v!r}" for k, v in values.items())
         raise ValueError(f"at {where}: {exc}") from None
     inputs = actions | changes
-    return Point({c: _cell(inputs[c]) for c in columns}, params, actions)
+    return Point({c: cell(inputs[c]) for c in columns}, params, actions)
 
 
 def _default_actions(info: type[Scene]) -> dict[str, float]:
@@ -299,16 +263,9 @@ def _preset(info: type[Scene], name: str) -> SceneParams:
     return info.presets[key]
 
 
-def _kinds(info: type[Scene]) -> dict[str, type]:
-    """Name -> float, int, bool or str, for the actions and every parameter field."""
-    hints = get_type_hints(info.params_type)
-    kinds = dict.fromkeys(info.action_units, float)
-    for name in (f.name for f in fields(info.params_type)):
-        hint = hints[name]
-        if isinstance(hint, UnionType):  # ``float | None``
-            hint = next(a for a in get_args(hint) if a is not type(None))
-        kinds[name] = hint
-    return kinds
+def _kinds(info: type[Scene]) -> dict[str, Kind]:
+    """Name -> kind, for the actions (float) and every parameter field."""
+    return field_kinds(info.params_type, extra=dict.fromkeys(info.action_units, float))
 
 
 # ----------------------------------------------------------------------------- one launch
@@ -331,29 +288,13 @@ def result_cells(result: LaunchResult) -> dict[str, str]:
     for name, value in result.to_dict().items():
         if name in VECTOR_FIELDS:
             xyz = value if value is not None else [None] * 3
-            cells.update({f"{name}_{a}": _cell(v) for a, v in zip("xyz", xyz, strict=True)})
+            cells.update({f"{name}_{a}": cell(v) for a, v in zip("xyz", xyz, strict=True)})
         else:
-            cells[name] = _cell(value)
+            cells[name] = cell(value)
     return cells
 
 
-def _cell(value: Any) -> str:
-    """One CSV cell on one line: "" for None, repr for floats, JSON for lists and dicts."""
-    if value is None:
-        return ""
-    if isinstance(value, list | dict):
-        return json.dumps(value, separators=(",", ":"))
-    if isinstance(value, float):
-        return repr(value)
-    return " ".join(str(value).splitlines())
-
-
 # ----------------------------------------------------------------------------- the file
-def spec_path(out: Path) -> Path:
-    """Where the spec of the sweep writing ``out`` is saved: ``out`` + ``.spec.json``."""
-    return Path(f"{out}.spec.json")
-
-
 def load_spec(path: Path) -> SweepSpec:
     """A spec from a JSON file (a saved ``FILE.spec.json`` or one written by hand)."""
     return SweepSpec.from_dict(json.loads(Path(path).read_text()))
@@ -383,36 +324,6 @@ def _close(a: Any, b: Any) -> bool:
     return a == b and type(a) is type(b)
 
 
-def _claim(records: RecordFile, plan: Plan) -> set[tuple[str, ...]]:
-    """Tie the held file to this sweep (save or check its spec and header) and return the keys
-    of the rows already in it."""
-    out = records.path
-    saved = spec_path(out)
-    spec = plan.spec.to_dict()
-    if saved.exists() and json.loads(saved.read_text()) != spec:
-        raise ValueError(f"{out} belongs to another sweep (see {saved}); choose another output")
-    rows = csv.reader(records.lines)
-    header = next(rows, None)
-    if header is not None and tuple(header) != plan.columns:
-        raise ValueError(f"{out} has other columns than this sweep; choose another output")
-    if not saved.exists():
-        tmp = saved.with_suffix(".tmp")
-        tmp.write_text(json.dumps(spec, indent=2) + "\n")
-        tmp.replace(saved)
-    if header is None:
-        records.append(_csv_line(plan.columns))
-        return set()
-    n = len(plan.input_columns)
-    return {tuple(row[:n]) for row in rows}
-
-
-def _csv_line(cells: Iterable[str]) -> str:
-    """One CSV row as a line (cells hold no newlines)."""
-    buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="").writerow(cells)
-    return buffer.getvalue()
-
-
 # ----------------------------------------------------------------------------- running
 def run_sweep(
     spec: SweepSpec,
@@ -439,10 +350,12 @@ def run_sweep(
         "workers", (os.cpu_count() or 1) if workers is None else workers, 1
     )
     plan = plan_sweep(spec)
-    with RecordFile(out) as records:
-        plan = _saved_plan(out, plan)
-        done = _claim(records, plan)
-        todo = [p for p in plan.points if tuple(p.inputs.values()) not in done]
+    plan = _saved_plan(out, plan)
+    table = ResultsTable(
+        out, plan.columns, key=plan.input_columns, spec=plan.spec.to_dict(), what="sweep"
+    )
+    with table:
+        todo = [p for p in plan.points if table.get(p.inputs) is None]
         failures = warned = written = 0
         own = not isinstance(progress, ProgressBar)
         bar = ProgressBar("sweep", "launch", bool(progress) and bool(todo)) if own else progress
@@ -453,7 +366,7 @@ def run_sweep(
         try:
             with closing(rows):
                 for index, cells in rows:
-                    records.append(_csv_line([*inputs[index].values(), *cells.values()]))
+                    table.append(inputs[index] | cells)
                     written += 1
                     failures += cells["status"] in FAILED_STATUSES
                     warned += cells["warnings"] not in ("", "[]")
