@@ -35,18 +35,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-import yaml
-from stable_baselines3 import PPO, SAC, TD3
-from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from agents.base import AimProblem, Found, InverseSolver, Launcher
+from physics.extras import requires_extra
 from physics.validation import check_int_at_least, check_positive
+
+with requires_extra("rl"):
+    import gymnasium as gym
+    import yaml
+    from stable_baselines3 import PPO, SAC, TD3
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 __all__ = [
     "ALGOS",
@@ -728,7 +731,8 @@ def plot_learning_curves(runs: Mapping[str, Path], out: Path) -> list[Path]:
     ``learning_curve.csv`` against env steps and training wall time:
     ``out/rl_learning_steps.png``, ``out/rl_learning_time.png`` and the rows of all runs in
     ``out/rl_learning.csv`` (column ``algo``)."""
-    import matplotlib
+    with requires_extra("plot"):
+        import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from physics.extras import requires_extra
+
 RELEASE_FRAMES = 30  # largest number of release states shown
 FLIGHT_FRAMES = 30  # largest number of flight samples shown
 FRAME_MS = 120  # display time of a frame when playing (ms)
@@ -91,8 +93,9 @@ def launch_figure(
     title: str = "",
 ) -> Any:
     """The plotly figure: the catapult close up (left) and the whole flight (right)."""
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
+    with requires_extra("plot"):
+        import plotly.graph_objects as go
+        from plotly.subplots import make_subplots
 
     frames = launch_frames(launch, bird_node)
     result = launch.result

@@ -49,6 +49,7 @@ import numpy as np
 
 from agents.records import FileInUseError
 from physics import Model, Rectangle, RodNetwork, integrate, solve_static
+from physics.extras import MissingExtraError, requires_extra
 from physics.materials import SEED_STEEL
 from physics.validation import check_int_at_least, check_positive, check_range
 
@@ -134,7 +135,8 @@ def run_demo(args: argparse.Namespace) -> int:
 
 
 def _plot(model, out, tip_path, filename: str) -> None:
-    import matplotlib
+    with requires_extra("plot"):
+        import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -305,7 +307,8 @@ def _print_launch(r) -> None:
 
 
 def _plot_beam_launch(launch, filename: str) -> None:
-    import matplotlib
+    with requires_extra("plot"):
+        import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -354,7 +357,8 @@ def _print_y_launch(r) -> None:
 
 def _y_figure(rows: int):
     """pyplot and a figure of ``rows`` x 2 axes."""
-    import matplotlib
+    with requires_extra("plot"):
+        import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -400,7 +404,8 @@ def _draw_y(ax, launch, state, view: str, rods=None, label=None, **style) -> lis
 def _plot_y_launch(launch, filename: str) -> None:
     """The Y (frame and band) at rest, held and at separation in side, top and front views
     (top row), and the flight from the side and from above (bottom row)."""
-    import matplotlib
+    with requires_extra("plot"):
+        import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -516,7 +521,8 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         raise ValueError("--workers is for the local pool; the --scheduler's cluster sets its own")
     try:
         if args.scheduler:
-            from distributed import Client
+            with requires_extra("cluster"):
+                from distributed import Client
 
             with Client(args.scheduler) as client:
                 summary = run_sweep(spec, out, client=client, progress=not args.no_progress)
@@ -649,7 +655,8 @@ def _add_train_parser(sub) -> None:
 
 def run_evaluate(args: argparse.Namespace) -> int:
     """Every method on one held-out set of targets (``studies.aiming``), resumably."""
-    import gymnasium as gym
+    with requires_extra("rl"):
+        import gymnasium as gym
 
     import catapult_env  # noqa: F401  (registers the env ids)
     from agents.base import AimProblem
@@ -880,6 +887,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         parser.exit(2, f"catapult: error: {exc}\n")
     except FileInUseError as exc:
+        parser.exit(1, f"catapult: {exc}\n")
+    except MissingExtraError as exc:
         parser.exit(1, f"catapult: {exc}\n")
 
 

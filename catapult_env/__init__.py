@@ -43,11 +43,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from physics.errors import SolverError
+from physics.extras import requires_extra
 from physics.launch import LaunchResult
 from physics.launch_map import LaunchMap
 from physics.validation import (
@@ -56,6 +55,10 @@ from physics.validation import (
     check_positive,
     check_range,
 )
+
+with requires_extra("env"):
+    import gymnasium as gym
+    from gymnasium import spaces
 
 __all__ = [
     "LAUNCH_MAP",

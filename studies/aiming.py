@@ -35,6 +35,7 @@ from agents.base import AimProblem, InverseSolver, Solution
 from agents.classical import BrentSolver, NewtonSolver, SecantSolver, SeedEnergySolver
 from agents.preferred_hit import AngleChoiceSolver, SurrogateSolver
 from agents.records import RecordFile
+from physics.extras import requires_extra
 from physics.launch_map import LaunchMap
 from physics.validation import check_int_at_least
 
@@ -379,9 +380,10 @@ def _known(value: float | None, spec: str) -> str:
 def plot(summaries: Sequence[Summary], path: str | Path) -> None:
     """Log-log: median miss (with the 95th percentile as a bar) against simulations per target
     and against wall time per target; the dashed line (in the legend) is 1 mm."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
+    with requires_extra("plot"):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
 
     figure = Figure(figsize=(12.5, 4.5))
     FigureCanvasAgg(figure)

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from physics.extras import requires_extra
 from physics.flight import vacuum_time_of_flight
 from physics.scenes.beam import MAX_CLAMP_ANGLE_DEG, PRESETS, BeamCatapult, BeamParams
 from studies.progress import ProgressBar
@@ -180,7 +181,8 @@ def _column(rows: Sequence[Row], name: str) -> np.ndarray:
 
 def _pyplot() -> ModuleType:
     """matplotlib.pyplot on the non-interactive Agg backend."""
-    import matplotlib
+    with requires_extra("plot"):
+        import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

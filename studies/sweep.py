@@ -51,6 +51,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple, get_args, get_type_hints
 import numpy as np
 
 from agents.records import RecordFile
+from physics.extras import requires_extra
 from physics.launch import LaunchResult
 from physics.scenes import beam, ycatapult
 from physics.validation import check_int_at_least, check_range
@@ -515,7 +516,8 @@ def _local_rows(workers: int, tasks: list[tuple]) -> Iterator[tuple[int, dict[st
 
 def _dask_rows(client: Client, tasks: list[tuple]) -> Iterator[tuple[int, dict[str, str]]]:
     """(task index, result cells) as launches finish on a Dask cluster."""
-    from distributed import as_completed as dask_completed
+    with requires_extra("cluster"):
+        from distributed import as_completed as dask_completed
 
     futures = {client.submit(launch_point, *task, pure=False): k for k, task in enumerate(tasks)}
     try:
