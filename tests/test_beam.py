@@ -321,12 +321,21 @@ def test_rigid_light_beam_efficiency_is_at_most_one(rigid):
     assert 0.0 < r.efficiency <= 1.0
 
 
-def test_seed_preset_runs(reference, seed):
+@pytest.mark.regression
+def test_seed_numerics_lose_a_third_of_the_range_to_numerical_dissipation():
+    """docs/accuracy.md: at its action (0.2 m, 20 degrees) the seed's implicit Euler at
+    dt = 10 ms loses 30 % of the range of the default numerics (which are within 0.5 mm of
+    converged references there). The cause is the scheme's dissipation: the seed's launch does
+    not close its energy balance by a fifth of the stored energy, the default's does to 1e-5."""
     assert PRESETS["seed"].scheme == "implicit_euler" and PRESETS["seed"].dt == 0.01
-    assert seed.result.status == "ok"
-    assert math.isfinite(seed.result.range) and math.isfinite(reference.result.range)
-    difference = seed.result.range - reference.result.range
-    assert math.isfinite(difference)
+    action = (0.2, math.radians(20.0))
+    seed = BeamCatapult(PRESETS["seed"]).launch(*action)
+    accurate = BeamCatapult(PRESETS["default"]).launch(*action)
+    assert seed.status == accurate.status == "ok"
+    assert seed.stored_energy == pytest.approx(accurate.stored_energy, rel=1e-9)  # same statics
+    assert 1.0 - seed.range / accurate.range == pytest.approx(0.30, abs=0.03)
+    assert -seed.energy["balance_error"] > 0.15 * seed.stored_energy
+    assert abs(accurate.energy["balance_error"]) < 1e-5 * accurate.stored_energy
 
 
 # ---------------------------------------------------------------------------------- input
