@@ -138,6 +138,7 @@ def scene_of(module, params):
     return (beam.BeamCatapult if module is beam else ycatapult.YCatapult)(params)
 
 
+@pytest.mark.regression
 @pytest.mark.parametrize(("module", "preset", "level", "bound", "worst"), LEVELS)
 def test_level_lands_within_its_stated_error(module, preset, level, bound, worst):
     params = module.PRESETS[preset]

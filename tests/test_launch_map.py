@@ -156,6 +156,7 @@ def test_an_interrupted_build_resumes_from_its_checkpoint(tmp_path):
     np.testing.assert_allclose(resumed.landing(actions), fresh.landing(actions), rtol=1e-14)
 
 
+@pytest.mark.regression
 def test_error_against_fresh_launches_of_the_y_catapult():
     scene = YCatapult(PRESETS["realistic"].with_values(**COARSE))
     bounds = {"pull": (0.03, 0.3), "angle": (0.0, math.radians(60.0))}
