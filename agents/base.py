@@ -16,7 +16,7 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -248,7 +248,7 @@ class InverseSolver(ABC):
     """Turns a target into an action. Subclasses implement :meth:`_solve`; :meth:`solve` adds
     the target check, the timing and the re-simulation of the returned action."""
 
-    name: ClassVar[str]
+    name: str  # in reports: a class default, which an instance may override
 
     def solve(self, problem: AimProblem, target: Any) -> Solution:
         """Aim ``problem`` at ``target`` ((x,) or, with yaw, (x, y), m)."""

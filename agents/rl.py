@@ -489,7 +489,7 @@ def _save_checkpoint(model: BaseAlgorithm, folder: Path, algo: str, normalized: 
     path = folder / f"{algo}_{steps}_steps.zip"
     model.save(path)
     if getattr(model, "replay_buffer", None) is not None:
-        model.save_replay_buffer(folder / f"{algo}_replay_buffer_{steps}_steps.pkl")
+        model.save_replay_buffer(folder / f"{algo}_replay_buffer_{steps}_steps.pkl")  # type: ignore[attr-defined]
     if normalized:
         model.get_vec_normalize_env().save(str(folder / f"{algo}_vecnormalize_{steps}_steps.pkl"))
     return path
@@ -548,7 +548,7 @@ def _build_model(
     model = cls.load(path, env=env, device="cpu", tensorboard_log=tensorboard)
     buffer = path.parent / f"{config.algo}_replay_buffer_{steps}_steps.pkl"
     if hasattr(model, "replay_buffer") and buffer.exists():
-        model.load_replay_buffer(buffer)
+        model.load_replay_buffer(buffer)  # type: ignore[attr-defined]  # off-policy only
     return model
 
 
@@ -685,7 +685,7 @@ class PolicySolver(InverseSolver):
         """The policy's physical action (m, rad, by component name) for ``target`` ((x,) or
         (x, y), m), without simulating: a starting point for a local solver."""
         obs, _ = self.env.reset(options={"target": np.atleast_1d(np.asarray(target, float))})
-        base = self.env.unwrapped
+        base: Any = self.env.unwrapped  # a CatapultEnv
         if base.domain_randomization:
             obs[len(obs) - len(base.randomized) :] = 0.0
         if self.vecnormalize is not None:
@@ -707,7 +707,8 @@ class PolicySolver(InverseSolver):
         )
 
     def _check_problem(self, problem: AimProblem) -> None:
-        bounds = self.env.unwrapped.bounds
+        base: Any = self.env.unwrapped  # a CatapultEnv
+        bounds = base.bounds
         same = list(bounds) == list(problem.bounds) and all(
             np.allclose(bounds[k], problem.bounds[k]) for k in bounds
         )

@@ -66,7 +66,7 @@ class GymnasiumVecEnv(VecEnv):
                 "vectorization_mode='sync', vector_kwargs={'autoreset_mode': "
                 "AutoresetMode.SAME_STEP})"
             )
-        self.envs = envs
+        self.envs: Any = envs  # get_attr, set_attr, call: not on the VectorEnv base class
         self._lists = DictInfoToList(envs)
         self._actions: np.ndarray | None = None
         super().__init__(envs.num_envs, envs.single_observation_space, envs.single_action_space)
@@ -83,7 +83,8 @@ class GymnasiumVecEnv(VecEnv):
         reset_infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for options, mask in groups:
             masked = {**options, "reset_mask": mask} if len(groups) > 1 else options
-            obs, infos = self._lists.reset(seed=list(self._seeds), options=masked or None)
+            seeds: Any = list(self._seeds)  # one per slot, as vector envs take them
+            obs, infos = self._lists.reset(seed=seeds, options=masked or None)
             for i in np.flatnonzero(mask):
                 reset_infos[i] = infos[i]
         self.reset_infos = reset_infos

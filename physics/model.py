@@ -163,7 +163,8 @@ class Model:
             raise ValueError("the network has no rods")
 
     def _build_edges(self, network: RodNetwork) -> None:
-        nodes, rod_of, l0, ea, tension, neo = [], [], [], [], [], []
+        nodes: list[tuple[int, int]] = []
+        rod_of, l0, ea, tension, neo = [], [], [], [], []
         self.rod_edges: list[np.ndarray] = []
         for rod in network.rods:
             first = len(nodes)
@@ -186,7 +187,8 @@ class Model:
     def _add_clamps(self, network: RodNetwork) -> None:
         """Append a fixed ghost node and ghost edge behind every clamped end."""
         x = list(self.x0)
-        extra_edges, extra_rod = [], []
+        extra_edges: list[tuple[int, int]] = []
+        extra_rod: list[int] = []
         self.ghost_nodes: list[int] = []
         self.clamp_stencils: list[tuple[int, int, int, int, int]] = []
         for clamp in network.clamps:
@@ -347,6 +349,7 @@ class Model:
             for g in range(len(self.joint_ptr) - 1)
         ]
         rows, cols = [], []
+        dofs: np.ndarray
         for dofs in joints:  # a joint's stiffness couples all of its stencils
             rows.append(np.repeat(dofs, len(dofs)))
             cols.append(np.tile(dofs, len(dofs)))

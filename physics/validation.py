@@ -19,7 +19,7 @@ def _as_real(field: str, value: object, requirement: str) -> float:
     )
     if isinstance(value, bool | np.bool_) or not is_real_scalar:
         raise ValueError(f"{field} must be {requirement}, got {value!r}")
-    return float(value)
+    return float(value)  # type: ignore[arg-type]  # a real scalar, checked above
 
 
 def check_finite(field: str, value: float) -> float:

@@ -80,7 +80,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.optimize import brentq
@@ -515,7 +515,7 @@ class YCatapult:
             net.add_joint([0.0, side * p.arm_length * math.sin(half), p.tip_height])
             for side in (1.0, -1.0)
         ]
-        frame_rod = {"section": frame_section, "material": p.frame_material}
+        frame_rod: dict[str, Any] = {"section": frame_section, "material": p.frame_material}
         stem = net.add_rod(**frame_rod, start=[0.0, 0.0, 0.0], end=j1, n_nodes=p.stem_nodes)
         net.clamp(stem)
         arms = [net.add_rod(**frame_rod, start=j1, end=tip, n_nodes=p.arm_nodes) for tip in tips]
