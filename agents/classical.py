@@ -34,6 +34,7 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq, least_squares, root_scalar
 
 from agents.base import AimProblem, Found, InverseSolver, Launcher, miss_distance
+from physics.scenes.base import Scene
 from physics.scenes.ycatapult import MAX_ANGLE_DEG, YCatapult
 from physics.validation import check_int_at_least, check_positive, check_range
 
@@ -67,15 +68,25 @@ SEED_ANGLE = math.radians(45.0)  # the seed's Table I angle
 Guess = Callable[[np.ndarray], Mapping[str, float]]
 
 
-def seed_energy_pull(scene: YCatapult, target_range: float, angle: float) -> float:
+def y_scene(scene: Scene) -> YCatapult:
+    """``scene`` if it is a Y catapult, else a ValueError: the energy methods tabulate its
+    stored energy at a hold (:meth:`~physics.scenes.ycatapult.YCatapult.stored_energy`)."""
+    if not isinstance(scene, YCatapult):
+        raise ValueError(f"the energy method needs the Y catapult scene, got {scene.name!r}")
+    return scene
+
+
+def seed_energy_pull(scene: Scene, target_range: float, angle: float) -> float:
     """The seed's inverse method: the pull (m) for a ``target_range`` (m) at ``angle`` (rad).
 
     Projectile kinematics on flat ground, ``R = v^2 sin(2 theta) / g``, give the launch speed;
     the bird's kinetic energy ``m v^2 / 2`` is equated to the elastic energy stored at the hold,
     and the pull whose static hold stores it is found by Brent's method. This ignores the energy
     left in the structure at separation and the release height, as the seed does. Raises
-    ValueError if no pull up to the catapult height (or the ground) stores that energy.
+    ValueError if no pull up to the catapult height (or the ground) stores that energy, or if
+    ``scene`` is not a Y catapult (the method needs its stored energy at a hold).
     """
+    scene = y_scene(scene)
     p = scene.params
     target_range = check_positive("target_range", target_range)
     angle = check_range("angle", angle, 0.0, math.radians(MAX_ANGLE_DEG), lo_inclusive=False)
@@ -305,7 +316,8 @@ class EnergyTable:
         points = check_int_at_least("points", points, 4)
         started = time.perf_counter()
         self.pulls = np.geomspace(*problem.bounds["pull"], points)
-        energies = [problem.scene.stored_energy(p, self.angle) for p in self.pulls]
+        scene = y_scene(problem.scene)
+        energies = [scene.stored_energy(p, self.angle) for p in self.pulls]
         self.spline = CubicSpline(np.log(energies), np.log(self.pulls))
         self.scene, self.pull_range = problem.scene, tuple(problem.bounds["pull"])
         self.params = problem.scene.params

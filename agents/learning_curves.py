@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.records import ResultsTable
+
 __all__ = ["CURVE_FIELDS", "curve_row", "plot_learning_curves", "read_curve"]
 
 CURVE_FIELDS = (
@@ -52,13 +54,10 @@ def curve_row(
 
 
 def append_row(path: Path, row: Mapping[str, float]) -> None:
-    """Append one row to ``path``, writing the header first if the file is new."""
-    new = not path.exists()
-    with open(path, "a", newline="") as stream:
-        writer = csv.DictWriter(stream, fieldnames=CURVE_FIELDS)
-        if new:
-            writer.writeheader()
-        writer.writerow(row)
+    """Append one row to ``path`` (a :class:`~agents.records.ResultsTable`: locked, a torn last
+    line cut off, the header written first if the file is new)."""
+    with ResultsTable(path, CURVE_FIELDS, what="learning curve") as curve:
+        curve.append(row)
 
 
 def read_curve(path: Path) -> list[dict[str, float]]:
@@ -80,12 +79,9 @@ def truncate_curve(path: Path, timesteps: int) -> float:
     training wall time (s) of the last row kept, 0 without one."""
     if not path.exists():
         return 0.0
-    rows = [r for r in read_curve(path) if r["timesteps"] <= timesteps]
-    path.unlink()
-    for row in rows:
-        append_row(
-            path, {**row, "timesteps": int(row["timesteps"]), "failures": int(row["failures"])}
-        )
+    with ResultsTable(path, CURVE_FIELDS, what="learning curve") as curve:
+        curve.retain(lambda row: float(row["timesteps"]) <= timesteps)
+    rows = read_curve(path)
     return rows[-1]["wall_s"] if rows else 0.0
 
 

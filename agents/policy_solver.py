@@ -18,14 +18,17 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-import yaml
-from stable_baselines3 import PPO, SAC, TD3
-from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from agents.base import AimProblem, Found, InverseSolver, Launcher
+from physics.extras import requires_extra
+
+with requires_extra("rl"):
+    import gymnasium as gym
+    import yaml
+    from stable_baselines3 import PPO, SAC, TD3
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 __all__ = ["ALGOS", "SHIPPED_POLICY", "PolicySolver", "eval_targets", "score_policy"]
 
@@ -149,7 +152,7 @@ class PolicySolver(InverseSolver):
         """The policy's physical action (m, rad, by component name) for ``target`` ((x,) or
         (x, y), m), without simulating: a starting point for a local solver."""
         obs, _ = self.env.reset(options={"target": np.atleast_1d(np.asarray(target, float))})
-        base = self.env.unwrapped
+        base: Any = self.env.unwrapped  # the catapult env under its wrappers
         if base.domain_randomization:
             obs[len(obs) - len(base.randomized) :] = 0.0
         if self.vecnormalize is not None:
@@ -171,7 +174,7 @@ class PolicySolver(InverseSolver):
         )
 
     def _check_problem(self, problem: AimProblem) -> None:
-        bounds = self.env.unwrapped.bounds
+        bounds = self.env.unwrapped.bounds  # type: ignore[attr-defined]
         same = list(bounds) == list(problem.bounds) and all(
             np.allclose(bounds[k], problem.bounds[k]) for k in bounds
         )

@@ -39,19 +39,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-import yaml
-from rl_zoo3.callbacks import SaveVecNormalizeCallback
-from rl_zoo3.exp_manager import ExperimentManager
-from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback, EvalCallback, ProgressBarCallback
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from agents.learning_curves import append_row as append_curve_row
 from agents.learning_curves import curve_row, read_curve, truncate_curve
 from agents.policy_solver import check_algo, eval_targets
+from physics.extras import requires_extra
 from physics.validation import check_int_at_least, check_positive
+
+with requires_extra("rl"):
+    import gymnasium as gym
+    import yaml
+    from rl_zoo3.callbacks import SaveVecNormalizeCallback
+    from rl_zoo3.exp_manager import ExperimentManager
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback, ProgressBarCallback
+    from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 __all__ = [
     "HYPERPARAMS_DIR",
@@ -472,7 +475,8 @@ def save_checkpoint(model: BaseAlgorithm, folder: Path) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     steps = int(model.num_timesteps)
     if getattr(model, "replay_buffer", None) is not None:
-        model.save_replay_buffer(folder / f"{CHECKPOINT_PREFIX}_replay_buffer_{steps}_steps.pkl")
+        buffer = folder / f"{CHECKPOINT_PREFIX}_replay_buffer_{steps}_steps.pkl"
+        model.save_replay_buffer(buffer)  # type: ignore[attr-defined]  # off-policy models
     norm = model.get_vec_normalize_env()
     if norm is not None:
         norm.save(str(folder / f"{CHECKPOINT_PREFIX}_vecnormalize_{steps}_steps.pkl"))

@@ -27,16 +27,20 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from gymnasium.vector import AutoresetMode
-from gymnasium.wrappers.vector import DictInfoToList
-from stable_baselines3.common.vec_env.base_vec_env import (
-    VecEnv,
-    VecEnvIndices,
-    VecEnvObs,
-    VecEnvStepReturn,
-)
+
+from physics.extras import requires_extra
+
+with requires_extra("rl"):
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode
+    from gymnasium.wrappers.vector import DictInfoToList
+    from stable_baselines3.common.vec_env.base_vec_env import (
+        VecEnv,
+        VecEnvIndices,
+        VecEnvObs,
+        VecEnvStepReturn,
+    )
 
 __all__ = ["GymnasiumVecEnv"]
 
@@ -62,7 +66,7 @@ class GymnasiumVecEnv(VecEnv):
                 "vectorization_mode='sync', vector_kwargs={'autoreset_mode': "
                 "AutoresetMode.SAME_STEP})"
             )
-        self.envs = envs
+        self.envs: Any = envs  # get_attr, set_attr, call: not on the VectorEnv base class
         self._lists = DictInfoToList(envs)
         self._actions: np.ndarray | None = None
         super().__init__(envs.num_envs, envs.single_observation_space, envs.single_action_space)
@@ -79,7 +83,8 @@ class GymnasiumVecEnv(VecEnv):
         reset_infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for options, mask in groups:
             masked = {**options, "reset_mask": mask} if len(groups) > 1 else options
-            obs, infos = self._lists.reset(seed=list(self._seeds), options=masked or None)
+            seeds: Any = list(self._seeds)  # one per slot, as vector envs take them
+            obs, infos = self._lists.reset(seed=seeds, options=masked or None)
             for i in np.flatnonzero(mask):
                 reset_infos[i] = infos[i]
         self.reset_infos = reset_infos

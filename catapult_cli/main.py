@@ -51,6 +51,7 @@ import numpy as np
 
 from agents.records import FileInUseError
 from physics import Model, Rectangle, RodNetwork, integrate, solve_static
+from physics.extras import MissingExtraError, requires_extra
 from physics.materials import SEED_STEEL
 from physics.validation import check_int_at_least, check_positive, check_range
 from studies.settings import parse_settings
@@ -463,7 +464,8 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         raise ValueError("--workers is for the local pool; the --scheduler's cluster sets its own")
     try:
         if args.scheduler:
-            from distributed import Client
+            with requires_extra("cluster"):
+                from distributed import Client
 
             with Client(args.scheduler) as client:
                 summary = run_sweep(spec, out, client=client, progress=not args.no_progress)
@@ -637,7 +639,8 @@ def _add_train_parser(sub) -> None:
 
 def run_evaluate(args: argparse.Namespace) -> int:
     """Every method on one held-out set of targets (``studies.aiming``), resumably."""
-    import gymnasium as gym
+    with requires_extra("rl"):
+        import gymnasium as gym
 
     import catapult_env  # noqa: F401  (registers the env ids)
     from agents.base import AimProblem
@@ -868,6 +871,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         parser.exit(2, f"catapult: error: {exc}\n")
     except FileInUseError as exc:
+        parser.exit(1, f"catapult: {exc}\n")
+    except MissingExtraError as exc:
         parser.exit(1, f"catapult: {exc}\n")
 
 

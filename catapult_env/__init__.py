@@ -34,7 +34,10 @@ share: one-step episodes, the affine action map, the reachable set of targets
 be wrapped: a subclass names the scene, the parameters to randomise and the action box.
 """
 
-import gymnasium as gym
+from physics.extras import requires_extra
+
+with requires_extra("env"):  # before the modules that import gymnasium
+    import gymnasium as gym
 
 from catapult_env.base import (
     FAILURE_MARGIN,

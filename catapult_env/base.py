@@ -88,7 +88,7 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
     ``docs/accuracy.md``) and ``"launch_map"``, added to them here.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
     scene_class: ClassVar[type[Scene]]
     randomized: ClassVar[tuple[str, ...]]  # scene parameters varied by domain randomisation
 
@@ -274,7 +274,8 @@ class CatapultEnv(gym.Env[np.ndarray, np.ndarray]):
         never raises for one."""
         if self.launch_map is None:
             try:
-                return self._scene.simulate(**physical)
+                # the action components by name (mypy cannot tell them from ``observer``)
+                return self._scene.simulate(**physical)  # type: ignore[arg-type]
             except SolverError as exc:
                 message = f"{type(exc).__name__}: {exc}"
                 return BareLaunch(LaunchResult(self._scene.name, "failed", message=message))

@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from physics.extras import requires_extra
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -77,8 +79,10 @@ def view_axes(ax: Axes, title: str, view: str, points: np.ndarray, margin: float
 
 
 def pyplot() -> Any:
-    """``matplotlib.pyplot`` on the non-interactive Agg backend, for figures written to files."""
-    import matplotlib
+    """``matplotlib.pyplot`` on the non-interactive Agg backend, for figures written to files.
+    Raises :class:`~physics.extras.MissingExtraError` without the ``plot`` extra."""
+    with requires_extra("plot"):
+        import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -88,8 +92,9 @@ def pyplot() -> Any:
 
 def agg_figure(figsize: tuple[float, float], dpi: float) -> Figure:
     """A figure (inches, dots per inch) on its own Agg canvas, outside pyplot's state."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    with requires_extra("plot"):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
 
     figure = Figure(figsize=figsize, dpi=dpi)
     FigureCanvasAgg(figure)
@@ -98,5 +103,6 @@ def agg_figure(figsize: tuple[float, float], dpi: float) -> Figure:
 
 def figure_rgb(figure: Figure) -> np.ndarray:
     """The figure drawn on its canvas, as an (H, W, 3) uint8 array."""
-    figure.canvas.draw()
-    return np.asarray(figure.canvas.buffer_rgba())[..., :3].copy()
+    canvas: Any = figure.canvas  # an Agg canvas (agg_figure, pyplot's Agg backend)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()

@@ -29,6 +29,7 @@ import pandas as pd
 from scipy.optimize import minimize_scalar
 
 from agents.records import ResultsTable
+from physics.extras import requires_extra
 from physics.flight import vacuum_time_of_flight
 from physics.scenes.beam import MAX_CLAMP_ANGLE_DEG, PRESETS, BeamCatapult, BeamParams
 from studies.progress import ProgressBar
@@ -143,7 +144,8 @@ def _column(rows: Sequence[Row], name: str) -> np.ndarray:
 
 def _pyplot() -> ModuleType:
     """matplotlib.pyplot on the non-interactive Agg backend."""
-    import matplotlib
+    with requires_extra("plot"):
+        import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
