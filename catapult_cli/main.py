@@ -117,7 +117,7 @@ def run_demo(args: argparse.Namespace) -> int:
     # pulled sideways; dropped by the shortening of an inextensible cantilever, 3 d^2 / (5 L)
     target = x_tip + np.array([-pull, -0.6 * pull**2])
     held = solve_static(model, prescribed={tip: target}, increments=10)
-    model.release(tip)
+    model = held.model.released(tip)
     out = integrate(model, held.state, 0.25, dt, scheme=args.scheme, store_every=20)
     wall = time.perf_counter() - started
     tip_path = np.array([model.positions(s)[tip] for s in out.states])

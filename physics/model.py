@@ -126,10 +126,11 @@ class Model:
     fixed geometry, springs and DOF map, are its *constraints and masses*: which DOFs are fixed
     (clamps, pins and the prescribed nodes), the prescribed positions, and the point masses
     (``fixed``, ``fixed_dofs``, ``prescribed_nodes``, ``point_masses``, ``node_mass``, ``mass``,
-    ``gravity_vector``). Only :meth:`prescribe`, :meth:`release` and :meth:`set_point_mass`
-    change them, in place, so that the compiled assembly reads them as plain arrays; a solve
-    that must not change a shared model works on :meth:`copy` (the scenes copy a template per
-    launch).
+    ``gravity_vector``). A model never changes them once built: :meth:`holding`,
+    :meth:`released` and :meth:`with_point_mass` return a copy with them changed (sharing the
+    geometry, springs and compiled-kernel inputs, so a copy costs a few small arrays), and
+    :func:`~physics.statics.solve_static` returns the model that holds its prescribed nodes
+    (``StaticResult.model``).
 
     Args:
         network: the geometry; its initial shape is the stress-free rest shape.
@@ -477,9 +478,9 @@ class Model:
 
     # ------------------------------------------------------------------ constraints
     def copy(self) -> Model:
-        """A model sharing this one's network, DOFs and springs, with its own constraints and
-        masses (which :meth:`prescribe`, :meth:`release` and :meth:`set_point_mass` change):
-        a fresh start from a template without building the model again."""
+        """A model sharing this one's network, DOFs and springs, with its own copy of the
+        constraints and masses (what :meth:`holding`, :meth:`released` and
+        :meth:`with_point_mass` change in the copies they return)."""
         new = copy.copy(self)
         for name in ("fixed", "node_mass", "mass", "gravity_vector"):
             setattr(new, name, getattr(self, name).copy())
@@ -491,40 +492,43 @@ class Model:
         """The stress-free initial configuration at rest."""
         return self._rest_state.copy()
 
-    def prescribe(self, state: RodState, node: int, position) -> None:
-        """Hold ``node`` at ``position`` (m) from now on (sets it in ``state``).
-
-        Changes this model's constraints in place (see the class docstring)."""
+    def holding(self, state: RodState, node: int, position) -> Model:
+        """A copy of this model with ``node`` held at ``position`` (m); sets the node's position
+        in ``state`` and its velocity to zero there."""
         p = check_finite_array("position", position, (self.dim,))
         dofs = self.node_dofs[self._node(node)]
         state.q[dofs] = p
         state.v[dofs] = 0.0
-        self.fixed[dofs] = True
-        self._refresh_fixed()
-        self._prescribed[int(node)] = p
+        new = self.copy()
+        new.fixed[dofs] = True
+        new._refresh_fixed()
+        new._prescribed[int(node)] = p
+        return new
 
-    def release(self, node: int) -> None:
-        """Let a prescribed node move again (the pull is let go).
-
-        Changes this model's constraints in place (see the class docstring)."""
+    def released(self, node: int) -> Model:
+        """A copy of this model with a held ``node`` free again (the pull let go); clamps and
+        pins stay."""
         dofs = self.node_dofs[self._node(node)]
-        self.fixed[dofs] = self._permanent[dofs]
-        self._refresh_fixed()
-        self._prescribed.pop(int(node), None)
+        new = self.copy()
+        new.fixed[dofs] = new._permanent[dofs]
+        new._refresh_fixed()
+        new._prescribed.pop(int(node), None)
+        return new
 
-    def set_point_mass(self, node: int, mass: float) -> None:
-        """Replace the point mass at ``node`` (kg; 0 removes it), e.g. when the bird leaves.
-
-        Changes this model's masses and gravity load in place (see the class docstring)."""
+    def with_point_mass(self, node: int, mass: float) -> Model:
+        """A copy of this model with the point mass at ``node`` replaced (kg; 0 removes it),
+        e.g. the structure once the bird has left."""
         node = self._node(node)
         check_nonnegative("mass", mass)
-        delta = mass - self.point_masses.get(node, 0.0)
-        self.point_masses[node] = mass
-        self.node_mass[node] += delta
-        dofs = self.node_dofs[node]
-        self.mass[dofs] = self.node_mass[node]
-        self._mass_norm = float(np.linalg.norm(self.mass))
-        self.gravity_vector[dofs[-1]] = -self.gravity * self.node_mass[node]
+        new = self.copy()
+        delta = mass - new.point_masses.get(node, 0.0)
+        new.point_masses[node] = mass
+        new.node_mass[node] += delta
+        dofs = new.node_dofs[node]
+        new.mass[dofs] = new.node_mass[node]
+        new._mass_norm = float(np.linalg.norm(new.mass))
+        new.gravity_vector[dofs[-1]] = -new.gravity * new.node_mass[node]
+        return new
 
     @property
     def prescribed_nodes(self) -> dict[int, np.ndarray]:

@@ -54,6 +54,9 @@ class StaticResult:
         residual_norm: of the last solve (N).
         pull_force: size of the pulling force of a :class:`Pull` (N), else 0.
         elastic: the stretch, bend and twist energies (J) of the equilibrium.
+        model: the model that holds the equilibrium: the model solved, with the prescribed
+            nodes held at their targets (:meth:`~physics.model.Model.holding`; the hand still
+            holds them; :meth:`~physics.model.Model.released` lets them go).
     """
 
     state: RodState
@@ -63,6 +66,7 @@ class StaticResult:
     residual_norm: float
     pull_force: float = 0.0
     elastic: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    model: Model | None = None
 
     @property
     def elastic_energy(self) -> float:
@@ -92,9 +96,8 @@ def solve_static(
     grown again. Raises
     :class:`~physics.errors.ConvergenceError` carrying the last equilibrium reached.
 
-    The ``prescribed`` nodes are held through :meth:`Model.prescribe`: they stay prescribed in
-    ``model`` at their targets afterwards (the hand still holds them), until
-    :meth:`Model.release` lets them go.
+    ``model`` is not changed: the result's ``model`` is the one holding the ``prescribed``
+    nodes at their targets.
     """
     check_int_at_least("increments", increments, 1)
     current = (model.rest_state() if state is None else state).copy()
@@ -135,6 +138,7 @@ def solve_static(
                 residual=res.residual_norm,
                 partial=current,
             )
+    model = path.model  # holding the prescribed nodes
     full = model.assemble(
         current.q, current, dead_load=path.dead_load(1.0), end_moments=path.moments, constrain=False
     )
@@ -148,6 +152,7 @@ def solve_static(
         0.0 if res is None else res.residual_norm,
         path.pull_force,
         full.elastic.copy(),
+        model,
     )
 
 
@@ -162,7 +167,7 @@ class _LoadPath:
         }
         self.starts = {n: state.q[model.node_dofs[n]].copy() for n in self.targets}
         for n in self.targets:
-            model.prescribe(state, n, self.starts[n])
+            self.model = self.model.holding(state, n, self.starts[n])
         zero = np.zeros(model.n_dofs)
         self.f_start = zero if start_loads is None else model.dead_load_vector(start_loads)
         self.f_end = model.dead_load_vector(loads)
@@ -209,7 +214,7 @@ class _LoadPath:
         if tangent and moved.any():
             y0 = self._tangent_guess(current, moved, base, moments, jac)
         for n in self.targets:
-            model.prescribe(current, n, y0[model.node_dofs[n]])
+            model = self.model = model.holding(current, n, y0[model.node_dofs[n]])
         if self.control is not None:
             self.control.target = self.pull_start + lam * self.pull.distance
         system = NewtonSystem(current, dead_load=base, end_moments=moments)

@@ -78,7 +78,7 @@ def moving():
     """The coarse paper catapult 30 ms after the release: bent, twisted and moving."""
     scene = YCatapult(PAPER)
     model, rig, held = scene.hold(*ACTION)
-    model.release(rig.pouch)
+    model = model.released(rig.pouch)
     out = integrate(
         model,
         held.state,
@@ -128,7 +128,7 @@ def test_hold_sensitivity_matches_fd():
     as the three action components move it (differences of ``pull_target``)."""
     scene = YCatapult(PAPER.with_values(**TIGHT))
     model, rig, held = scene.hold(*ACTION)
-    model.release(rig.pouch)
+    model = model.released(rig.pouch)
     h = 1e-5
     steps = np.eye(3) * h
     d_target = np.column_stack(

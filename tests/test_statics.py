@@ -419,3 +419,27 @@ def test_elastic_energy_is_invariant_under_rigid_motion_planar():
     after = elastic(model, turned)[:2]
     assert np.all(before > 0.0)
     np.testing.assert_allclose(after, before, rtol=1e-10, atol=0.0)
+
+
+# ---------------------------------------------------------------- constraints are never changed
+def test_a_solve_holds_its_prescribed_nodes_in_the_model_it_returns():
+    """solve_static leaves the model it is given as it was; its result's model holds the
+    prescribed node at its target; releasing and changing a mass give copies."""
+    model, rod = cantilever(11, gravity=9.81)
+    tip = rod.nodes[-1]
+    fixed = model.fixed_dofs.copy()
+    target = model.rest_state().q[model.node_dofs[tip]] + np.array([-0.05, -0.02])
+    held = solve_static(model, prescribed={tip: target}, increments=2)
+    assert np.array_equal(model.fixed_dofs, fixed) and model.prescribed_nodes == {}
+    assert set(held.model.prescribed_nodes) == {tip}
+    assert np.allclose(held.model.prescribed_nodes[tip], target)
+    assert np.allclose(held.state.q[model.node_dofs[tip]], target)
+    assert set(model.node_dofs[tip]) <= set(held.model.fixed_dofs)
+    free = held.model.released(tip)
+    assert np.array_equal(free.fixed_dofs, fixed) and free.prescribed_nodes == {}
+    assert set(held.model.prescribed_nodes) == {tip}  # the held model is unchanged
+    heavier = free.with_point_mass(tip, 0.5)
+    assert heavier.point_masses[tip] == 0.5 and tip not in free.point_masses
+    assert heavier.gravity_vector[model.node_dofs[tip][-1]] == pytest.approx(
+        free.gravity_vector[model.node_dofs[tip][-1]] - 9.81 * 0.5
+    )

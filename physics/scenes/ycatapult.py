@@ -452,18 +452,19 @@ class YCatapult:
         on_release = None
         if observer is not None:
             action = (pull, angle, yaw)
-            on_release = partial(self._observe, observer, model, rig, held.state, action)
-        launch = self._release(model, rig, held.state, result, on_release)
+            on_release = partial(self._observe, observer, rig, held.state, action)
+        launch = self._release(held.model, rig, held.state, result, on_release)
         result.wall_time = time.perf_counter() - started
         return launch
 
     def hold(self, pull: float, angle: float, yaw: float = 0.0) -> tuple[Model, Rig, StaticResult]:
-        """The static hold of a pull alone: the model, where things are, and the equilibrium
-        (whose ``reactions`` at the pouch are the hand's force, N). Raises
+        """The static hold of a pull alone: the model holding the pouch, where things are, and
+        the equilibrium (whose ``reactions`` at the pouch are the hand's force, N). Raises
         :class:`~physics.errors.SolverError` if the pull cannot be solved."""
         target = self.pull_target(pull, angle, yaw)
         model, rig = self.build()
-        return model, rig, self._hold(model, rig, target)
+        held = self._hold(model, rig, target)
+        return held.model, rig, held
 
     def stored_energy(self, pull: float, angle: float, yaw: float = 0.0) -> float:
         """Elastic energy (J) at the hold of a pull, without the launch."""
@@ -541,13 +542,13 @@ class YCatapult:
         rig: Rig,
         held: RodState,
         result: LaunchResult,
-        on_release: Callable[[], Callable | None] | None = None,
+        on_release: Callable[[Model], Callable | None] | None = None,
     ) -> YLaunch:
-        """Let go of the pouch and follow the structure until the bird separates;
-        ``on_release()`` gives the release's ``on_step``."""
+        """Let go of the pouch held by ``model`` and follow the structure until the bird
+        separates; ``on_release(released model)`` gives the release's ``on_step``."""
         p = self.params
-        model.release(rig.pouch)
-        on_step = on_release() if on_release is not None else None
+        model = model.released(rig.pouch)
+        on_step = on_release(model) if on_release is not None else None
         try:
             out = integrate(
                 model,
@@ -579,10 +580,10 @@ class YCatapult:
     def _observe(
         self,
         observer: Observer,
-        model: Model,
         rig: Rig,
         held: RodState,
         action: tuple[float, float, float],
+        model: Model,
     ) -> Callable | None:
         """The observer's ``on_step`` for the release of a hold (the pouch just let go)."""
         d_target = -np.column_stack(_direction_derivatives(*action))
