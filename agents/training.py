@@ -349,9 +349,6 @@ class CatapultExperiment(ExperimentManager):
     def create_callbacks(self) -> None:
         if self.show_progress:
             self.callbacks.append(ProgressBarCallback())
-        self.callbacks.append(
-            CheckpointEvery(max(self.save_freq // self.n_envs, 1), Path(self.save_path))
-        )
         targets = eval_targets(
             self.env_name.gym_id, self.eval_env_kwargs, self.n_eval_episodes, self.run.seed + 1
         )
@@ -370,6 +367,11 @@ class CatapultExperiment(ExperimentManager):
             verbose=self.verbose,
         )
         self.callbacks.append(self.miss_callback)
+        # After the evaluation: a checkpoint at step n implies the evaluation at n is recorded, so
+        # a run killed between the two resumes from the previous checkpoint and redoes it.
+        self.callbacks.append(
+            CheckpointEvery(max(self.save_freq // self.n_envs, 1), Path(self.save_path))
+        )
 
     def _fixed_target_env(self, targets: Sequence[np.ndarray]) -> VecEnv:
         """rl-zoo3's evaluation env, each env wrapped last in :class:`FixedTargets`."""
