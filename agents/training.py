@@ -49,7 +49,6 @@ from physics.validation import check_int_at_least, check_positive
 
 with requires_extra("rl"):
     import gymnasium as gym
-    import yaml
     from rl_zoo3.callbacks import SaveVecNormalizeCallback
     from rl_zoo3.exp_manager import ExperimentManager
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -65,24 +64,11 @@ __all__ = [
     "TrainResult",
     "TrainingInterrupted",
     "last_checkpoint",
-    "parse_env_kwargs",
     "train",
 ]
 
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 CHECKPOINT_PREFIX = "rl_model"  # rl-zoo3's name for its checkpoints
-
-
-def parse_env_kwargs(pairs: Sequence[str], option: str = "--env-kwargs") -> dict[str, Any]:
-    """``key=value`` strings to a dict; values are read as YAML (``yaw=true``,
-    ``pull_range=[0.03, 0.2]``, ``fidelity=full``, ``learning_rate=3e-4``)."""
-    out: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, raw = pair.partition("=")
-        if not sep or not key.strip():
-            raise ValueError(f"{option} expects key=value, got {pair!r}")
-        out[key.strip()] = yaml.safe_load(raw)
-    return out
 
 
 # ---------------------------------------------------------------------- evaluation

@@ -54,7 +54,7 @@ from physics import Model, Rectangle, RodNetwork, integrate, solve_static
 from physics.extras import MissingExtraError, requires_extra
 from physics.materials import SEED_STEEL
 from physics.validation import check_int_at_least, check_positive, check_range
-from studies.settings import parse_settings
+from studies.settings import parse_settings, parse_yaml_pairs
 
 if TYPE_CHECKING:
     from studies.sweep import SweepSpec
@@ -514,14 +514,14 @@ def _sweep_spec(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
 def run_train(args: argparse.Namespace) -> int:
     """Train an SB3 policy through rl-zoo3 (``agents.training.train``) and print where it went
     and what it cost."""
-    from agents.training import TrainConfig, TrainingInterrupted, parse_env_kwargs, train
+    from agents.training import TrainConfig, TrainingInterrupted, train
 
     config = TrainConfig(
         algo=args.algo,
         out=Path(args.out),
         timesteps=args.timesteps,
         env_id=args.env_id,
-        env_kwargs=parse_env_kwargs(args.env_kwargs),
+        env_kwargs=parse_yaml_pairs(args.env_kwargs, "--env-kwargs"),
         seed=args.seed,
         resume=args.resume,
         trained_agent=args.trained_agent,
@@ -530,7 +530,7 @@ def run_train(args: argparse.Namespace) -> int:
         save_freq=args.save_freq,
         max_wall_s=None if args.max_minutes is None else 60.0 * args.max_minutes,
         conf_file=args.conf_file,
-        hyperparams=parse_env_kwargs(args.hyperparams, "--hyperparams"),
+        hyperparams=parse_yaml_pairs(args.hyperparams, "--hyperparams"),
         gym_packages=("catapult_env", *args.gym_packages),
         progress_bar=not args.no_progress,
     )
@@ -644,12 +644,12 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     import catapult_env  # noqa: F401  (registers the env ids)
     from agents.base import AimProblem
-    from agents.training import parse_env_kwargs
     from studies.aiming import held_out_targets, make_method, report
 
     out = output_folder("--out", args.out)
     n_targets = check_int_at_least("targets", args.targets, 1)
-    problem = AimProblem.from_env(gym.make(args.env_id, **parse_env_kwargs(args.env_kwargs)))
+    env_kwargs = parse_yaml_pairs(args.env_kwargs, "--env-kwargs")
+    problem = AimProblem.from_env(gym.make(args.env_id, **env_kwargs))
     specs = [m for group in args.methods for m in group.split(",") if m]
     methods = [make_method(spec, problem, out) for spec in specs]
     targets = held_out_targets(problem, n_targets, args.seed)

@@ -17,10 +17,12 @@ key and what it takes. Whether a value is in range is for the dataclass to check
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import fields
 from types import NoneType, UnionType
 from typing import Any, get_args, get_type_hints
+
+from physics.extras import requires_extra
 
 __all__ = ["Kind", "coerce", "field_kinds", "parse_settings", "split_pair"]
 
@@ -74,6 +76,18 @@ def split_pair(text: str, option: str = "--set") -> tuple[str, str]:
     if not sep or not key.strip() or not value.strip():
         raise ValueError(f"{option} expects KEY=VALUE, got {text!r}")
     return key.strip(), value.strip()
+
+
+def parse_yaml_pairs(pairs: Sequence[str], option: str) -> dict[str, Any]:
+    """``KEY=VALUE`` strings to a dict, each value read as YAML (``yaw=true``,
+    ``pull_range=[0.03, 0.2]``, ``fidelity=full``, ``learning_rate=3e-4``): keyword arguments of
+    an env or an algorithm, which no params dataclass types. ValueError naming ``option`` for
+    text not of that form."""
+    with requires_extra("rl"):
+        import yaml
+
+    split = (split_pair(text, option) for text in pairs)
+    return {key: yaml.safe_load(value) for key, value in split}
 
 
 def coerce(name: str, kind: Kind | type, value: Any) -> Any:

@@ -37,10 +37,10 @@ from agents.training import (
     TrainConfig,
     TrainingInterrupted,
     last_checkpoint,
-    parse_env_kwargs,
     train,
 )
 from catapult_cli.main import main as cli
+from studies.settings import parse_yaml_pairs
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "YCatapult-v0"
@@ -90,10 +90,11 @@ def test_rl_zoo3_builds_the_algorithm_from_the_repository_yaml(algo, tmp_path):
 
 
 def test_settings_are_read_as_yaml():
-    parsed = parse_env_kwargs(["yaw=true", "pull_range=[0.03, 0.2]", "fidelity=full", "n=3"])
+    pairs = ["yaw=true", "pull_range=[0.03, 0.2]", "fidelity=full", "n=3"]
+    parsed = parse_yaml_pairs(pairs, "--env-kwargs")
     assert parsed == {"yaw": True, "pull_range": [0.03, 0.2], "fidelity": "full", "n": 3}
-    with pytest.raises(ValueError, match="--hyperparams expects key=value"):
-        parse_env_kwargs(["learning_rate"], "--hyperparams")
+    with pytest.raises(ValueError, match="--hyperparams expects KEY=VALUE"):
+        parse_yaml_pairs(["learning_rate"], "--hyperparams")
 
 
 def test_bad_configurations_are_refused(tmp_path):
