@@ -81,7 +81,7 @@ class BeamCatapultEnv(CatapultEnv):
 
     The reachable interval, unless ``target_range=(lo, hi)`` gives it, is estimated at
     construction by launching a grid: the shortest and the longest pull, each at 4 clamp angles
-    spread evenly from 0 to ``max_angle_deg`` (8 launches, about 1 s). With
+    spread evenly from 0 to ``max_angle_deg`` (8 launches). With
     ``domain_randomization`` the grid is launched at each corner of the randomisation box and
     the interval is the one that all corners reach. The range is continuous in the action, so
     every distance between the grid's extremes is reached by some action in the box; the grid

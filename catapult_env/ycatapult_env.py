@@ -90,7 +90,7 @@ class YCatapultEnv(CatapultEnv):
 
     The reachable set, unless ``target_range=(lo, hi)`` gives the interval, is estimated at
     construction by launching a grid: the shortest and the longest pull, each at 4 pull angles
-    spread evenly from 0 to ``max_angle_deg`` (8 launches, about 0.2 s); with yaw, the same 8
+    spread evenly from 0 to ``max_angle_deg`` (8 launches); with yaw, the same 8
     at the largest yaw give ``bearing``: for each of the two pulls the widest
     ``atan(abs(lateral) / abs(range))`` of its angles, and of those the narrower (the scene is
     mirror-symmetric in y, and the yaw sweeps a landing through every smaller bearing; a
@@ -104,15 +104,8 @@ class YCatapultEnv(CatapultEnv):
     same scene cost no launches. A given ``target_range`` is checked against the same grid
     without yaw (the nominal scene's 8 launches, cached alike): it must overlap the grid's
     interval and lie within it widened by its own length on each side (ValueError otherwise);
-    ``bearing`` is then ``max_yaw_deg``. Measured with the defaults:
-
-    | preset    | yaw (deg) | randomisation | downrange (m)  | bearing (deg) |
-    |-----------|-----------|---------------|----------------|---------------|
-    | realistic | off       | off           | 0.13 to 23.80  |               |
-    | realistic | 10        | off           | 0.13 to 23.80  | 10.66         |
-    | realistic | off       | 0.2           | 0.16 to 16.96  |               |
-    | paper     | off       | off           | -0.85 to -0.01 |               |
-    | paper     | 10        | off           | -0.85 to -0.01 | 9.75          |
+    ``bearing`` is then ``max_yaw_deg``. The presets' intervals and fans:
+    ``docs/y-catapult.md`` ("Reachable targets").
 
     ## Episode End
 

@@ -37,7 +37,7 @@ def test_front_case_runs_and_resumes(tmp_path, monkeypatch):
     default = next(c for c in candidates if c.default)
     longer = next(c for c in candidates if not c.default)
     assert longer.dt == pytest.approx(2.0 * default.dt)
-    # the bar, against a reference with twice the edges and half the step
+    # the accuracy target, against a reference with twice the edges and half the step
     assert 0.0 < default.max_error == default.median_error < 0.01
     assert all(c.failed == 0 for c in candidates)
     assert any(c.on_max_front for c in candidates)

@@ -56,12 +56,9 @@ with the paper):
   5 MPa, bird 0.2 kg; action theta = 45 degrees, pull 0.3 m (``PAPER_ACTION``). The methodology
   differs: R_out = 5 mm, a 5 mm string radius and a 30 mm x 30 mm pull. Densities are not given:
   the frame "represents wood" (``WOOD``: 705 kg/m^3, and its Poisson ratio) and the string is
-  rubber (``LATEX``: 950 kg/m^3, nu 0.499). The seed's string bends ("rod"). With these values
-  the frame is far softer than the string (an arm's tip stiffness 3 E_c I / L^3 is about 10 N/m,
-  the string's E_s A 1.6 kN): the pull bends the frame back past the pouch and hardly stretches
-  the string. Released, the pouch moves up and back at about 1 m/s while the string's push fades
-  slowly (the contact force stays near zero for ~0.1 s), and the bird lands behind the stem,
-  not the seed's 10 m or more. Numerics: 9/11/31 nodes (stem/arm/string), dt = 5 ms.
+  rubber (``LATEX``: 950 kg/m^3, nu 0.499). The seed's string bends ("rod"). Numerics: 9/11/31
+  nodes (stem/arm/string), dt = 5 ms. (What these values launch, far from the seed's ranges:
+  ``docs/paper-studies.md``.)
 * ``"realistic"``: a garden catapult: a solid sugar-maple fork (``WOOD``; 12 mm radius, a 0.5 m
   stake and 15 cm arms at 60 degrees), a latex band (``LATEX``, E = 1.5 MPa; the common
   5 mm x 1 mm flat band as a round cord of equal area, radius 1.26 mm) modelled as a tension-only
