@@ -1,12 +1,15 @@
 """Gymnasium environments for the elastic catapults: aim one launch at a target on the ground.
 
-``import catapult_env`` registers two environments, each with a native vector environment as its
+``import catapult_env`` registers three environments, each with a native vector environment as its
 ``vector_entry_point``:
 
 * ``YCatapult-v0``: :class:`catapult_env.ycatapult_env.YCatapultEnv`, the Y catapult
   (``physics/scenes/ycatapult.py``); :class:`catapult_env.vector.YCatapultVectorEnv`;
 * ``BeamCatapult-v0``: :class:`catapult_env.beam_env.BeamCatapultEnv`, the beam catapult
-  (``physics/scenes/beam.py``); :class:`catapult_env.vector.BeamCatapultVectorEnv`.
+  (``physics/scenes/beam.py``); :class:`catapult_env.vector.BeamCatapultVectorEnv`;
+* ``YCatapultMultiShot-v0``: :class:`catapult_env.multishot.YCatapultMultiShotEnv`, up to five
+  shots of the Y catapult at one target under a hidden band modulus, bird mass and wind;
+  :class:`catapult_env.vector.YCatapultMultiShotVectorEnv`.
 
 Gymnasium 1.x no longer loads plugin entry points, so installing this package does not register
 the environments: ``import catapult_env`` first, or name the module in the id,
@@ -27,9 +30,10 @@ of one thread each, with same-step autoreset. With other subprocess environments
 ``OMP_NUM_THREADS=1``) before numpy is imported: the solves are small, and BLAS threads in every
 process oversubscribe the cores (``python -m benchmarks.vector_env`` compares them).
 
-Both environments are built on :class:`catapult_env.base.CatapultEnv`, which holds what they
-share: one-step episodes, the affine action map, the reachable set of targets
-(:mod:`physics.scenes.reach`), rewards, domain randomisation and infos; its frames are drawn by
+All three are built on :class:`catapult_env.base.CatapultEnv`, which holds what they share:
+one-step episodes (the multi-shot env adds its history of shots), the affine action map, the
+reachable set of targets (:mod:`physics.scenes.reach`), rewards, domain randomisation and
+infos; its frames are drawn by
 :mod:`catapult_env.rendering`. Any scene of the :class:`~physics.scenes.base.Scene` protocol can
 be wrapped: a subclass names the scene, the parameters to randomise and the action box.
 """
@@ -73,4 +77,9 @@ gym.register(
     id="BeamCatapult-v0",
     entry_point="catapult_env.beam_env:BeamCatapultEnv",
     vector_entry_point="catapult_env.vector:BeamCatapultVectorEnv",
+)
+gym.register(
+    id="YCatapultMultiShot-v0",
+    entry_point="catapult_env.multishot:YCatapultMultiShotEnv",
+    vector_entry_point="catapult_env.vector:YCatapultMultiShotVectorEnv",
 )

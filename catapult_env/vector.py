@@ -1,8 +1,9 @@
 """Native vector environments: the N launches of a vector step run in parallel worker processes.
 
 ``gymnasium.make_vec("catapult_env:YCatapult-v0", num_envs=N)`` (the same for
-``BeamCatapult-v0``) builds :class:`YCatapultVectorEnv` (:class:`BeamCatapultVectorEnv`), the
-ids' ``vector_entry_point``; ``vectorization_mode="vector_entry_point"`` names it explicitly.
+``BeamCatapult-v0`` and ``YCatapultMultiShot-v0``) builds :class:`YCatapultVectorEnv`
+(:class:`BeamCatapultVectorEnv`, :class:`YCatapultMultiShotVectorEnv`), the ids'
+``vector_entry_point``; ``vectorization_mode="vector_entry_point"`` names it explicitly.
 Before it was registered, ``make_vec`` without a mode built Gymnasium's ``SyncVectorEnv`` with
 next-step autoreset: one process, and every second vector step a reset with reward 0.
 ``vectorization_mode="sync"`` or ``"async"`` still build Gymnasium's vector environments.
@@ -19,14 +20,16 @@ worker imports the script's module first, so keep its top level light. ``workers
 slots in the calling process, one after the other (for tests, debugging, and
 ``fidelity="launch_map"``, whose steps cost less than a message to a worker).
 
-Semantics: the sub-environments are exactly :class:`~catapult_env.ycatapult_env.YCatapultEnv`
-or :class:`~catapult_env.beam_env.BeamCatapultEnv` built with the keyword arguments given
+Semantics: the sub-environments are exactly :class:`~catapult_env.ycatapult_env.YCatapultEnv`,
+:class:`~catapult_env.beam_env.BeamCatapultEnv` or
+:class:`~catapult_env.multishot.YCatapultMultiShotEnv` built with the keyword arguments given
 (``render_mode`` must be None: render a single environment instead), and the vector env
 behaves as Gymnasium's ``SyncVectorEnv`` with ``autoreset_mode=AutoresetMode.SAME_STEP`` over
 them (``metadata["autoreset_mode"]``):
 
-* every ``step`` is N launches. A sub-environment whose episode ended (every launch ends its
-  one-step episode) is reset in the same step: the returned observation is the next target,
+* every ``step`` is N launches. A sub-environment whose episode ended (every launch ends a
+  one-step episode; a multi-shot episode ends on a hit or its last shot) is reset in the same
+  step: the returned observation is the next target,
   the launch's own observation and info are ``info["final_obs"]`` (an object array) and
   ``info["final_info"]`` (its ``miss_distance``, ``failed``, ``status``, ...), and the top
   level of ``info`` holds the reset's info (``target``, ``scene_params``). Every key comes
@@ -67,10 +70,17 @@ from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
 from catapult_env.base import CatapultEnv
 from catapult_env.beam_env import BeamCatapultEnv
+from catapult_env.multishot import YCatapultMultiShotEnv
 from catapult_env.ycatapult_env import YCatapultEnv
 from physics.validation import check_finite_array, check_int_at_least
 
-__all__ = ["THREAD_VARIABLES", "BeamCatapultVectorEnv", "CatapultVectorEnv", "YCatapultVectorEnv"]
+__all__ = [
+    "THREAD_VARIABLES",
+    "BeamCatapultVectorEnv",
+    "CatapultVectorEnv",
+    "YCatapultMultiShotVectorEnv",
+    "YCatapultVectorEnv",
+]
 
 THREAD_VARIABLES = (
     "NUMBA_NUM_THREADS",
@@ -301,6 +311,14 @@ class BeamCatapultVectorEnv(CatapultVectorEnv):
     in parallel worker processes, same-step autoreset (see :mod:`catapult_env.vector`)."""
 
     env_class = BeamCatapultEnv
+
+
+class YCatapultMultiShotVectorEnv(CatapultVectorEnv):
+    """``YCatapultMultiShot-v0``'s vector entry point: N :class:`YCatapultMultiShotEnv`
+    episodes, one shot of each a step in parallel worker processes, same-step autoreset (see
+    :mod:`catapult_env.vector`)."""
+
+    env_class = YCatapultMultiShotEnv
 
 
 # ---------------------------------------------------------------------------------- slots
