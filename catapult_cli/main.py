@@ -15,8 +15,9 @@ option with its default).
     catapult train --algo ppo|sac|td3 --out DIR [--timesteps N] [--seed S]
                    [--resume | -i MODEL.zip] [--env-id ID] [--env-kwargs KEY=VALUE ...]
                    [--conf-file FILE.yml] [--hyperparams KEY=VALUE ...] [--max-minutes M]
-    catapult evaluate --out DIR [--methods NAME[,NAME ...]] [--targets N] [--seed S]
-                      [--env-id ID] [--env-kwargs KEY=VALUE ...] [--no-progress]
+    catapult evaluate --out DIR [--task oneshot|multishot] [--methods NAME[,NAME ...]]
+                      [--targets N] [--seed S] [--env-id ID] [--env-kwargs KEY=VALUE ...]
+                      [--no-progress]
 
 ``demo`` runs the engine on a built-in default: the seed paper's steel beam (1 m, 3 cm x 3.5 mm)
 clamped upright, its tip pulled back by a static solve with displacement stepping, then released;
@@ -638,21 +639,26 @@ def _add_train_parser(sub) -> None:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    """Every method on one held-out set of targets (``studies.aiming``), resumably."""
+    """Every method on one held-out set of targets (``studies.aiming``), or with ``--task
+    multishot`` on one held-out set of multi-shot episodes (``studies.multishot``), resumably."""
+    if args.task == "multishot":
+        return _evaluate_multishot(args)
     with requires_extra("rl"):
         import gymnasium as gym
 
     import catapult_env  # noqa: F401  (registers the env ids)
     from agents.base import AimProblem
     from agents.training import parse_env_kwargs
-    from studies.aiming import held_out_targets, make_method, report
+    from studies.aiming import DEFAULT_METHODS, HELD_OUT_SEED, held_out_targets, make_method, report
 
     out = output_folder("--out", args.out)
     n_targets = check_int_at_least("targets", args.targets, 1)
-    problem = AimProblem.from_env(gym.make(args.env_id, **parse_env_kwargs(args.env_kwargs)))
-    specs = [m for group in args.methods for m in group.split(",") if m]
+    env_id = args.env_id or "YCatapult-v0"
+    problem = AimProblem.from_env(gym.make(env_id, **parse_env_kwargs(args.env_kwargs)))
+    specs = _method_names(args.methods, DEFAULT_METHODS)
     methods = [make_method(spec, problem, out) for spec in specs]
-    targets = held_out_targets(problem, n_targets, args.seed)
+    seed = HELD_OUT_SEED if args.seed is None else args.seed
+    targets = held_out_targets(problem, n_targets, seed)
     from studies.progress import ProgressBar
 
     bar = ProgressBar("evaluate", "solve", enabled=not args.no_progress)
@@ -663,28 +669,85 @@ def run_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate_multishot(args: argparse.Namespace) -> int:
+    """The multi-shot comparison (``studies.multishot``) on ``--targets`` held-out episodes."""
+    with requires_extra("rl"):
+        import gymnasium as gym
+
+    import catapult_env  # noqa: F401  (registers the env ids)
+    from agents.training import parse_env_kwargs
+    from studies.multishot import DEFAULT_METHODS, ENV_ID, HELD_OUT_SEED, make_method, report
+
+    out = output_folder("--out", args.out)
+    episodes = check_int_at_least("targets", args.targets, 1)
+    env_id = args.env_id or ENV_ID
+    env_kwargs = parse_env_kwargs(args.env_kwargs)
+    env = gym.make(env_id, **env_kwargs)
+    methods = [make_method(name) for name in _method_names(args.methods, DEFAULT_METHODS)]
+    from studies.progress import ProgressBar
+
+    bar = ProgressBar("evaluate", "episode", enabled=not args.no_progress)
+    with bar:
+        text = report(
+            env,
+            methods,
+            episodes,
+            out,
+            seed=HELD_OUT_SEED if args.seed is None else args.seed,
+            spec={"env_id": env_id, "env_kwargs": env_kwargs},
+            progress=bar.update,
+        )
+    print(text, end="")
+    print(f"wrote {out / 'table.md'}, {out / 'shots.csv'}; rows in {out / 'episodes.jsonl'}")
+    return 0
+
+
+def _method_names(groups: list[str] | None, default: tuple[str, ...]) -> list[str]:
+    """``--methods`` values, comma- or space-separated; the task's default without any."""
+    if groups is None:
+        return list(default)
+    return [m for group in groups for m in group.split(",") if m]
+
+
 def _add_evaluate_parser(sub) -> None:
+    from studies import multishot
     from studies.aiming import DEFAULT_METHODS, HELD_OUT_SEED, METHOD_NAMES
 
     evaluate = sub.add_parser(
         "evaluate",
-        help="compare aiming methods on held-out targets",
+        help="compare aiming methods on held-out targets (or multi-shot episodes)",
         formatter_class=HelpFormatter,
     )
     evaluate.add_argument("--out", required=True, help="directory of results (resumable)")
     evaluate.add_argument(
+        "--task",
+        choices=("oneshot", "multishot"),
+        default="oneshot",
+        help="oneshot: one launch per target (YCatapult-v0); multishot: up to K shots per "
+        "episode under hidden parameters and wind (YCatapultMultiShot-v0)",
+    )
+    evaluate.add_argument(
         "--methods",
         nargs="+",
-        default=[",".join(DEFAULT_METHODS)],
         help=f"comma- or space-separated, of {', '.join(METHOD_NAMES)}; policies as "
         "KIND:MODEL.zip, e.g. sac:agents/policies/ycatapult_sac.zip (default: "
-        f"{' '.join(DEFAULT_METHODS)})",
+        f"{' '.join(DEFAULT_METHODS)}); with --task multishot, of "
+        f"{', '.join(multishot.METHOD_NAMES)} (default: {' '.join(multishot.DEFAULT_METHODS)})",
     )
-    evaluate.add_argument("--targets", type=int, default=200, help="held-out targets")
     evaluate.add_argument(
-        "--seed", type=int, default=HELD_OUT_SEED, help="seed of the held-out target set"
+        "--targets", "--episodes", type=int, default=200, help="held-out targets or episodes"
     )
-    evaluate.add_argument("--env-id", default="YCatapult-v0", help="Gymnasium id")
+    evaluate.add_argument(
+        "--seed",
+        type=int,
+        help=f"seed of the held-out set (default: {HELD_OUT_SEED}; with --task multishot, "
+        f"{multishot.HELD_OUT_SEED}, episode i reset with SEED + i)",
+    )
+    evaluate.add_argument(
+        "--env-id",
+        help="Gymnasium id (default: YCatapult-v0; with --task multishot, "
+        f"{multishot.ENV_ID})",
+    )
     evaluate.add_argument(
         "--env-kwargs",
         nargs="*",
