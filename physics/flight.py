@@ -1,10 +1,12 @@
 """Ballistic flight of the bird after it leaves the catapult: no rod, just a point mass.
 
-In vacuum the trajectory is closed form. With quadratic air drag
-``m a = -m g z_hat - (1/2) rho C_d A |v| v`` it is integrated by a compiled Dormand-Prince 5(4)
-pair (the tableau, step-size control and dense output of :class:`scipy.integrate.RK45`), the
-landing located on the step's dense output. :func:`integrate_drag_flight` also carries
-variational equations of the flow beside it (:mod:`physics.scenes.sensitivity`).
+In vacuum the trajectory is closed form. With quadratic air drag in a steady wind ``w``,
+``m a = -m g z_hat - (1/2) rho C_d A |v - w| (v - w)`` (drag acts on the velocity relative to
+the air), it is integrated by a compiled Dormand-Prince 5(4) pair (the tableau, step-size
+control and dense output of :class:`scipy.integrate.RK45`), the landing located on the step's
+dense output. :func:`integrate_drag_flight` also carries variational equations of the flow
+beside it, with respect to the initial state, the wind and the drag factor
+(:mod:`physics.scenes.sensitivity`). Without drag the wind has no effect.
 """
 
 from __future__ import annotations
@@ -30,25 +32,29 @@ from physics.validation import (
 
 @dataclass(frozen=True)
 class Drag:
-    """Quadratic air drag on a sphere.
+    """Quadratic air drag on a sphere in a steady wind.
 
     Attributes:
         coefficient: drag coefficient C_d (about 0.47 for a smooth sphere at moderate Re).
         diameter: bird diameter (m).
         air_density: kg/m^3 (1.225 at sea level, 15 C).
+        wind: the air's velocity (m/s, world x, y, z); drag acts on the bird's velocity
+            relative to it.
     """
 
     coefficient: float = 0.47
     diameter: float = 0.05
     air_density: float = 1.225
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         check_nonnegative("drag coefficient", self.coefficient)
         check_positive("bird diameter", self.diameter)
         check_nonnegative("air_density", self.air_density)
+        object.__setattr__(self, "wind", tuple(float(c) for c in check_wind("wind", self.wind)))
 
     def factor(self, mass: float) -> float:
-        """``k`` in ``a_drag = -k |v| v`` (1/m)."""
+        """``k`` in ``a_drag = -k |v - w| (v - w)`` (1/m)."""
         area = 0.25 * np.pi * self.diameter**2
         return 0.5 * self.air_density * self.coefficient * area / mass
 
@@ -84,10 +90,10 @@ def fly(
     """Fly a point mass from ``position`` (m) with ``velocity`` (m/s) until it lands at ``ground``
     (m), sampling its trajectory at ``samples`` evenly spaced times.
 
-    Without ``drag`` (or with a zero drag coefficient) the vacuum closed form is used, else
-    :func:`integrate_drag_flight`. The release must be at or above the ground; a bird released
-    on the ground moving down lands at once. A drag flight that fails raises
-    :class:`~physics.errors.SolverError`.
+    Without ``drag`` (or with a zero drag coefficient) the vacuum closed form is used (a wind
+    then has no effect), else :func:`integrate_drag_flight` in ``drag.wind``. The release
+    must be at or above the ground; a bird released on the ground moving down lands at once.
+    A drag flight that fails raises :class:`~physics.errors.SolverError`.
     """
     p0 = check_finite_array("release position", position, (3,))
     v0 = check_finite_array("release velocity", velocity, (3,))
@@ -100,7 +106,16 @@ def fly(
         raise ValueError(f"release position z must be at or above the ground ({ground} m)")
     if drag is None or drag.factor(mass) == 0.0:
         return _vacuum(p0, v0, max(h, 0.0), g, samples)
-    return _with_drag(p0, v0, ground, g, drag.factor(mass), samples)
+    return _with_drag(p0, v0, ground, g, drag.factor(mass), np.array(drag.wind), samples)
+
+
+def check_wind(field: str, wind) -> np.ndarray:
+    """``wind`` (m/s) as a finite horizontal 3-vector: an updraft could hold the bird up for
+    ever (and :func:`drag_flight_time_bound` assumes none)."""
+    w = check_finite_array(field, wind, (3,))
+    if w[2] != 0.0:
+        raise ValueError(f"{field} must be horizontal (its z component 0), got {w.tolist()}")
+    return w
 
 
 def vacuum_time_of_flight(vz: float, height: float, gravity: float = STANDARD_GRAVITY) -> float:
@@ -111,21 +126,24 @@ def vacuum_time_of_flight(vz: float, height: float, gravity: float = STANDARD_GR
     return 2.0 * height / (disc - vz) if height > 0.0 else 0.0
 
 
-def drag_flight_time_bound(velocity, height: float, gravity: float, k: float) -> float:
-    """An upper bound (s) on the flight time under quadratic drag ``a = -g z - k |v| v`` from
-    ``height`` (m) above the ground with ``velocity`` (m/s).
+def drag_flight_time_bound(
+    velocity, height: float, gravity: float, k: float, wind=(0.0, 0.0, 0.0)
+) -> float:
+    """An upper bound (s) on the flight time under quadratic drag ``a = -g z - k |u| u``, ``u =
+    v - w`` the velocity relative to a horizontal ``wind`` ``w`` (m/s), from ``height`` (m)
+    above the ground with ``velocity`` (m/s).
 
-    Drag only slows the rise, so it lasts at most ``w / g`` (``w`` the upward speed) and ends
-    at most ``H = height + w^2 / (2 g)`` high. The speed never exceeds ``S = max(|v0|, v_t)``
-    with ``v_t = sqrt(g / k)`` the terminal velocity (``d|v|/dt <= g - k |v|^2``), so the
-    falling speed ``u`` obeys ``du/dt >= g - k S u``: it grows at least as fast as in a
-    vertical fall with the constant drag rate ``k S``, which falls ``H`` within
-    ``H k S / g + 1 / (k S)``. For a light bird that is about ``H / v_t``, far longer than the
-    vacuum flight."""
+    Drag only slows the rise, so it lasts at most ``c / g`` (``c`` the upward speed) and ends
+    at most ``H = height + c^2 / (2 g)`` high. The relative speed never exceeds ``S = max(|u0|,
+    v_t)`` with ``v_t = sqrt(g / k)`` the terminal velocity (``d|u|/dt <= g - k |u|^2``, the
+    wind being steady), so the falling speed ``f`` obeys ``df/dt >= g - k S f``: it grows at
+    least as fast as in a vertical fall with the constant drag rate ``k S``, which falls ``H``
+    within ``H k S / g + 1 / (k S)``. For a light bird that is about ``H / v_t``, far longer
+    than the vacuum flight."""
     v = np.asarray(velocity, float)
     rise = max(float(v[2]), 0.0)
     apex = height + rise * rise / (2.0 * gravity)
-    top_speed = max(math.hypot(*v), math.sqrt(gravity / k))
+    top_speed = max(math.hypot(*(v - np.asarray(wind, float))), math.sqrt(gravity / k))
     rate = k * top_speed
     return rise / gravity + apex * rate / gravity + 1.0 / rate
 
@@ -184,26 +202,32 @@ def integrate_drag_flight(
     state,
     k: float,
     *,
+    wind=(0.0, 0.0, 0.0),
+    d_parameters=None,
     ground: float = 0.0,
     gravity: float = STANDARD_GRAVITY,
     samples: int = 0,
     rtol: float = FLIGHT_RTOL,
     atol: float = FLIGHT_ATOL,
 ) -> DragFlight:
-    """Integrate ``x'' = -g z_hat - k |v| v`` from ``state = [x, v]`` (m, m/s) until the height
-    ``x_z`` falls to ``ground`` (m); ``k`` (1/m) is :meth:`Drag.factor`.
+    """Integrate ``x'' = -g z_hat - k |u| u``, ``u = v - w`` the velocity relative to the
+    horizontal ``wind`` ``w`` (m/s), from ``state = [x, v]`` (m, m/s) until the height ``x_z``
+    falls to ``ground`` (m); ``k`` (1/m) is :meth:`Drag.factor`.
 
     ``state`` may carry ``m`` variational columns after its six entries, ``[dx; dv]`` (6 x m,
-    row-major), integrated beside the flight by ``d/dt (dx, dv) = (dv, A dv)`` with ``A = -k
-    (|v| I + v v^T / |v|)`` the drag's velocity Jacobian; they are error-controlled like the
-    flight. Steps are Dormand-Prince 5(4) with scipy's step-size control at ``rtol`` and
-    ``atol``; the landing is the first downward crossing of the ground, located on the crossing
-    step's quartic dense output to :data:`ROOT_TOLERANCE`. A release on the ground that is not
-    rising lands at once.
+    row-major): the first-order change of the flight under a change of its initial state by
+    ``[dx; dv]`` and of its parameters by ``d_parameters`` (4 x m, zero if None: rows 0-2 the
+    change of the wind, m/s, row 3 that of ``k``, 1/m). They are integrated beside the flight
+    by ``d/dt (dx, dv) = (dv, A (dv - dw) - |u| u dk)`` with ``A = -k (|u| I + u u^T / |u|)``
+    the drag's velocity Jacobian, and error-controlled like the flight. Steps are
+    Dormand-Prince 5(4) with scipy's step-size control at ``rtol`` and ``atol``; the landing
+    is the first downward crossing of the ground, located on the crossing step's quartic dense
+    output to :data:`ROOT_TOLERANCE`. A release on the ground that is not rising lands at once.
 
     Raises:
-        ValueError: a non-finite or misshapen state, a release below the ground, a
-            non-positive ``k``, ``gravity``, ``rtol`` or ``atol``, or negative ``samples``.
+        ValueError: a non-finite or misshapen state or ``d_parameters``, a release below the
+            ground, a wind that is not horizontal, a non-positive ``k``, ``gravity``, ``rtol``
+            or ``atol``, or negative ``samples``.
         SolverError: the flight did not reach the ground within :data:`TIME_BOUND_MARGIN`
             times :func:`drag_flight_time_bound`, or a step fell to round-off.
     """
@@ -213,9 +237,16 @@ def integrate_drag_flight(
     ground = check_finite("ground", ground)
     if y0[2] < ground:
         raise ValueError(f"flight state: release z must be at or above the ground ({ground} m)")
+    n_cols = (y0.size - 6) // 6
+    if d_parameters is None:
+        d_par = np.zeros((4, n_cols))
+    else:
+        d_par = check_finite_array("d_parameters", d_parameters, (4, n_cols))
     return _drag_flight(
         y0,
         check_positive("drag factor k", k),
+        check_wind("wind", wind),
+        np.ascontiguousarray(d_par),
         ground,
         check_positive("gravity", gravity),
         check_int_at_least("samples", samples, 0),
@@ -224,23 +255,25 @@ def integrate_drag_flight(
     )
 
 
-def _with_drag(p0, v0, ground, g, k, samples) -> Flight:
+def _with_drag(p0, v0, ground, g, k, wind, samples) -> Flight:
     # a release up to fly's round-off allowance below the ground starts on it
+    y0 = np.concatenate([p0, v0])
+    no_columns = np.zeros((4, 0))
     flight = _drag_flight(
-        np.concatenate([p0, v0]), k, min(ground, p0[2]), g, samples, FLIGHT_RTOL, FLIGHT_ATOL
+        y0, k, wind, no_columns, min(ground, p0[2]), g, samples, FLIGHT_RTOL, FLIGHT_ATOL
     )
     end, positions = flight.state, flight.states[:, :3].copy()
     return Flight(end[:3].copy(), flight.time, end[3:6].copy(), flight.t, positions)
 
 
-def _drag_flight(y0, k, ground, g, samples, rtol, atol) -> DragFlight:
+def _drag_flight(y0, k, wind, d_par, ground, g, samples, rtol, atol) -> DragFlight:
     """:func:`integrate_drag_flight` on checked arguments."""
     height = y0[2] - ground
     if height <= 0.0 and y0[5] <= 0.0:  # on the ground and not rising: lands at once
         return DragFlight(0.0, y0.copy(), np.zeros(samples), np.tile(y0, (samples, 1)), 0)
-    t_max = TIME_BOUND_MARGIN * drag_flight_time_bound(y0[3:6], height, g, k)
+    t_max = TIME_BOUND_MARGIN * drag_flight_time_bound(y0[3:6], height, g, k, wind)
     status, t_end, end, t, states, steps = _integrate(
-        y0, float(k), float(g), float(ground), float(t_max), float(rtol), float(atol), samples
+        y0, float(k), float(g), wind, d_par, float(ground), float(t_max), rtol, atol, samples
     )
     if status == _OUT_OF_TIME:
         raise SolverError(
@@ -256,27 +289,30 @@ def _drag_flight(y0, k, ground, g, samples, rtol, atol) -> DragFlight:
 
 
 @njit(cache=True)
-def _flow(y, k, g, out):
-    """``out = dy/dt`` of the flight ``y = [x, v]`` and of its variational columns."""
-    vx, vy, vz = y[3], y[4], y[5]
-    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-    out[0], out[1], out[2] = vx, vy, vz
-    out[3] = -k * speed * vx
-    out[4] = -k * speed * vy
-    out[5] = -g - k * speed * vz
+def _flow(y, k, g, wind, d_par, out):
+    """``out = dy/dt`` of the flight ``y = [x, v]`` in ``wind`` and of its variational columns,
+    whose parameter changes are ``d_par`` (4, m: wind, k)."""
+    out[0], out[1], out[2] = y[3], y[4], y[5]
+    ux, uy, uz = y[3] - wind[0], y[4] - wind[1], y[5] - wind[2]
+    speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+    out[3] = -k * speed * ux
+    out[4] = -k * speed * uy
+    out[5] = -g - k * speed * uz
     m = (y.size - 6) // 6
     for j in range(m):
         dvx, dvy, dvz = y[6 + 3 * m + j], y[6 + 4 * m + j], y[6 + 5 * m + j]
         out[6 + j], out[6 + m + j], out[6 + 2 * m + j] = dvx, dvy, dvz
-        # A dv = -k (|v| dv + v (v . dv) / |v|): both terms vanish with v
-        along = (vx * dvx + vy * dvy + vz * dvz) / speed if speed > 0.0 else 0.0
-        out[6 + 3 * m + j] = -k * (speed * dvx + vx * along)
-        out[6 + 4 * m + j] = -k * (speed * dvy + vy * along)
-        out[6 + 5 * m + j] = -k * (speed * dvz + vz * along)
+        dux, duy, duz = dvx - d_par[0, j], dvy - d_par[1, j], dvz - d_par[2, j]
+        dk = d_par[3, j]
+        # A du = -k (|u| du + u (u . du) / |u|): both terms vanish with u
+        along = (ux * dux + uy * duy + uz * duz) / speed if speed > 0.0 else 0.0
+        out[6 + 3 * m + j] = -k * (speed * dux + ux * along) - dk * speed * ux
+        out[6 + 4 * m + j] = -k * (speed * duy + uy * along) - dk * speed * uy
+        out[6 + 5 * m + j] = -k * (speed * duz + uz * along) - dk * speed * uz
 
 
 @njit(cache=True)
-def _initial_step(y0, f0, k, g, t_bound, rtol, atol, work):
+def _initial_step(y0, f0, k, g, wind, d_par, t_bound, rtol, atol, work):
     """scipy's ``select_initial_step`` (Hairer, Norsett and Wanner, II.4) for an order-4
     error estimate; ``work`` is scratch."""
     n = y0.size
@@ -291,7 +327,7 @@ def _initial_step(y0, f0, k, g, t_bound, rtol, atol, work):
     for i in range(n):
         work[i] = y0[i] + h0 * f0[i]
     f1 = np.empty(n)
-    _flow(work, k, g, f1)
+    _flow(work, k, g, wind, d_par, f1)
     d2 = 0.0
     for i in range(n):
         d2 += ((f1[i] - f0[i]) / (atol + abs(y0[i]) * rtol)) ** 2
@@ -304,7 +340,7 @@ def _initial_step(y0, f0, k, g, t_bound, rtol, atol, work):
 
 
 @njit(cache=True)
-def _rk_step(y, h, k, g, stages, y_new, work):
+def _rk_step(y, h, k, g, wind, d_par, stages, y_new, work):
     """One Dormand-Prince step of length ``h`` from ``y``, whose slope is ``stages[0]``; fills
     ``stages[1:]`` (the last is the slope at ``y_new``) and ``y_new``."""
     n_stages = stages.shape[0] - 1
@@ -314,13 +350,13 @@ def _rk_step(y, h, k, g, stages, y_new, work):
             for j in range(s):
                 total += _A[s, j] * stages[j, i]
             work[i] = y[i] + h * total
-        _flow(work, k, g, stages[s])
+        _flow(work, k, g, wind, d_par, stages[s])
     for i in range(y.size):
         total = 0.0
         for j in range(n_stages):
             total += _B[j] * stages[j, i]
         y_new[i] = y[i] + h * total
-    _flow(y_new, k, g, stages[n_stages])
+    _flow(y_new, k, g, wind, d_par, stages[n_stages])
 
 
 @njit(cache=True)
@@ -401,16 +437,17 @@ def _landing(block, h, ground):
 
 
 @njit(cache=True)
-def _integrate(y0, k, g, ground, t_max, rtol, atol, samples):
-    """Dormand-Prince steps from ``y0`` at t = 0 until the height falls through ``ground`` or
+def _integrate(y0, k, g, wind, d_par, ground, t_max, rtol, atol, samples):
+    """Dormand-Prince steps from ``y0`` at t = 0 (in ``wind``, the columns' parameter changes
+    ``d_par``) until the height falls through ``ground`` or
     ``t_max`` (s) passes. Returns the status, the time and state at the end, ``samples`` times
     evenly from 0 to the landing with their states on the dense output, and the step count."""
     n = y0.size
     n_stages = _B.size
     stages = np.empty((n_stages + 1, n))
     work, y, y_new = np.empty(n), y0.copy(), np.empty(n)
-    _flow(y, k, g, stages[0])
-    h_abs = _initial_step(y, stages[0], k, g, t_max, rtol, atol, work)
+    _flow(y, k, g, wind, d_par, stages[0])
+    h_abs = _initial_step(y, stages[0], k, g, wind, d_par, t_max, rtol, atol, work)
     # every accepted step's start and length, and its dense output, for the samples
     spans = np.empty((64 if samples else 0, 2))
     blocks = np.empty((spans.shape[0], 5 * n))
@@ -426,7 +463,7 @@ def _integrate(y0, k, g, ground, t_max, rtol, atol, samples):
             t_new = min(t + h_abs, t_max)
             h = t_new - t
             h_abs = h
-            _rk_step(y, h, k, g, stages, y_new, work)
+            _rk_step(y, h, k, g, wind, d_par, stages, y_new, work)
             error = _error_norm(y, y_new, h, stages, rtol, atol)
             if error < 1.0:
                 factor = _MAX_FACTOR

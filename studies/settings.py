@@ -20,15 +20,16 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import fields
 from types import NoneType, UnionType
-from typing import Any, get_args, get_type_hints
+from typing import Any, get_args, get_origin, get_type_hints
 
 __all__ = ["Kind", "coerce", "field_kinds", "parse_settings", "split_pair"]
 
-KINDS = (float, int, bool, str)
+KINDS = (float, int, bool, str, tuple)  # tuple: of floats, e.g. a vector in m/s
 
 
 class Kind(tuple):
-    """A field's value type (float, int, bool or str) and whether it may be None."""
+    """A field's value type (float, int, bool, str or tuple of floats) and whether it may be
+    None."""
 
     __slots__ = ()
 
@@ -45,7 +46,13 @@ class Kind(tuple):
 
     def describe(self) -> str:
         """What the field takes, for error messages."""
-        text = {bool: "true or false", int: "an integer", float: "a number", str: "text"}[self.type]
+        text = {
+            bool: "true or false",
+            int: "an integer",
+            float: "a number",
+            str: "text",
+            tuple: "numbers separated by commas",
+        }[self.type]
         return f"{text}, or none" if self.optional else text
 
 
@@ -61,6 +68,8 @@ def field_kinds(params: type, extra: Mapping[str, type] | None = None) -> dict[s
             optional = NoneType in args
             rest = [a for a in args if a is not NoneType]
             hint = rest[0] if len(rest) == 1 else hint
+        if get_origin(hint) is tuple and set(get_args(hint)) == {float}:
+            hint = tuple
         if hint not in KINDS:
             raise TypeError(f"{params.__name__}.{f.name}: unsupported settings type {hint!r}")
         kinds[f.name] = Kind(hint, optional)
@@ -94,6 +103,9 @@ def coerce(name: str, kind: Kind | type, value: Any) -> Any:
         return float(value)
     if kind.type is str and isinstance(value, str):
         return value
+    if kind.type is tuple and isinstance(value, list | tuple):
+        if all(isinstance(c, int | float) and not isinstance(c, bool) for c in value):
+            return tuple(float(c) for c in value)
     raise ValueError(f"{name} takes {kind.type.__name__} values, got {value!r}: {kind.describe()}")
 
 
@@ -126,6 +138,8 @@ def _parse(name: str, kind: Kind, text: str) -> Any:
             raise ValueError(f"{name} takes true or false, got {text!r}")
         return text.lower() == "true"
     try:
+        if kind.type is tuple:
+            return tuple(float(part) for part in text.strip("()[]").split(","))
         return float(text)
     except ValueError:
         raise ValueError(

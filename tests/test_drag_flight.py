@@ -186,9 +186,10 @@ def dormand_prince_steps(y0, k: float, h: float, n_steps: int):
     estimate ``h sum_j E_j k_j``."""
     y, y_new, work = y0.copy(), np.empty(6), np.empty(6)
     stages = np.empty((flight_module._B.size + 1, 6))
-    flight_module._flow(y, k, G, stages[0])
+    still, no_columns = np.zeros(3), np.zeros((4, 0))
+    flight_module._flow(y, k, G, still, no_columns, stages[0])
     for _ in range(n_steps):
-        flight_module._rk_step(y, h, k, G, stages, y_new, work)
+        flight_module._rk_step(y, h, k, G, still, no_columns, stages, y_new, work)
         estimate = h * (flight_module._E @ stages)
         y[:] = y_new
         stages[0] = stages[-1]
@@ -316,3 +317,125 @@ def test_release_on_the_ground_not_rising_lands_at_once():
     assert flight.time == 0.0 and flight.steps == 0
     np.testing.assert_array_equal(flight.state, y0)
     np.testing.assert_array_equal(flight.states, np.tile(y0, (4, 1)))
+
+
+# ---------------------------------------------------------------------------------- wind
+def wind_reference(y0, k: float, wind, g: float = G):
+    """Landing state and time of x'' = -g z - k |v - w| (v - w) by DOP853, written apart from
+    the engine."""
+    w = np.asarray(wind, float)
+
+    def rhs(_t, y):
+        u = y[3:] - w
+        a = -k * math.sqrt(u @ u) * u
+        a[2] -= g
+        return np.concatenate([y[3:], a])
+
+    def ground_hit(_t, y):
+        return y[2]
+
+    ground_hit.terminal = True
+    ground_hit.direction = -1
+    sol = solve_ivp(rhs, (0.0, 1e3), y0, method="DOP853", events=ground_hit, rtol=3e-14, atol=1e-15)
+    assert sol.status == 1
+    return sol.y_events[0][0], float(sol.t_events[0][0])
+
+
+@pytest.mark.parametrize("wind", [(3.0, 0.0, 0.0), (-3.0, 2.0, 0.0), (0.0, -2.5, 0.0)])
+def test_wind_flight_matches_dop853(wind):
+    y0 = state([0.0, 0.0, 0.8], [18.0, 1.0, 12.0])
+    flight = integrate_drag_flight(y0, K / 10, wind=wind)
+    end, t_end = wind_reference(y0, K / 10, wind)
+    assert flight.time == pytest.approx(t_end, rel=1e-9)
+    np.testing.assert_allclose(flight.state, end, rtol=0.0, atol=1e-8)
+
+
+def test_bird_moving_with_the_wind_drifts_with_it_and_drops_as_in_still_air():
+    """Released at the wind's velocity, the horizontal relative velocity starts at zero and
+    stays so: x = x0 + w t, and z follows the still-air drop h - ln cosh(sqrt(g k) t) / k."""
+    h, w = 4.0, np.array([2.5, -1.5, 0.0])
+    gk = math.sqrt(G * K)
+    flight = integrate_drag_flight(state([0.3, 0.1, h], w), K, wind=w, samples=120)
+    t = flight.t
+    np.testing.assert_allclose(flight.states[:, 0], 0.3 + w[0] * t, atol=1e-12)
+    np.testing.assert_allclose(flight.states[:, 1], 0.1 + w[1] * t, atol=1e-12)
+    np.testing.assert_allclose(flight.states[:, 2], h - np.log(np.cosh(gk * t)) / K, atol=1e-9)
+    assert flight.time == pytest.approx(math.acosh(math.exp(K * h)) / gk, rel=1e-11)
+
+
+def test_strong_drag_carries_the_bird_at_the_wind_speed():
+    """Under strong drag the horizontal relative velocity relaxes at about sqrt(g k) per second:
+    after a long fall the bird moves across the ground at the wind's velocity."""
+    w = np.array([-2.0, 1.0, 0.0])
+    flight = integrate_drag_flight(state([0.0, 0.0, 6.0], [15.0, 0.0, 3.0]), 5.0, wind=w)
+    assert flight.time * math.sqrt(G * 5.0) > 30.0
+    np.testing.assert_allclose(flight.state[3:5], w[:2], atol=1e-9)
+    assert flight.state[5] == pytest.approx(-math.sqrt(G / 5.0), rel=1e-9)
+
+
+def test_wind_is_still_air_seen_from_a_frame_moving_with_it():
+    """Galilean check: the flight in a steady horizontal wind w from velocity v is the flight in
+    still air from v - w, shifted by w t (the ground is the same plane in both frames)."""
+    w = np.array([2.0, -3.0, 0.0])
+    y0 = state([0.0, 0.0, 1.0], [16.0, 2.0, 10.0])
+    windy = integrate_drag_flight(y0, 0.02, wind=w, samples=50)
+    still = integrate_drag_flight(state(y0[:3], y0[3:] - w), 0.02, samples=50)
+    assert windy.time == pytest.approx(still.time, rel=1e-10)
+    np.testing.assert_allclose(
+        windy.states[:, :3], still.states[:, :3] + np.outer(windy.t, w), atol=1e-9
+    )
+    np.testing.assert_allclose(windy.state[3:], still.state[3:] + w, atol=1e-9)
+
+
+def test_no_wind_is_still_air_and_fly_passes_the_wind_on():
+    y0 = state([0.0, 0.0, 1.0], [16.0, 2.0, 10.0])
+    np.testing.assert_array_equal(
+        integrate_drag_flight(y0, 0.02, wind=np.zeros(3)).state,
+        integrate_drag_flight(y0, 0.02).state,
+    )
+    drag = Drag(wind=(1.5, -0.5, 0.0))
+    bird = fly(y0[:3], y0[3:], mass=0.02, drag=drag)
+    end, _ = wind_reference(y0, drag.factor(0.02), drag.wind)
+    np.testing.assert_allclose(bird.landing_point, end[:3], atol=1e-9)
+    # without drag the wind does nothing
+    vacuum = fly(y0[:3], y0[3:], drag=Drag(coefficient=0.0, wind=(3.0, 0.0, 0.0)))
+    np.testing.assert_array_equal(vacuum.landing_point, fly(y0[:3], y0[3:]).landing_point)
+
+
+def test_variational_columns_match_central_differences_in_state_wind_and_k():
+    """Columns for the release state, the wind and k against central differences of flights
+    (the landing point moved to the ground with the landing time's change -dz / v_z)."""
+    k, w = 0.03, np.array([1.5, -2.0, 0.0])
+    y0 = state([0.0, 0.0, 1.2], [14.0, 3.0, 9.0])
+    # columns: v0_x, x0_z, wind_x, wind_y, k
+    d_state = np.zeros((6, 5))
+    d_state[3, 0], d_state[2, 1] = 1.0, 1.0
+    d_par = np.zeros((4, 5))
+    d_par[0, 2], d_par[1, 3], d_par[3, 4] = 1.0, 1.0, 1.0
+    flight = integrate_drag_flight(
+        np.concatenate([y0, d_state.ravel()]), k, wind=w, d_parameters=d_par
+    )
+    end = flight.state
+    cols = end[6:].reshape(6, 5)
+    exact = cols[:2] + np.outer(end[3:5], -cols[2] / end[5])
+
+    def landing(y, wind, kk):
+        return integrate_drag_flight(y, kk, wind=wind, rtol=1e-13, atol=1e-14).state[:2]
+
+    steps = [1e-4, 1e-4, 1e-4, 1e-4, 1e-6]
+    for j, step in enumerate(steps):
+        dy, dw, dk = d_state[:, j] * step, d_par[:3, j] * step, d_par[3, j] * step
+        fd = (landing(y0 + dy, w + dw, k + dk) - landing(y0 - dy, w - dw, k - dk)) / (2 * step)
+        np.testing.assert_allclose(exact[:, j], fd, rtol=1e-6, atol=1e-7)
+
+
+def test_bad_wind_names_the_field():
+    y0 = state([0.0, 0.0, 1.0], [10.0, 0.0, 10.0])
+    with pytest.raises(ValueError, match="wind must be horizontal"):
+        integrate_drag_flight(y0, K, wind=(0.0, 0.0, 1.0))
+    with pytest.raises(ValueError, match="wind must be finite"):
+        Drag(wind=(math.nan, 0.0, 0.0))
+    with pytest.raises(ValueError, match="wind must have shape"):
+        Drag(wind=(1.0, 0.0))
+    with pytest.raises(ValueError, match="d_parameters must have shape"):
+        integrate_drag_flight(np.r_[y0, np.zeros(6)], K, d_parameters=np.zeros((4, 2)))

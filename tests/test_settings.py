@@ -73,3 +73,10 @@ def test_split_and_coerce():
         coerce("n", int, float("inf"))
     with pytest.raises(ValueError, match="flag takes bool values"):
         coerce("flag", bool, 1)
+
+
+def test_a_vector_setting_takes_comma_separated_numbers():
+    assert parse_settings(["wind=2.5, -1,0"], YParams) == {"wind": (2.5, -1.0, 0.0)}
+    assert coerce("wind", field_kinds(YParams)["wind"], [1, 2, 0]) == (1.0, 2.0, 0.0)
+    with pytest.raises(ValueError, match="wind takes tuple values"):
+        parse_settings(["wind=east"], YParams)

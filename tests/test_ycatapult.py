@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from catapult_cli.main import main
+from physics.flight import Drag, fly
 from physics.launch import numbers_in
 from physics.scenes.ycatapult import (
     DEFAULT_PRESET,
@@ -338,6 +339,21 @@ def test_drag_shortens_the_flight(garden):
     assert 0.0 < r.range < garden.result.range
 
 
+def test_wind_acts_on_the_flight_alone(garden):
+    """The wind leaves the release as it is; its flight is the drag flight in that wind (a tail
+    wind carries the bird further, a cross wind sideways)."""
+    still = YCatapult(REALISTIC.with_values(drag=True)).launch(PULL, ANGLE)
+    params = REALISTIC.with_values(drag=True, wind=(3.0, -2.0, 0.0))
+    r = YCatapult(params).launch(PULL, ANGLE)
+    assert r.status == "ok"
+    assert r.release_velocity == pytest.approx(still.release_velocity, rel=1e-12)
+    drag = Drag(params.drag_coefficient, params.bird_diameter, params.air_density, params.wind)
+    flight = fly(r.release_position, r.release_velocity, mass=params.bird_mass, drag=drag)
+    assert r.range == pytest.approx(flight.landing_point[0], abs=1e-12)
+    assert r.lateral == pytest.approx(flight.landing_point[1], abs=1e-12)
+    assert r.range > still.range and r.lateral < still.lateral - 0.01
+
+
 def test_garden_catapult_launches_forwards(garden):
     r = garden.result
     assert r.range > 10.0
@@ -388,6 +404,10 @@ def test_bad_launch_input_raises_naming_the_field(pull, angle, yaw, field):
         ({"dt": 0.0}, "dt"),
         ({"drag": "yes"}, "drag"),
         ({"foo": 1.0}, "foo"),
+        ({"drag": True, "wind": (1.0, 0.0, 0.5)}, "wind must be horizontal"),
+        ({"drag": True, "wind": (math.inf, 0.0, 0.0)}, "wind"),
+        ({"drag": True, "wind": (1.0, 0.0)}, "wind"),
+        ({"wind": (0.0, 2.0, 0.0)}, "wind .* needs drag=True"),
     ],
 )
 def test_bad_parameters_raise_naming_the_field(changes, field):

@@ -87,7 +87,7 @@ import numpy as np
 
 from physics.dynamics import Event, integrate
 from physics.errors import SolverError
-from physics.flight import Drag, fly
+from physics.flight import Drag, check_wind, fly
 from physics.launch import LaunchResult
 from physics.materials import LATEX, WOOD, Material
 from physics.model import Model
@@ -140,6 +140,9 @@ class YParams(SceneParams):
             the neo-Hookean law (valid to stretches of about 3-4, see physics/stretching.py).
         prestretch: string strain when tied between the unloaded tips; > 0 for "cable".
         bird_mass: kg. bird_diameter: m (for drag).
+        wind: a steady horizontal wind in the flight (m/s; x downrange, so positive is a tail
+            wind, y cross, z must be 0); the drag acts on the air-relative velocity, so a wind
+            needs ``drag=True``.
         stem_nodes, arm_nodes, string_nodes: nodes per rod (string: odd, its middle is the pouch).
         dt: 5 ms by default.
 
@@ -173,6 +176,7 @@ class YParams(SceneParams):
     stem_nodes: int = 9
     arm_nodes: int = 11
     string_nodes: int = 31
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
     dt: float = field(default=5e-3, kw_only=True)
 
     def __post_init__(self) -> None:
@@ -213,6 +217,13 @@ class YParams(SceneParams):
         check_int_at_least("string_nodes", self.string_nodes, 3)
         if self.string_nodes % 2 == 0:
             raise ValueError(f"string_nodes must be odd (the pouch), got {self.string_nodes}")
+        wind = tuple(float(c) for c in check_wind("wind", self.wind))
+        object.__setattr__(self, "wind", wind)
+        if any(wind) and not self.drag:
+            raise ValueError(
+                f"wind {list(wind)} m/s needs drag=True: without drag the wind does not act on "
+                "the bird"
+            )
 
     def with_fidelity(self, level: str) -> YParams:
         """As :meth:`SceneParams.with_fidelity`, and ``"cable"``: the string as a tension-only
@@ -685,7 +696,9 @@ class YCatapult:
             result.status = "failed"
             result.message = f"the bird separated below the ground (z = {pos[2]:.3g} m)"
             return
-        drag = Drag(p.drag_coefficient, p.bird_diameter, p.air_density) if p.drag else None
+        drag = None
+        if p.drag:
+            drag = Drag(p.drag_coefficient, p.bird_diameter, p.air_density, wind=p.wind)
         try:
             flight = fly(pos, vel, mass=p.bird_mass, drag=drag, ground=0.0, gravity=p.gravity)
         except SolverError as exc:
