@@ -77,7 +77,7 @@ class YCatapultMultiShotEnv(YCatapultEnv):
     Every shot is rewarded. ``reward_type="distance"`` (default): minus the miss distance (m),
     as ``YCatapult-v0`` (saturating beyond the miss scale ``C = R + 10`` m). ``"shaped"``:
     ``YCatapult-v0``'s shaped reward minus 1, i.e. 0 on a hit and ``exp(-(d - r) / r) - 1``
-    beyond, in (-1, 0]: every shot that misses costs, so that ending the episode by a hit
+    beyond, in [-1, 0]: every shot that misses costs, so that ending the episode by a hit
     pays (with the one-shot env's positive reward, missing would pay more shots). A failed
     launch gets the one-shot env's penalty, ``-(2 C + 10)`` m for ``"distance"``, ``-1 - 1 =
     -2`` for ``"shaped"``: below every completed shot.
@@ -213,14 +213,16 @@ class YCatapultMultiShotEnv(YCatapultEnv):
         self.observation_space = spaces.Box(
             low.astype(np.float32), high.astype(np.float32), dtype=np.float32
         )
-        self.hidden: dict[str, float] = self._nominal_hidden()
+        self.hidden: dict[str, float] = self.nominal_hidden
         self._slots = np.zeros((self.max_shots, self.slot_size))
         self._shots = 0
         self._over = False
 
     # ------------------------------------------------------------------ hidden parameters
-    def _nominal_hidden(self) -> dict[str, float]:
-        """The preset's band modulus and bird mass, no wind."""
+    @property
+    def nominal_hidden(self) -> dict[str, float]:
+        """The nominal values of the hidden parameters: the preset's band modulus (Pa) and
+        bird mass (kg), no wind (m/s)."""
         p = self.params
         return {
             "string_youngs_modulus": float(p.string_youngs_modulus),
@@ -231,7 +233,7 @@ class YCatapultMultiShotEnv(YCatapultEnv):
 
     def hidden_bounds(self) -> dict[str, tuple[float, float]]:
         """The physical range of each hidden parameter's prior (Pa, kg, m/s)."""
-        nominal = self._nominal_hidden()
+        nominal = self.nominal_hidden
         bounds = {}
         for name, (lo, hi) in self.priors.items():
             if name in ("tail_wind", "cross_wind"):
