@@ -28,6 +28,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from agents import records
 from agents.base import AimProblem
 from agents.multishot import AdjustFireSolver, MultiShotSolver, run_episode
 from agents.records import ResultsTable
@@ -39,6 +40,7 @@ __all__ = [
     "HELD_OUT_SEED",
     "METHOD_NAMES",
     "make_method",
+    "read_rows",
     "register",
     "report",
     "run",
@@ -123,6 +125,12 @@ def run(
                 progress(solver.name, count + 1, len(todo))
         done = {rows.key_of(row): row for row in rows.rows}
     return [done[(m.name, i)] for m in methods for i in range(episodes)]
+
+
+def read_rows(path: str | Path) -> list[dict[str, Any]]:
+    """The rows of an episodes file (none if it does not exist), without writing to it; a last
+    line cut short by an interruption is left out."""
+    return records.read_rows(path)
 
 
 # ---------------------------------------------------------------------------------- reporting
