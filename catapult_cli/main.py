@@ -683,7 +683,7 @@ def _evaluate_multishot(args: argparse.Namespace) -> int:
     env_id = args.env_id or ENV_ID
     env_kwargs = parse_env_kwargs(args.env_kwargs)
     env = gym.make(env_id, **env_kwargs)
-    methods = [make_method(name) for name in _method_names(args.methods, DEFAULT_METHODS)]
+    methods = [make_method(name, env) for name in _method_names(args.methods, DEFAULT_METHODS)]
     from studies.progress import ProgressBar
 
     bar = ProgressBar("evaluate", "episode", enabled=not args.no_progress)

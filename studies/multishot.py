@@ -17,7 +17,8 @@ mean shots to a hit (over the episodes that hit), and the solver's simulations a
 per episode.
 
 Methods are named by :data:`METHOD_NAMES` entries; :func:`register` adds a factory under a new
-name. Units: m, s.
+name (it gets the unwrapped environment, e.g. to read its priors, ``env.hidden_bounds()``).
+Units: m, s.
 """
 
 from __future__ import annotations
@@ -55,25 +56,26 @@ RESULTS = "episodes.jsonl"
 SHOTS_CSV = "shots.csv"
 HIGH_QUANTILE = 0.9
 
-Factory = Callable[[], MultiShotSolver]
+Factory = Callable[[Any], MultiShotSolver]  # the unwrapped env -> its solver
 _FACTORIES: dict[str, Factory] = {
-    "adjust_aimpoint": lambda: AdjustFireSolver("aimpoint"),
-    "adjust_broyden": lambda: AdjustFireSolver("broyden"),
+    "adjust_aimpoint": lambda _: AdjustFireSolver("aimpoint"),
+    "adjust_broyden": lambda _: AdjustFireSolver("broyden"),
 }
 METHOD_NAMES = tuple(_FACTORIES)
 DEFAULT_METHODS = ("adjust_aimpoint", "adjust_broyden")
 
 
 def register(name: str, factory: Factory) -> None:
-    """Make ``name`` a method: ``factory()`` builds its solver (named ``name`` in the table)."""
+    """Make ``name`` a method: ``factory(env)`` builds its solver for the unwrapped multi-shot
+    env (named ``name`` in the table)."""
     _FACTORIES[name] = factory
 
 
-def make_method(name: str) -> MultiShotSolver:
-    """The solver of the method ``name``, named so in the table."""
+def make_method(name: str, env: Any) -> MultiShotSolver:
+    """The solver of the method ``name`` for ``env`` (wrapped or not), named so in the table."""
     if name not in _FACTORIES:
         raise ValueError(f"unknown multi-shot method {name!r}; valid: {sorted(_FACTORIES)}")
-    solver = _FACTORIES[name]()
+    solver = _FACTORIES[name](env.unwrapped)
     solver.name = name
     return solver
 

@@ -103,7 +103,7 @@ def test_unknown_adjustment_and_method_are_value_errors():
     with pytest.raises(ValueError, match="adjustment must be one of"):
         AdjustFireSolver("bracket")
     with pytest.raises(ValueError, match="unknown multi-shot method"):
-        multishot.make_method("oracle")
+        multishot.make_method("oracle", None)
 
 
 def test_evaluate_multishot_writes_the_table_and_resumes(tmp_path, capsys, monkeypatch):
