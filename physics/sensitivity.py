@@ -47,12 +47,21 @@ directions at once (a sensitivity matrix ``S``, n_dofs x k, one column per direc
    is located) has the interpolated sensitivity, its twist with the same holonomy
    (:func:`interpolated_sensitivity`).
 
+5. Parameters. A direction may also change the model itself: its masses (``dM``, the diagonal
+   of the mass matrix, with the dead load's share ``dM g`` through the dead-load change), or its
+   stiffness, ``d grad E / dp`` at fixed coordinates (:func:`modulus_derivative`: a rod's springs
+   are all proportional to its Young's modulus). The equilibrium then solves ``K S = -dR/dp``
+   (prescribed nodes fixed, :func:`hold_sensitivity`'s ``d_residual``) and each step gains
+   ``- dM (c y - c y_tilde) - d grad E(y) / dp`` on its right-hand side, ``c (y - y_tilde)`` being
+   the step's inertial acceleration.
+
 The sensitivities are the derivatives of the exact step map at the converged states: they need
 no tight Newton tolerances, unlike finite differences of the solver's output.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 
 import numpy as np
@@ -71,6 +80,7 @@ __all__ = [
     "hold_sensitivity",
     "initial_acceleration",
     "interpolated_sensitivity",
+    "modulus_derivative",
     "pull_sensitivity",
     "step_coefficients",
     "tangent_variation",
@@ -80,14 +90,23 @@ __all__ = [
 SUPPORTED_SCHEMES = ("implicit_euler", "implicit_midpoint", "newmark")
 # The change of a step's dead load (N per unit of each direction, (n_dofs, k)) at a time (s).
 LoadDerivative = Callable[[float], np.ndarray]
+# (coordinates y, the state its frames are transported from) -> the change (n_dofs, k) of the
+# elastic gradient grad E(y) at fixed y, N per unit of each direction.
+ElasticDerivative = Callable[[np.ndarray, RodState], np.ndarray]
 
 
 # ---------------------------------------------------------------------------------- hold
 def hold_sensitivity(
-    model: Model, state: RodState, node: int, d_position: np.ndarray
+    model: Model,
+    state: RodState,
+    node: int,
+    d_position: np.ndarray,
+    d_residual: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Sensitivity (n_dofs, k) of a static equilibrium ``state`` to the prescribed position of
-    ``node`` moving by the columns of ``d_position`` (3, k), in m per unit of each column.
+    ``node`` moving by the columns of ``d_position`` (3, k), in m per unit of each column, and
+    to parameters that change the equilibrium's residual ``R = grad E - f`` at fixed
+    coordinates by the columns of ``d_residual`` (n_dofs, k; N per unit, or None).
 
     ``node`` must be free in ``model`` (its rows are replaced by the prescription here). Also
     returns the band of the stiffness ``K`` at ``state`` (node free), for the accelerations.
@@ -102,6 +121,9 @@ def hold_sensitivity(
         jac.ab[jac.offset + i - cols, cols] = 0.0
         jac.ab[jac.offset, i] = 1.0
     rhs = np.zeros((n, d_position.shape[1]))
+    if d_residual is not None:
+        rhs -= d_residual
+        rhs[model.fixed] = 0.0
     rhs[dofs] = d_position
     return jac.solve(rhs), stiffness
 
@@ -132,17 +154,72 @@ def pull_sensitivity(
 
 
 def initial_acceleration(
-    model: Model, stiffness: np.ndarray, dq: np.ndarray, d_load: np.ndarray | None = None
+    model: Model,
+    stiffness: np.ndarray,
+    dq: np.ndarray,
+    d_load: np.ndarray | None = None,
+    *,
+    d_elastic: np.ndarray | None = None,
+    d_mass: np.ndarray | None = None,
+    acceleration: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Sensitivity of the acceleration ``(f - grad E) / M`` of a state at rest (Newmark's
-    ``a_0``), for coordinate sensitivities ``dq`` and a dead-load change ``d_load`` (N)."""
+    """Sensitivity of the acceleration ``a = (f - grad E) / M`` of a state at rest (Newmark's
+    ``a_0``), for coordinate sensitivities ``dq``, a dead-load change ``d_load`` (N), a change
+    ``d_elastic`` of ``grad E`` at fixed coordinates (N) and ``d_mass`` of the mass diagonal
+    (kg; then ``acceleration`` is ``a``), all (n_dofs, k)."""
     force = -band_matmul(stiffness, model.half_width, dq)
     if d_load is not None:
         force += d_load
+    if d_elastic is not None:
+        force -= d_elastic
+    if d_mass is not None:
+        force -= d_mass * acceleration[:, None]
     free = ~model.fixed
     da = np.zeros_like(dq)
     da[free] = force[free] / model.mass[free, None]
     return da
+
+
+def modulus_derivative(model: Model, rods: list[int]) -> ElasticDerivative:
+    """``d grad E / dE_mod`` (n_dofs, 1; N/Pa) at fixed coordinates, for the Young's modulus
+    ``E_mod`` shared by the rods ``rods`` (indices into the model's network) at a fixed Poisson
+    ratio: their stretching ``EA``, bending ``EI`` and twisting ``GJ`` springs are all
+    proportional to it, so the derivative is the elastic gradient of a copy of the model that
+    keeps only their springs, each divided by ``E_mod``.
+
+    Raises ValueError if a joint spring involves one of the rods (a joint's stiffness is not
+    proportional to one rod's modulus) or the rods' moduli differ.
+    """
+    network = model.network
+    moduli = {network.rods[r].material.youngs_modulus for r in rods}
+    if len(moduli) != 1:
+        raise ValueError(f"the rods {rods} must share one Young's modulus, got {sorted(moduli)}")
+    e_mod = moduli.pop()
+    edges = np.concatenate([model.rod_edges[r] for r in rods])
+    ours = np.zeros(model.n_edges, dtype=np.bool_)
+    ours[edges] = True
+    joint_edges = model.st_edges[model.n_regular :]
+    if ours[joint_edges].any():
+        raise ValueError(
+            f"a joint spring involves the rods {rods}: its stiffness is not proportional to "
+            "their modulus (use rods without bending, e.g. a cable)"
+        )
+    share = copy.copy(model)
+    real = ours[: model.axial_stiffness.size]  # (ghost edges have no stretching spring)
+    share.axial_stiffness = np.where(real, model.axial_stiffness / e_mod, 0.0)
+    stencil = np.zeros(model.n_stencils, dtype=np.bool_)
+    stencil[: model.n_regular] = ours[model.st_edges[: model.n_regular]].all(axis=1)
+    mask = stencil if model.bend_k.ndim == 1 else stencil[:, None]
+    share.bend_k = np.where(mask, model.bend_k / e_mod, 0.0)
+    if not model.planar:
+        share.twist_k = np.where(stencil, model.twist_k / e_mod, 0.0)
+    share.joint_h = np.zeros_like(model.joint_h)
+    no_load = np.zeros(model.n_dofs)
+
+    def derivative(y: np.ndarray, source: RodState) -> np.ndarray:
+        return share.assemble(y, source, dead_load=no_load).residual[:, None]
+
+    return derivative
 
 
 # ---------------------------------------------------------------------------------- steps
@@ -156,6 +233,9 @@ class StepSensitivity:
         d_load: None (the dead load does not depend on the directions) or ``d_load(t)``, the
             change (n_dofs, k; N) of the dead load applied at time ``t`` (s), where the scheme
             evaluates a step's loads.
+        d_mass: None or the change (n_dofs, k; kg) of the mass diagonal (module docstring, 5.).
+        d_elastic: None or the change of the elastic gradient at fixed coordinates
+            (:data:`ElasticDerivative`).
 
     Attributes:
         dq, dv, da: sensitivities (n_dofs, k) of the current state's coordinates, rates and
@@ -171,9 +251,12 @@ class StepSensitivity:
         dv: np.ndarray,
         da: np.ndarray,
         d_load: LoadDerivative | None = None,
+        d_mass: np.ndarray | None = None,
+        d_elastic: ElasticDerivative | None = None,
     ) -> None:
         self.model = model
         self.d_load = d_load
+        self.d_mass, self.d_elastic = d_mass, d_elastic
         self.dq, self.dv, self.da = dq, dv, da
         self.last: tuple | None = None
         self._jac = model.new_jacobian()
@@ -188,6 +271,8 @@ class StepSensitivity:
         rhs = model.mass[:, None] * (c * self.dq + c_v * self.dv + c_a * self.da)
         if self.d_load is not None:
             rhs += self.d_load(old.time + stepper.load_fraction * dt)
+        if self.d_mass is not None or self.d_elastic is not None:
+            rhs -= self._parameter_terms(name, old, new, c, c_v, c_a)
         if not model.planar:
             midpoint = name == "implicit_midpoint"
             t_y = edge_tangents(model, 0.5 * (old.q + new.q)) if midpoint else new.tangents
@@ -206,6 +291,19 @@ class StepSensitivity:
                 transport_holonomy(old.tangents, new.tangents, dt_old, dt_new)
             )
         self.dq, self.dv, self.da = dq_new, dv_new, da_new
+
+    def _parameter_terms(self, name, old, new, c, c_v, c_a) -> np.ndarray:
+        """``dM (c y - c y_tilde) + d grad E(y) / dp`` of a step from ``old`` to ``new``."""
+        y = 0.5 * (old.q + new.q) if name == "implicit_midpoint" else new.q
+        terms = np.zeros_like(self.dq)
+        if self.d_mass is not None:
+            inertia = c * (y - old.q) - c_v * old.v
+            if c_a:
+                inertia -= c_a * old.a
+            terms += self.d_mass * inertia[:, None]
+        if self.d_elastic is not None:
+            terms += self.d_elastic(y, old)
+        return terms
 
     def twist_vector(self, angles: np.ndarray) -> np.ndarray:
         """Per-edge angles (n_edges, k) on the free twist DOFs of a DOF vector (n_dofs, k)."""

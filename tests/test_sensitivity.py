@@ -35,6 +35,7 @@ from physics.sensitivity import (
     StepSensitivity,
     edge_tangents,
     hold_sensitivity,
+    modulus_derivative,
     transport_holonomy,
 )
 from physics.state import RodState
@@ -306,6 +307,86 @@ def test_release_time_sensitivity_matches_fd():
         fd_vel = (np.array(hi.release_velocity) - lo.release_velocity) / (2 * h)
         assert sens.release_time[j] == pytest.approx(fd_time, rel=1e-4, abs=1e-6)
         assert np.abs(sens.release_velocity[:, j] - fd_vel).max() < 1e-4 * np.abs(fd_vel).max()
+
+
+# ---------------------------------------------------------------------------------- parameters
+def landing_after(params, action) -> np.ndarray:
+    result = YCatapult(params).launch(*action)
+    assert result.status == "ok", result.message
+    return np.array([result.range, result.lateral])
+
+
+def changed(params, name: str, delta: float):
+    """``params`` with the parameter ``name`` (a field, or a wind component) moved by ``delta``."""
+    if name.startswith("wind_"):
+        wind = list(params.wind)
+        wind["xy".index(name[-1])] += delta
+        return params.with_values(wind=tuple(wind))
+    return params.with_values(**{name: getattr(params, name) + delta})
+
+
+def parameter_fd(params, action, names) -> np.ndarray:
+    """Central differences of the landing over the parameters, each with a relative step of
+    1e-5 (the wind 1e-4 m/s)."""
+    columns = []
+    for name in names:
+        step = 1e-4 if name.startswith("wind_") else 1e-5 * getattr(params, name)
+        hi = landing_after(changed(params, name, step), action)
+        lo = landing_after(changed(params, name, -step), action)
+        columns.append((hi - lo) / (2 * step))
+    return np.column_stack(columns)
+
+
+@pytest.mark.parametrize("scheme", ["implicit_midpoint", "newmark"])
+def test_parameter_jacobian_matches_fd(scheme):
+    """The realistic preset (cable band, drag) in a wind: the landing's derivatives with respect
+    to the band's modulus, the bird's mass and the wind within 1e-4 relative of central
+    differences; asking for them leaves the action Jacobian as it is (to the flight's
+    tolerance: its steps are error-controlled over all the columns)."""
+    params = REALISTIC.with_values(scheme=scheme, wind=(1.5, -1.0, 0.0))
+    scene = YCatapult(params)
+    sens = launch_sensitivities(scene, *ACTION, parameters=True)
+    assert sens.parameters == ("string_youngs_modulus", "bird_mass", "wind_x", "wind_y")
+    plain = launch_sensitivities(scene, *ACTION)
+    assert plain.parameters == () and plain.parameter_jacobian.shape == (2, 0)
+    np.testing.assert_allclose(sens.jacobian, plain.jacobian, rtol=1e-8, atol=0.0)
+    fd = parameter_fd(params, ACTION, sens.parameters)
+    assert relative_difference(sens.parameter_jacobian, fd) < 1e-4
+    # a heavier stone flies further against the same drag; a tail wind carries it further
+    assert sens.parameter_jacobian[0, 2] > 0.05 and sens.parameter_jacobian[1, 3] > 0.05
+
+
+def test_parameter_jacobian_of_a_bending_band_leaves_out_its_modulus():
+    """A bending band's joint springs are not proportional to its modulus: the paper preset's
+    sensitivities hold the bird's mass and the wind, which match central differences."""
+    params = PAPER.with_values(drag=True, wind=(1.0, 0.5, 0.0), **TIGHT)
+    sens = launch_sensitivities(YCatapult(params), *ACTION, parameters=True)
+    assert sens.parameters == ("bird_mass", "wind_x", "wind_y")
+    fd = parameter_fd(params, ACTION, sens.parameters)
+    assert relative_difference(sens.parameter_jacobian, fd) < 1e-4
+
+
+def test_modulus_derivative_is_the_difference_of_two_moduli():
+    """The elastic gradient is linear in the band's modulus: its derivative is the difference of
+    the gradients of two catapults with different band moduli, divided by the difference; a
+    bending band, tied to the arms by joint springs, is refused."""
+    scene = YCatapult(REALISTIC)
+    model, rig, held = scene.hold(*ACTION)
+    stiffer = YCatapult(
+        REALISTIC.with_values(string_youngs_modulus=3.0 * REALISTIC.string_youngs_modulus)
+    )
+    model_3, _, _ = stiffer.hold(*ACTION)
+    derivative = modulus_derivative(model, [rig.string.index])(held.state.q, held.state)
+    no_load = np.zeros(model.n_dofs)
+    gradients = [
+        m.assemble(held.state.q, held.state, dead_load=no_load).residual for m in (model, model_3)
+    ]
+    expected = (gradients[1] - gradients[0]) / (2.0 * REALISTIC.string_youngs_modulus)
+    assert np.abs(expected).max() * REALISTIC.string_youngs_modulus > 1.0  # N
+    np.testing.assert_allclose(derivative[:, 0], expected, rtol=1e-9, atol=1e-12)
+    paper_model, paper_rig, _ = YCatapult(PAPER).hold(*ACTION)
+    with pytest.raises(ValueError, match="joint spring"):
+        modulus_derivative(paper_model, [paper_rig.string.index])
 
 
 def test_failed_launch_raises():

@@ -34,12 +34,23 @@ The stages:
    Where a slack band's force is exactly zero at the step's end the event stops there and
    ``dt*/da = 0`` (the computed map's derivative).
 3. Flight. In vacuum the landing point is closed form; with drag the variational equations
-   ``d/dt (dp, dv) = (dv, A dv)``, ``A = -k (|v| I + v v^T / |v|)``, are integrated beside the
-   flight by the integrator and at the tolerances of :func:`physics.flight.fly`
-   (:func:`physics.flight.integrate_drag_flight`): exact derivatives of the flow, with no
-   difference step to choose; the landing time moves by ``-dz / v_z``.
+   ``d/dt (dp, dv) = (dv, A dv)``, ``A = -k (|u| I + u u^T / |u|)`` at the velocity ``u``
+   relative to the wind, are integrated beside the flight by the integrator and at the
+   tolerances of :func:`physics.flight.fly` (:func:`physics.flight.integrate_drag_flight`):
+   exact derivatives of the flow, with no difference step to choose; the landing time moves by
+   ``-dz / v_z``.
 4. Time-step refinement. The launch is ``scene.simulate``'s; a scene that refines its time step
    reruns the release with the sensitivities, and the returned run's are kept.
+5. Scene parameters (``launch_sensitivities(..., parameters=True)``). A linearisation may name
+   parameters whose columns follow the actions': what each changes at fixed state is the
+   scene's to say (:class:`ReleaseLinearization`'s ``d_mass``, ``d_elastic``, ``d_load``,
+   ``d_flight``), and every stage above carries them like the actions' (the hold through its
+   residual's change, each step through the terms of :mod:`physics.sensitivity`, 5., the event
+   through the force's change, the flight through its variational columns in the wind and the
+   drag factor). The Y: the band's Young's modulus (its springs), the bird's mass (the pouch's
+   mass and weight, the bird's share of the pouch's push, ``k = c / m`` in flight) and the
+   wind's horizontal components (the flight alone: ``A (dv - dw)`` in its variational
+   equations).
 
 Finite differences of the simulator need tight Newton tolerances (the scenes' ``newton_rtol``,
 ``newton_xtol``). A Newton solve stops at the first iterate within its tolerance, so the computed
@@ -54,7 +65,7 @@ exact step map at the converged states, so they need no tight tolerances.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -65,6 +76,7 @@ from physics.launch import LaunchError, LaunchResult, NotDifferentiableError
 from physics.model import Model
 from physics.sensitivity import (
     SUPPORTED_SCHEMES,
+    ElasticDerivative,
     LoadDerivative,
     StepSensitivity,
     initial_acceleration,
@@ -115,6 +127,16 @@ class ReleaseLinearization:
             from the release state's sensitivities (n_dofs, k).
         d_load: None, or ``d_load(t)`` the change of the release's dead load at time ``t``
             (:class:`~physics.sensitivity.StepSensitivity`).
+        parameters: names of differentiated scene parameters (p of them, possibly none), whose
+            columns follow the actions' in ``d_hold`` and below (k + p columns in all).
+        d_mass, d_elastic: None, or how the directions change the release's mass diagonal
+            (n_dofs, k + p; kg) and elastic gradient (:class:`~physics.sensitivity.
+            StepSensitivity`).
+        d_flight: None (the flight depends on no direction but through the release state) or
+            (4, k + p): the change of the flight's wind (rows 0-2, m/s) and the relative change
+            ``dk / k`` of its drag factor (row 3) per unit of each direction.
+
+    ``event_derivatives`` receives either the actions' k columns or all k + p.
     """
 
     actions: tuple[str, ...]
@@ -125,13 +147,46 @@ class ReleaseLinearization:
     event_derivatives: EventDerivatives
     bird_release: Callable[[RodState, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
     d_load: LoadDerivative | None = None
+    parameters: tuple[str, ...] = ()
+    d_mass: np.ndarray | None = None
+    d_elastic: ElasticDerivative | None = None
+    d_flight: np.ndarray | None = None
 
-    def tracker(self) -> StepSensitivity:
-        """The release's step sensitivities, started at the hold."""
-        d_load0 = None if self.d_load is None else self.d_load(self.held.time)
-        da0 = initial_acceleration(self.model, self.stiffness, self.d_hold, d_load0)
-        zero = np.zeros_like(self.d_hold)
-        return StepSensitivity(self.model, self.d_hold, zero, da0, self.d_load)
+    def columns(self, parameters: bool) -> slice:
+        """The columns tracked: the actions', and the parameters' if ``parameters``."""
+        return slice(None) if parameters else slice(len(self.actions))
+
+    def tracker(self, parameters: bool = False) -> StepSensitivity:
+        """The release's step sensitivities, started at the hold, for the actions and (if
+        ``parameters``) the parameters."""
+        cols = self.columns(parameters)
+        d_hold = self.d_hold[:, cols]
+        d_load = None if self.d_load is None else _sliced(self.d_load, cols)
+        d_elastic = None if self.d_elastic is None else _sliced(self.d_elastic, cols)
+        d_mass = None if self.d_mass is None else self.d_mass[:, cols]
+        held = self.held
+        acceleration = None
+        if d_mass is not None:
+            free = ~self.model.fixed
+            acceleration = np.zeros(self.model.n_dofs)
+            residual = self.model.assemble(held.q, held).residual
+            acceleration[free] = -residual[free] / self.model.mass[free]
+        da0 = initial_acceleration(
+            self.model,
+            self.stiffness,
+            d_hold,
+            None if d_load is None else d_load(held.time),
+            d_elastic=None if d_elastic is None else d_elastic(held.q, held),
+            d_mass=d_mass,
+            acceleration=acceleration,
+        )
+        zero = np.zeros_like(d_hold)
+        return StepSensitivity(self.model, d_hold, zero, da0, d_load, d_mass, d_elastic)
+
+
+def _sliced(function: Callable[..., np.ndarray], cols: slice) -> Callable[..., np.ndarray]:
+    """``function`` with its (n, k + p) result cut to the columns ``cols``."""
+    return lambda *args: function(*args)[:, cols]
 
 
 @dataclass(frozen=True)
@@ -145,6 +200,8 @@ class LaunchSensitivity:
         release_time: (k,) d(release time) / d(action) (s per action unit).
         release_position, release_velocity: (3, k) derivatives of the bird's release position
             (m per action unit) and velocity (m/s per action unit), one column per component.
+        parameters: the names of the differentiated scene parameters (p; none unless asked).
+        parameter_jacobian: (2, p) d(range, lateral) / d(parameter) (m per unit of each).
     """
 
     result: LaunchResult
@@ -153,6 +210,8 @@ class LaunchSensitivity:
     release_time: np.ndarray
     release_position: np.ndarray
     release_velocity: np.ndarray
+    parameters: tuple[str, ...] = ()
+    parameter_jacobian: np.ndarray = field(default_factory=lambda: np.zeros((2, 0)))
 
 
 def launch_jacobian(scene: Any, *action: float) -> tuple[LaunchResult, np.ndarray]:
@@ -167,8 +226,13 @@ def launch_jacobian(scene: Any, *action: float) -> tuple[LaunchResult, np.ndarra
     return sens.result, sens.jacobian
 
 
-def launch_sensitivities(scene: Any, *action: float) -> LaunchSensitivity:
-    """The launch and the sensitivities of its release and landing (see the module docstring).
+def launch_sensitivities(
+    scene: Any, *action: float, parameters: bool = False
+) -> LaunchSensitivity:
+    """The launch and the sensitivities of its release and landing (see the module docstring),
+    with respect to the action and, if ``parameters``, to the scene parameters its release's
+    linearisation names (the Y: the band's Young's modulus, the bird's mass, the wind's x and
+    y components; module docstring, 5.).
 
     The sensitivities ride along ``scene.simulate``'s release (its ``observer``), the run that
     is returned after any time-step refinement. Raises :class:`~physics.launch.LaunchError` if
@@ -185,7 +249,7 @@ def launch_sensitivities(scene: Any, *action: float) -> LaunchSensitivity:
     runs: list[tuple[ReleaseLinearization, StepSensitivity]] = []
 
     def track(linearization: ReleaseLinearization) -> StepSensitivity:
-        runs.append((linearization, linearization.tracker()))
+        runs.append((linearization, linearization.tracker(parameters)))
         return runs[-1][1]
 
     launch = scene.simulate(*action, observer=track)
@@ -198,10 +262,24 @@ def launch_sensitivities(scene: Any, *action: float) -> LaunchSensitivity:
     try:
         d_time, dq, dv = release_sensitivity(linearization, tracker, launch.release)
         d_pos, d_vel = linearization.bird_release(launch.release, dq, dv)
-        jac = landing_jacobian(p, result, d_pos, d_vel)
+        d_flight = linearization.d_flight
+        if d_flight is not None:
+            d_flight = d_flight[:, linearization.columns(parameters)]
+        jac = landing_jacobian(p, result, d_pos, d_vel, d_flight)
     except SolverError as exc:
         raise NotDifferentiableError(f"no derivative at this action: {exc}", result) from exc
-    return LaunchSensitivity(result, linearization.actions, jac, d_time, d_pos, d_vel)
+    k = len(linearization.actions)
+    names = linearization.parameters if parameters else ()
+    return LaunchSensitivity(
+        result,
+        linearization.actions,
+        jac[:, :k],
+        d_time[:k],
+        d_pos[:, :k],
+        d_vel[:, :k],
+        names,
+        jac[:, k:],
+    )
 
 
 def launch_jacobian_fd(
@@ -262,22 +340,31 @@ def release_sensitivity(
 
 # ---------------------------------------------------------------------------------- flight
 def landing_jacobian(
-    params: Any, result: LaunchResult, d_pos: np.ndarray, d_vel: np.ndarray
+    params: Any,
+    result: LaunchResult,
+    d_pos: np.ndarray,
+    d_vel: np.ndarray,
+    d_flight: np.ndarray | None = None,
 ) -> np.ndarray:
     """d(range, lateral) (2, k) of the flight from the release of ``result``, for release
-    position and velocity sensitivities ``d_pos``, ``d_vel`` (3, k); ``params`` has the scene's
-    ``gravity``, ``drag``, ``drag_coefficient``, ``bird_diameter``, ``air_density`` and
-    ``bird_mass``."""
+    position and velocity sensitivities ``d_pos``, ``d_vel`` (3, k) and changes ``d_flight`` of
+    the flight's wind and drag factor (:class:`ReleaseLinearization`; None: none); ``params``
+    has the scene's ``gravity``, ``drag``, ``drag_coefficient``, ``bird_diameter``,
+    ``air_density``, ``bird_mass`` and optionally ``wind`` (m/s, still air without it)."""
     pos, vel = np.array(result.release_position), np.array(result.release_velocity)
     g = params.gravity
     k = 0.0
+    wind = tuple(getattr(params, "wind", (0.0, 0.0, 0.0)))
     if params.drag:
-        k = Drag(params.drag_coefficient, params.bird_diameter, params.air_density).factor(
-            params.bird_mass
-        )
-    if k == 0.0:
+        drag = Drag(params.drag_coefficient, params.bird_diameter, params.air_density, wind)
+        k = drag.factor(params.bird_mass)
+    if k == 0.0:  # in vacuum neither the wind nor the drag factor acts
         return _vacuum_landing_jacobian(pos, vel, d_pos, d_vel, g)
-    return _drag_landing_jacobian(pos, vel, d_pos, d_vel, g, k)
+    d_par = np.zeros((4, d_pos.shape[1]))
+    if d_flight is not None:
+        d_par[:3] = d_flight[:3]
+        d_par[3] = k * d_flight[3]
+    return _drag_landing_jacobian(pos, vel, d_pos, d_vel, g, k, np.array(wind), d_par)
 
 
 def _vacuum_landing_jacobian(pos, vel, d_pos, d_vel, g) -> np.ndarray:
@@ -287,11 +374,12 @@ def _vacuum_landing_jacobian(pos, vel, d_pos, d_vel, g) -> np.ndarray:
     return d_pos[:2] + tf * d_vel[:2] + np.outer(vel[:2], d_tf)
 
 
-def _drag_landing_jacobian(pos, vel, d_pos, d_vel, g, k) -> np.ndarray:
-    """The flight with quadratic drag (``k``, 1/m) and its variational equations, to z = 0."""
+def _drag_landing_jacobian(pos, vel, d_pos, d_vel, g, k, wind, d_par) -> np.ndarray:
+    """The flight with quadratic drag (``k``, 1/m) in ``wind`` (m/s) and its variational
+    equations (the columns' wind and drag factor changes ``d_par``, 4 x k), to z = 0."""
     n_cols = d_pos.shape[1]
     state = np.concatenate([pos, vel, np.vstack([d_pos, d_vel]).ravel()])
-    end = integrate_drag_flight(state, k, gravity=g).state
+    end = integrate_drag_flight(state, k, wind=wind, d_parameters=d_par, gravity=g).state
     dp = end[6:].reshape(6, n_cols)[:3]
     d_tf = -dp[2] / end[5]
     return dp[:2] + np.outer(end[3:5], d_tf)

@@ -95,7 +95,7 @@ from physics.network import STRETCH_LAWS, Rod, RodNetwork
 from physics.scenes.base import Observer, SceneParams
 from physics.scenes.sensitivity import ReleaseLinearization
 from physics.sections import HollowCircle, SolidCircle
-from physics.sensitivity import band_matmul, hold_sensitivity
+from physics.sensitivity import band_matmul, hold_sensitivity, modulus_derivative
 from physics.state import RodState
 from physics.statics import StaticResult, solve_static
 from physics.validation import (
@@ -114,6 +114,11 @@ REFINEMENT = 4.0  # time step division of a rerun whose energy balance does not 
 # Stretch (current / rest length) up to which each band law describes rubber (physics/stretching)
 HOOKEAN_STRETCH_LIMIT = 1.2
 NEO_HOOKEAN_STRETCH_LIMIT = 4.0
+
+# Scene parameters the launch sensitivities differentiate (physics.scenes.sensitivity); the
+# band's modulus only for a band without bending (a bending band's joint springs at the arm tips
+# are not proportional to it).
+SENSITIVITY_PARAMETERS = ("string_youngs_modulus", "bird_mass", "wind_x", "wind_y")
 
 # Fidelity levels: cheaper models of the same launch. Errors and speed-ups against "full":
 # docs/accuracy.md. ("cable" leaves a cable string as it is.)
@@ -595,9 +600,13 @@ class YCatapult:
         held: RodState,
         action: tuple[float, float, float],
     ) -> Callable | None:
-        """The observer's ``on_step`` for the release of a hold (the pouch just let go)."""
+        """The observer's ``on_step`` for the release of a hold (the pouch just let go), with
+        the columns of the actions and of the parameters (:meth:`_parameter_columns`)."""
+        names, d_elastic, d_mass, d_load, d_flight = self._parameter_columns(model, rig)
         d_target = -np.column_stack(_direction_derivatives(*action))
-        d_hold, stiffness = hold_sensitivity(model, held, rig.pouch, d_target)
+        d_target = np.hstack([d_target, np.zeros((3, len(names)))])
+        d_residual = d_elastic(held.q, held) - d_load(held.time)
+        d_hold, stiffness = hold_sensitivity(model, held, rig.pouch, d_target, d_residual)
         dofs = model.node_dofs[rig.pouch]
         linearization = ReleaseLinearization(
             self.action_names,
@@ -605,15 +614,57 @@ class YCatapult:
             held,
             d_hold,
             stiffness,
-            partial(self._separation_derivatives, model, rig.pouch),
+            partial(self._separation_derivatives, model, rig.pouch, d_elastic, names),
             lambda sep, dq, dv: (dq[dofs], dv[dofs]),
+            d_load,
+            names,
+            d_mass,
+            d_elastic,
+            d_flight,
         )
         return observer(linearization)
 
-    def _separation_derivatives(self, model, pouch, sep, along_a, along_t):
+    def _parameter_columns(self, model: Model, rig: Rig):
+        """How the differentiated parameters (``SENSITIVITY_PARAMETERS``, the band's modulus only
+        for a band without bending) act, in columns after the actions'. The band's modulus
+        scales its springs (:func:`~physics.sensitivity.modulus_derivative`); the bird's mass
+        adds to the pouch's mass and gravity load, and divides the flight's drag factor; the
+        wind acts on the flight alone. Returns the names, the elastic gradient's, mass's and
+        dead load's changes and the flight's (:class:`ReleaseLinearization`)."""
+        names: tuple[str, ...] = SENSITIVITY_PARAMETERS
+        if self.params.string_model != "cable":
+            names = names[1:]
+        k, n = len(self.action_names), model.n_dofs
+        col = {name: k + i for i, name in enumerate(names)}
+        n_cols = k + len(names)
+        pouch_dofs = model.node_dofs[rig.pouch]
+        d_mass = np.zeros((n, n_cols))
+        d_mass[pouch_dofs, col["bird_mass"]] = 1.0
+        gravity_change = np.zeros((n, n_cols))
+        gravity_change[pouch_dofs[-1], col["bird_mass"]] = -model.gravity
+        d_flight = np.zeros((4, n_cols))
+        d_flight[0, col["wind_x"]] = d_flight[1, col["wind_y"]] = 1.0
+        d_flight[3, col["bird_mass"]] = -1.0 / self.params.bird_mass  # k = c / m
+        modulus = None
+        if "string_youngs_modulus" in col:
+            modulus = modulus_derivative(model, [rig.string.index])
+
+        def d_elastic(y: np.ndarray, source: RodState) -> np.ndarray:
+            out = np.zeros((n, n_cols))
+            if modulus is not None:
+                out[:, col["string_youngs_modulus"] : col["string_youngs_modulus"] + 1] = modulus(
+                    y, source
+                )
+            return out
+
+        return names, d_elastic, d_mass, lambda t: gravity_change, d_flight
+
+    def _separation_derivatives(self, model, pouch, d_elastic, names, sep, along_a, along_t):
         """Derivatives of the separation event (the pouch's push on the bird along its velocity,
-        ``m_b / m_pouch (-grad E)_pouch . v / |v|``, N) along the action sensitivities and
-        along time (:data:`physics.scenes.sensitivity.EventDerivatives`)."""
+        ``m_b / m_pouch (-grad E)_pouch . v / |v|``, N) along the action (and parameter)
+        sensitivities and along time (:data:`physics.scenes.sensitivity.EventDerivatives`): a
+        parameter also changes the elastic force at fixed coordinates (``d_elastic``) and, the
+        bird's mass, the bird's share ``m_b / m_pouch`` of it."""
         dofs = model.node_dofs[pouch]
         jac = model.new_jacobian()
         ev = model.assemble(sep.q, sep, dead_load=np.zeros(model.n_dofs), jacobian=jac)
@@ -637,7 +688,14 @@ class YCatapult:
             d_force = -band_matmul(jac.ab, model.half_width, dq)[dofs]
             return share * (direction @ d_force + normal @ dv[dofs])
 
-        return derivative(*along_a), float(derivative(*along_t)[0])
+        g_a = derivative(*along_a)
+        k = len(self.action_names)
+        if g_a.size > k:  # the parameters' columns
+            g_a -= share * (direction @ d_elastic(sep.q, sep)[dofs])
+            m_pouch = model.node_mass[pouch]
+            d_share = (m_pouch - model.point_masses[pouch]) / m_pouch**2
+            g_a[k + names.index("bird_mass")] += d_share * float(force @ direction)
+        return g_a, float(derivative(*along_t)[0])
 
     def _strain_warnings(self, model: Model, rig: Rig, state: RodState) -> list[str]:
         """Flag a hold whose band stretch lies outside the validity of its stretching law."""
