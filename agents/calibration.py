@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -133,6 +134,15 @@ class CalibratingSolver(MultiShotSolver):
         self.calibrations: list[Calibration] = []
         self._box: dict[str, tuple[float, float]] = {}
         self._target = np.zeros(1)
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> CalibratingSolver:
+        """The solver with the priors of a multi-shot env (``YCatapultMultiShot-v0``, wrapped
+        or not: its ``hidden_bounds()``, the ranges it draws from, not the draws); ``kwargs``
+        as the constructor's."""
+        box = env.unwrapped.hidden_bounds()
+        names = {"wind_x": "tail_wind", "wind_y": "cross_wind"}
+        return cls({name: box[names.get(name, name)] for name in PARAMETERS}, **kwargs)
 
     # ------------------------------------------------------------------ episode
     def _begin(self, target: np.ndarray) -> None:

@@ -95,6 +95,15 @@ def test_first_shot_aims_the_nominal_model():
     assert solver.calibrations == [] and solver.simulations == nominal.simulations
 
 
+def test_priors_from_the_env_are_its_ranges():
+    env = make_env(mass_range=(0.8, 1.1), cross_wind_range=(0.0, 0.0))
+    solver = CalibratingSolver.from_env(env, prior_weight=0.5)
+    box = env.hidden_bounds()
+    assert solver.bounds["bird_mass"] == pytest.approx(box["bird_mass"])
+    assert solver.bounds["wind_x"] == box["tail_wind"] and solver.bounds["wind_y"] == (0.0, 0.0)
+    assert solver.prior_weight == 0.5
+
+
 def test_default_bounds_and_bad_bounds():
     params = make_env().params
     bounds = default_bounds(params)
