@@ -38,8 +38,8 @@ class Drag:
         coefficient: drag coefficient C_d (about 0.47 for a smooth sphere at moderate Re).
         diameter: bird diameter (m).
         air_density: kg/m^3 (1.225 at sea level, 15 C).
-        wind: the air's velocity (m/s, world x, y, z); drag acts on the bird's velocity
-            relative to it.
+        wind: the air's velocity (m/s, world x, y, z), horizontal (z = 0); drag acts on the
+            bird's velocity relative to it.
     """
 
     coefficient: float = 0.47

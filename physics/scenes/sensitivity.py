@@ -129,9 +129,9 @@ class ReleaseLinearization:
             (:class:`~physics.sensitivity.StepSensitivity`).
         parameters: names of differentiated scene parameters (p of them, possibly none), whose
             columns follow the actions' in ``d_hold`` and below (k + p columns in all).
-        d_mass, d_elastic: None, or how the directions change the release's mass diagonal
+        d_mass, d_elastic: None, or how the parameters change the release's mass diagonal
             (n_dofs, k + p; kg) and elastic gradient (:class:`~physics.sensitivity.
-            StepSensitivity`).
+            StepSensitivity`), zero in the actions' columns (left out without the parameters).
         d_flight: None (the flight depends on no direction but through the release state) or
             (4, k + p): the change of the flight's wind (rows 0-2, m/s) and the relative change
             ``dk / k`` of its drag factor (row 3) per unit of each direction.
@@ -162,8 +162,11 @@ class ReleaseLinearization:
         cols = self.columns(parameters)
         d_hold = self.d_hold[:, cols]
         d_load = None if self.d_load is None else _sliced(self.d_load, cols)
-        d_elastic = None if self.d_elastic is None else _sliced(self.d_elastic, cols)
-        d_mass = None if self.d_mass is None else self.d_mass[:, cols]
+        d_elastic = d_mass = None
+        if parameters and self.d_elastic is not None:
+            d_elastic = self.d_elastic
+        if parameters and self.d_mass is not None:
+            d_mass = self.d_mass
         held = self.held
         acceleration = None
         if d_mass is not None:
