@@ -31,6 +31,7 @@ from typing import Any
 
 from agents import records
 from agents.base import AimProblem
+from agents.calibration import CalibratingSolver
 from agents.multishot import AdjustFireSolver, MultiShotSolver, run_episode
 from agents.records import ResultsTable
 from physics.validation import check_int_at_least
@@ -60,9 +61,10 @@ Factory = Callable[[Any], MultiShotSolver]  # the unwrapped env -> its solver
 _FACTORIES: dict[str, Factory] = {
     "adjust_aimpoint": lambda _: AdjustFireSolver("aimpoint"),
     "adjust_broyden": lambda _: AdjustFireSolver("broyden"),
+    "calibrate": CalibratingSolver.from_env,
 }
 METHOD_NAMES = tuple(_FACTORIES)
-DEFAULT_METHODS = ("adjust_aimpoint", "adjust_broyden")
+DEFAULT_METHODS = ("adjust_aimpoint", "adjust_broyden", "calibrate")
 
 
 def register(name: str, factory: Factory) -> None:
