@@ -49,6 +49,7 @@ __all__ = [
     "shot_frame",
     "summarise",
     "table",
+    "table_of_csv",
 ]
 
 ENV_ID = "YCatapultMultiShot-v0"
@@ -281,3 +282,13 @@ def report(
     (out / "table.md").write_text(text)
     shots.to_csv(out / SHOTS_CSV, index=False, float_format="%.6g")
     return text
+
+
+def table_of_csv(path: str | Path, max_shots: int, hit_radius: float) -> str:
+    """The table redrawn from a ``shots.csv`` that :func:`report` wrote (e.g. the one in
+    ``docs/figures``), without playing an episode: ``max_shots`` and ``hit_radius`` (m) are the
+    env's of that run."""
+    import pandas as pd
+
+    shots = pd.read_csv(path)
+    return table(*summarise(shots, max_shots), hit_radius)

@@ -139,6 +139,8 @@ def test_evaluate_multishot_writes_the_table_and_resumes(tmp_path, capsys, monke
         np.mean([sum(s["simulations"] for s in r["shots"]) for r in rows])
     )
     assert (tmp_path / "shots.csv").read_text().count("\n") == len(shots) + 1
+    redrawn = multishot.table_of_csv(tmp_path / "shots.csv", max_shots=5, hit_radius=0.1)
+    assert redrawn == (tmp_path / "table.md").read_text()
 
     def no_episode(*args, **kwargs):
         raise AssertionError("an episode already recorded was played again")
