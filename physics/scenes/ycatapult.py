@@ -84,7 +84,7 @@ import numpy as np
 
 from physics.dynamics import Event, integrate
 from physics.errors import SolverError
-from physics.flight import Drag, fly
+from physics.flight import Drag, check_wind, fly
 from physics.launch import LaunchResult
 from physics.materials import LATEX, WOOD, Material
 from physics.model import Model
@@ -92,7 +92,7 @@ from physics.network import STRETCH_LAWS, Rod, RodNetwork
 from physics.scenes.base import Observer, SceneParams
 from physics.scenes.sensitivity import ReleaseLinearization
 from physics.sections import HollowCircle, SolidCircle
-from physics.sensitivity import band_matmul, hold_sensitivity
+from physics.sensitivity import band_matmul, hold_sensitivity, modulus_derivative
 from physics.state import RodState
 from physics.statics import StaticResult, solve_static
 from physics.validation import (
@@ -111,6 +111,11 @@ REFINEMENT = 4.0  # time step division of a rerun whose energy balance does not 
 # Stretch (current / rest length) up to which each band law describes rubber (physics/stretching)
 HOOKEAN_STRETCH_LIMIT = 1.2
 NEO_HOOKEAN_STRETCH_LIMIT = 4.0
+
+# Scene parameters the launch sensitivities differentiate (physics.scenes.sensitivity); the
+# band's modulus only for a band without bending (a bending band's joint springs at the arm tips
+# are not proportional to it).
+SENSITIVITY_PARAMETERS = ("string_youngs_modulus", "bird_mass", "wind_x", "wind_y")
 
 # Fidelity levels: cheaper models of the same launch. Errors and speed-ups against "full":
 # docs/accuracy.md. ("cable" leaves a cable string as it is.)
@@ -137,6 +142,9 @@ class YParams(SceneParams):
             the neo-Hookean law (valid to stretches of about 3-4, see physics/stretching.py).
         prestretch: string strain when tied between the unloaded tips; > 0 for "cable".
         bird_mass: kg. bird_diameter: m (for drag).
+        wind: a steady horizontal wind in the flight (m/s; x downrange, so positive is a tail
+            wind, y cross, z must be 0); the drag acts on the air-relative velocity, so a wind
+            needs ``drag=True``.
         stem_nodes, arm_nodes, string_nodes: nodes per rod (string: odd, its middle is the pouch).
         dt: 5 ms by default.
 
@@ -170,6 +178,7 @@ class YParams(SceneParams):
     stem_nodes: int = 9
     arm_nodes: int = 11
     string_nodes: int = 31
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
     dt: float = field(default=5e-3, kw_only=True)
 
     def __post_init__(self) -> None:
@@ -210,6 +219,13 @@ class YParams(SceneParams):
         check_int_at_least("string_nodes", self.string_nodes, 3)
         if self.string_nodes % 2 == 0:
             raise ValueError(f"string_nodes must be odd (the pouch), got {self.string_nodes}")
+        wind = tuple(float(c) for c in check_wind("wind", self.wind))
+        object.__setattr__(self, "wind", wind)
+        if any(wind) and not self.drag:
+            raise ValueError(
+                f"wind {list(wind)} m/s needs drag=True: without drag the wind does not act on "
+                "the bird"
+            )
 
     def with_fidelity(self, level: str) -> YParams:
         """As :meth:`SceneParams.with_fidelity`, and ``"cable"``: the string as a tension-only
@@ -582,9 +598,13 @@ class YCatapult:
         action: tuple[float, float, float],
         model: Model,
     ) -> Callable | None:
-        """The observer's ``on_step`` for the release of a hold (the pouch just let go)."""
+        """The observer's ``on_step`` for the release of a hold (the pouch just let go), with
+        the columns of the actions and of the parameters (:meth:`_parameter_columns`)."""
+        names, d_elastic, d_mass, d_load, d_flight = self._parameter_columns(model, rig)
         d_target = -np.column_stack(_direction_derivatives(*action))
-        d_hold, stiffness = hold_sensitivity(model, held, rig.pouch, d_target)
+        d_target = np.hstack([d_target, np.zeros((3, len(names)))])
+        d_residual = d_elastic(held.q, held) - d_load(held.time)
+        d_hold, stiffness = hold_sensitivity(model, held, rig.pouch, d_target, d_residual)
         dofs = model.node_dofs[rig.pouch]
         linearization = ReleaseLinearization(
             self.action_names,
@@ -592,15 +612,57 @@ class YCatapult:
             held,
             d_hold,
             stiffness,
-            partial(self._separation_derivatives, model, rig.pouch),
+            partial(self._separation_derivatives, model, rig.pouch, d_elastic, names),
             lambda sep, dq, dv: (dq[dofs], dv[dofs]),
+            d_load,
+            names,
+            d_mass,
+            d_elastic,
+            d_flight,
         )
         return observer(linearization)
 
-    def _separation_derivatives(self, model, pouch, sep, along_a, along_t):
+    def _parameter_columns(self, model: Model, rig: Rig):
+        """How the differentiated parameters (``SENSITIVITY_PARAMETERS``, the band's modulus only
+        for a band without bending) act, in columns after the actions'. The band's modulus
+        scales its springs (:func:`~physics.sensitivity.modulus_derivative`); the bird's mass
+        adds to the pouch's mass and gravity load, and divides the flight's drag factor; the
+        wind acts on the flight alone. Returns the names, the elastic gradient's, mass's and
+        dead load's changes and the flight's (:class:`ReleaseLinearization`)."""
+        names: tuple[str, ...] = SENSITIVITY_PARAMETERS
+        if self.params.string_model != "cable":
+            names = names[1:]
+        k, n = len(self.action_names), model.n_dofs
+        col = {name: k + i for i, name in enumerate(names)}
+        n_cols = k + len(names)
+        pouch_dofs = model.node_dofs[rig.pouch]
+        d_mass = np.zeros((n, n_cols))
+        d_mass[pouch_dofs, col["bird_mass"]] = 1.0
+        gravity_change = np.zeros((n, n_cols))
+        gravity_change[pouch_dofs[-1], col["bird_mass"]] = -model.gravity
+        d_flight = np.zeros((4, n_cols))
+        d_flight[0, col["wind_x"]] = d_flight[1, col["wind_y"]] = 1.0
+        d_flight[3, col["bird_mass"]] = -1.0 / self.params.bird_mass  # k = c / m
+        modulus = None
+        if "string_youngs_modulus" in col:
+            modulus = modulus_derivative(model, [rig.string.index])
+
+        def d_elastic(y: np.ndarray, source: RodState) -> np.ndarray:
+            out = np.zeros((n, n_cols))
+            if modulus is not None:
+                out[:, col["string_youngs_modulus"] : col["string_youngs_modulus"] + 1] = modulus(
+                    y, source
+                )
+            return out
+
+        return names, d_elastic, d_mass, lambda t: gravity_change, d_flight
+
+    def _separation_derivatives(self, model, pouch, d_elastic, names, sep, along_a, along_t):
         """Derivatives of the separation event (the pouch's push on the bird along its velocity,
-        ``m_b / m_pouch (-grad E)_pouch . v / |v|``, N) along the action sensitivities and
-        along time (:data:`physics.scenes.sensitivity.EventDerivatives`)."""
+        ``m_b / m_pouch (-grad E)_pouch . v / |v|``, N) along the action (and parameter)
+        sensitivities and along time (:data:`physics.scenes.sensitivity.EventDerivatives`): a
+        parameter also changes the elastic force at fixed coordinates (``d_elastic``) and, the
+        bird's mass, the bird's share ``m_b / m_pouch`` of it."""
         dofs = model.node_dofs[pouch]
         jac = model.new_jacobian()
         ev = model.assemble(sep.q, sep, dead_load=np.zeros(model.n_dofs), jacobian=jac)
@@ -624,7 +686,14 @@ class YCatapult:
             d_force = -band_matmul(jac.ab, model.half_width, dq)[dofs]
             return share * (direction @ d_force + normal @ dv[dofs])
 
-        return derivative(*along_a), float(derivative(*along_t)[0])
+        g_a = derivative(*along_a)
+        k = len(self.action_names)
+        if g_a.size > k:  # the parameters' columns
+            g_a -= share * (direction @ d_elastic(sep.q, sep)[dofs])
+            m_pouch = model.node_mass[pouch]
+            d_share = (m_pouch - model.point_masses[pouch]) / m_pouch**2
+            g_a[k + names.index("bird_mass")] += d_share * float(force @ direction)
+        return g_a, float(derivative(*along_t)[0])
 
     def _strain_warnings(self, model: Model, rig: Rig, state: RodState) -> list[str]:
         """Flag a hold whose band stretch lies outside the validity of its stretching law."""
@@ -683,7 +752,9 @@ class YCatapult:
             result.status = "failed"
             result.message = f"the bird separated below the ground (z = {pos[2]:.3g} m)"
             return
-        drag = Drag(p.drag_coefficient, p.bird_diameter, p.air_density) if p.drag else None
+        drag = None
+        if p.drag:
+            drag = Drag(p.drag_coefficient, p.bird_diameter, p.air_density, wind=p.wind)
         try:
             flight = fly(pos, vel, mass=p.bird_mass, drag=drag, ground=0.0, gravity=p.gravity)
         except SolverError as exc:
