@@ -28,7 +28,7 @@ from scipy.optimize import brentq
 
 from physics.banded import BandMatrix
 from physics.errors import ConvergenceError
-from physics.model import Evaluation, Model
+from physics.model import Model
 from physics.newton import (
     DEFAULT_NEWTON,
     NewtonOptions,
@@ -67,16 +67,26 @@ class TimeStepper(ABC):
         self._last_solve: tuple[NewtonSystem, np.ndarray] | None = None
 
     def step(
-        self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
-    ) -> tuple[RodState, NewtonResult]:
-        """Advance ``state`` by ``dt`` seconds; raises :class:`StepFailure` if Newton fails."""
+        self,
+        state: RodState,
+        dt: float,
+        dead_load: np.ndarray,
+        end_moments: dict[int, float],
+        *,
+        forces: bool = False,
+    ) -> tuple[RodState, NewtonResult, np.ndarray | None]:
+        """Advance ``state`` by ``dt`` seconds: the new state, the Newton result and, with
+        ``forces``, the elastic forces ``-grad E`` (N, N m per DOF) at the new state, computed
+        with its frames in one pass (else None). Raises :class:`StepFailure` if Newton fails."""
         c, y_tilde, y0 = self._system(state, dt)
         system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
         result = newton_solve(self.model, system, y0, self._jacobian, options=self.options)
         if not result.converged:
             raise StepFailure(result)
         self._last_solve = (system, result.y)
-        return self._finish(state, result, dt, dead_load, end_moments), result
+        q, v, a = self._finish(state, result.y, dt)
+        new, force = self._new_state(state, q, v, a, dt, forces)
+        return new, result, force
 
     @property
     def last_jacobian(self) -> BandMatrix:
@@ -101,8 +111,11 @@ class TimeStepper(ABC):
         """Mass coefficient ``c`` (1/s^2), target ``y_tilde`` and initial guess of the step."""
 
     @abstractmethod
-    def _finish(self, state, result, dt, dead_load, end_moments) -> RodState:
-        """The state at the end of the step from the Newton solution ``y``."""
+    def _finish(
+        self, state: RodState, y: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Coordinates, rates and accelerations at the end of the step from the Newton
+        solution ``y`` (new arrays)."""
 
     def _damped_target(self, q, v, h: float, c_inertia: float) -> tuple[float, np.ndarray]:
         """Fold mass-proportional damping ``gamma M (y - q) / h`` into ``c`` and ``y_tilde``."""
@@ -111,11 +124,14 @@ class TimeStepper(ABC):
         y_tilde = (c_inertia * (q + h * v) + gamma / h * q) / c
         return c, y_tilde
 
-    def _new_state(self, old: RodState, q, v, a, ev: Evaluation, dt: float) -> RodState:
+    def _new_state(self, old: RodState, q, v, a, dt: float, forces: bool):
+        """The state at ``old.time + dt`` with its frames (and elastic forces, or None)."""
+        ev = self.model.frames_at(q, old, forces=forces)
         # every evaluation allocates its own frame arrays, so the state can own them
-        return RodState(
+        new = RodState(
             old.time + dt, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a
         )
+        return new, (-ev.residual if forces else None)
 
 
 class ImplicitEuler(TimeStepper):
@@ -133,11 +149,11 @@ class ImplicitEuler(TimeStepper):
         y0[self.model.fixed] = state.q[self.model.fixed]
         return y0
 
-    def _finish(self, state, result, dt, dead_load, end_moments):
-        q = result.y.copy()
+    def _finish(self, state, y, dt):
+        q = y.copy()
         v = (q - state.q) / dt
         v[self.model.fixed] = 0.0
-        return self._new_state(state, q, v, (v - state.v) / dt, result.frames, dt)
+        return q, v, (v - state.v) / dt
 
 
 class ImplicitMidpoint(ImplicitEuler):
@@ -155,14 +171,12 @@ class ImplicitMidpoint(ImplicitEuler):
         c, y_tilde = self._damped_target(state.q, state.v, h, 1.0 / h**2)
         return c, y_tilde, self._guess(state, h)
 
-    def _finish(self, state, result, dt, dead_load, end_moments):
-        y = result.y
+    def _finish(self, state, y, dt):
         q = 2.0 * y - state.q
         v = 2.0 * (y - state.q) / (0.5 * dt) - state.v
         v[self.model.fixed] = 0.0
         q[self.model.fixed] = state.q[self.model.fixed]
-        ev = self.model.frames_at(q, state)
-        return self._new_state(state, q, v, (v - state.v) / dt, ev, dt)
+        return q, v, (v - state.v) / dt
 
 
 class Newmark(TimeStepper):
@@ -193,14 +207,14 @@ class Newmark(TimeStepper):
             return state.a
         raise ValueError("the Newmark scheme needs state.a; integrate() computes it at the start")
 
-    def _finish(self, state, result, dt, dead_load, end_moments):
-        q = result.y.copy()
+    def _finish(self, state, y, dt):
+        q = y.copy()
         a0 = state.a
         a1 = 4.0 * (q - state.q - dt * state.v) / dt**2 - a0
         v = state.v + 0.5 * dt * (a0 + a1)
         v[self.model.fixed] = 0.0
         a1[self.model.fixed] = 0.0
-        return self._new_state(state, q, v, a1, result.frames, dt)
+        return q, v, a1
 
 
 STEPPERS: dict[str, type[TimeStepper]] = {
@@ -230,16 +244,24 @@ class Event:
     """A scalar function of the state whose zero crossing is located in time.
 
     Attributes:
-        function: ``g(state) -> float``.
+        function: ``g(state) -> float``, or with ``forces`` ``g(state, force) -> float``.
         terminal: stop the integration at the first crossing.
         direction: +1 counts only rising crossings, -1 only falling ones, 0 both.
         name: label used in results.
+        forces: ``function`` also takes the elastic forces ``-grad E`` at the state (N, N m
+            per DOF, fixed DOFs included), which the integrator computes with the state's
+            frames in one compiled pass instead of the event assembling the model again.
     """
 
-    function: Callable[[RodState], float]
+    function: Callable[..., float]
     terminal: bool = False
     direction: float = 0.0
     name: str = ""
+    forces: bool = False
+
+    def value(self, state: RodState, force: np.ndarray | None) -> float:
+        """``g`` at ``state`` (``force``: its elastic forces, used if ``forces``)."""
+        return float(self.function(state, force) if self.forces else self.function(state))
 
 
 @dataclass
@@ -278,6 +300,11 @@ class DynamicsResult:
 
 def hermite_state(model: Model, s0: RodState, s1: RodState, t: float) -> RodState:
     """The state at ``t`` in [s0.time, s1.time] from cubic Hermite interpolation of q and v."""
+    return _interpolate(model, s0, s1, t, False)[0]
+
+
+def _interpolate(model, s0, s1, t, forces: bool) -> tuple[RodState, np.ndarray | None]:
+    """:func:`hermite_state`, with the elastic forces at it if ``forces`` (else None)."""
     h = s1.time - s0.time
     tau = (t - s0.time) / h
     h00 = 2 * tau**3 - 3 * tau**2 + 1
@@ -295,8 +322,9 @@ def hermite_state(model: Model, s0: RodState, s1: RodState, t: float) -> RodStat
     e01 = (-12 * tau + 6) / h**2
     e11 = (6 * tau - 2) / h
     a = e00 * s0.q + e10 * s0.v + e01 * s1.q + e11 * s1.v
-    ev = model.frames_at(q, s0)
-    return RodState(t, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a)
+    ev = model.frames_at(q, s0, forces=forces)
+    state = RodState(t, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a)
+    return state, (-ev.residual if forces else None)
 
 
 def integrate(
@@ -353,7 +381,9 @@ def integrate(
     current.a = accelerations(model, current, dead, moments)
     out = _Recorder(model, loads, record_energies, len(events))
     out.store(current)
-    g_prev = [float(e.function(current)) for e in events]
+    forces = any(e.forces for e in events)
+    force = -model.frames_at(current.q, current, forces=True).residual if forces else None
+    g_prev = [e.value(current, force) for e in events]
     h, good, k, status, message = dt, 0, 0, 0, "reached t_end"
     while current.time < t_end - 1e-9 * dt:
         step = min(h, t_end - current.time)
@@ -361,7 +391,7 @@ def integrate(
             if load_scale is not None:
                 factor = float(load_scale(current.time + stepper.load_fraction * step))
                 dead = gravity_only + factor * (model.dead_load_vector(loads) - gravity_only)
-            new, res = stepper.step(current, step, dead, moments)
+            new, res, force = stepper.step(current, step, dead, moments, forces=forces)
         except StepFailure as failure:
             out.n_rejected += 1
             h, good = 0.5 * step, 0
@@ -399,7 +429,7 @@ def integrate(
             h, good = min(2 * h, dt), 0
         if on_step is not None:
             on_step(stepper, current, new, step)
-        hit = _locate_events(model, events, current, new, g_prev, out) if events else None
+        hit = _locate_events(model, events, current, new, force, g_prev, out) if events else None
         if hit is not None:
             index, current = hit
             out.store(current)
@@ -446,16 +476,17 @@ class _StepControl:
         return min(h * min(2.0, max(0.2, factor)), self.max_step), error <= self.tolerance
 
 
-def _locate_events(model, events, s0, s1, g_prev, out) -> tuple[int, RodState] | None:
-    """Record the crossings of every event in the step s0 -> s1; the first terminal one."""
+def _locate_events(model, events, s0, s1, force1, g_prev, out) -> tuple[int, RodState] | None:
+    """Record the crossings of every event in the step s0 -> s1 (``force1``: the elastic
+    forces at s1, for events that take them); the first terminal one."""
     first_terminal: tuple[float, int, RodState] | None = None
     for i, event in enumerate(events):
-        g1 = float(event.function(s1))
+        g1 = event.value(s1, force1)
         g0 = g_prev[i]
         g_prev[i] = g1
 
-        def g(t, fn=event.function):
-            return float(fn(hermite_state(model, s0, s1, t)))
+        def g(t, event=event):
+            return event.value(*_interpolate(model, s0, s1, t, event.forces))
 
         bracket = _bracket(g, s0.time, s1.time, g0, g1, event.direction)
         if bracket is None:

@@ -419,6 +419,7 @@ class Model:
         self._refresh_fixed()
         self._prescribed: dict[int, np.ndarray] = {}
         self._no_band = np.zeros((2, 2), order="F")
+        self._no_load = np.zeros(self.n_dofs)
         self._no_moment_edges = np.zeros(0, dtype=np.int64)
         self._no_moment_values = np.zeros(0)
         free_mass = self.mass[~self.fixed]
@@ -730,26 +731,24 @@ class Model:
             "external": external,
         }
 
-    def frames_at(self, q: np.ndarray, source: RodState) -> Evaluation:
-        """Tangents, directors, reference twists and edge angles at ``q`` (no forces)."""
+    def frames_at(self, q: np.ndarray, source: RodState, *, forces: bool = False) -> Evaluation:
+        """Tangents, directors, reference twists and edge angles at ``q``, transported from
+        ``source``; with ``forces`` also, in the same compiled pass, the residual ``grad E`` of
+        the elastic forces alone (N, N m; no loads, no inertia, fixed DOFs kept), else an empty
+        residual."""
+        if forces:
+            return self.assemble(q, source, dead_load=self._no_load, constrain=False)
         x = q[self.node_dofs]
         if self.planar:
             t = self._planar_tangents(x)
-            return Evaluation(
-                np.zeros(0),
-                0.0,
-                None,
-                t,
-                np.zeros((0, 3)),
-                np.zeros(0),
-                self._unwrap_angles(t, source),
-            )
+            return Evaluation(_NO_VALUES, 0.0, None, t, _NO_DIRECTORS, _NO_VALUES,
+                              self._unwrap_angles(t, source))  # fmt: skip
         t = np.empty((self.n_edges, 3))
         u = np.empty((self.n_edges, 3))
         frames.transport_frames(x, self.edge_nodes, source.tangents, source.directors, t, u)
         twist = np.empty(self.n_stencils)
         frames.reference_twist(t, u, self.st_edges, self.st_signs, source.ref_twist, twist)
-        return Evaluation(np.zeros(0), 0.0, None, t, u, twist, np.zeros(0))
+        return Evaluation(_NO_VALUES, 0.0, None, t, u, twist, _NO_VALUES)
 
     def rod_energies(self, state: RodState) -> np.ndarray:
         """Elastic energy (J) stored in each rod (network order): its edges' stretching, its

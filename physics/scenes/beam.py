@@ -501,14 +501,15 @@ class BeamCatapult:
         hand_force = model.dead_load_vector(hand.loads) - model.gravity_vector
         share = self.params.bird_mass / model.node_mass[tip]
 
-        def contact_force(state: RodState) -> float:
-            """Normal force of the tip on the bird (N): positive while the beam pushes it."""
+        def contact_force(state: RodState, elastic: np.ndarray) -> float:
+            """Normal force of the tip on the bird (N), from the elastic forces at the state
+            and the hand's: positive while the beam pushes it."""
             held = self._hand_scale(state.time, t0)
-            ev = model.assemble(state.q, state, dead_load=held * hand_force)
+            force = elastic[tip_dofs] + held * hand_force[tip_dofs]
             _, normal = self._tip_frame(model, state, tip, prev)
-            return float(share * -ev.residual[tip_dofs] @ normal)
+            return float(share * force @ normal)
 
-        return Event(contact_force, terminal=True, direction=-1.0, name="separation")
+        return Event(contact_force, terminal=True, direction=-1.0, name="separation", forces=True)
 
     def _fill_release(self, model, held, sep, tip, prev, result) -> None:
         p = self.params

@@ -641,7 +641,7 @@ class YCatapult:
             raise SolverError("the bird separated at rest: the release has no direction to follow")
         direction = v / speed
         value = share * float(force @ direction)
-        scene_value = float(self.separation_event(model, pouch).function(sep))
+        scene_value = self.separation_event(model, pouch).value(sep, -ev.residual)
         if abs(value - scene_value) > 1e-9 * share * float(np.linalg.norm(force)):
             raise SolverError(
                 f"the separation event ({scene_value!r} N) is not the contact force this "
@@ -677,19 +677,19 @@ class YCatapult:
         zero (also what :meth:`_separation_derivatives` differentiates)."""
         dofs = model.node_dofs[pouch]
         share = self.params.bird_mass / model.node_mass[pouch]
-        no_load = np.zeros(model.n_dofs)
 
-        def contact_force(state: RodState) -> float:
-            """Force of the pouch on the bird along the pouch's motion (N); from rest, along
-            the elastic force (the direction the pouch starts to move in)."""
-            force = -model.assemble(state.q, state, dead_load=no_load).residual[dofs]
+        def contact_force(state: RodState, elastic: np.ndarray) -> float:
+            """Force of the pouch on the bird along the pouch's motion (N), from the elastic
+            forces at the state; from rest, along the elastic force (the direction the pouch
+            starts to move in)."""
+            force = elastic[dofs]
             v = state.v[dofs]
-            speed = float(np.linalg.norm(v))
+            speed = math.sqrt(float(v @ v))
             if speed > 0.0:
                 return share * float(force @ v) / speed
-            return share * float(np.linalg.norm(force))
+            return share * math.sqrt(float(force @ force))
 
-        return Event(contact_force, terminal=True, direction=-1.0, name="separation")
+        return Event(contact_force, terminal=True, direction=-1.0, name="separation", forces=True)
 
     def _fill_release(
         self, model: Model, rig: Rig, held: RodState, sep: RodState, result: LaunchResult
