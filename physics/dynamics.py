@@ -21,7 +21,7 @@ from __future__ import annotations
 import time as _time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import brentq
@@ -64,25 +64,45 @@ class TimeStepper(ABC):
         self.model = model
         self.options = options
         self._jacobian = model.new_jacobian()
+        self._factors_of: tuple[float, np.ndarray] | None = None  # (c, fixed DOFs) factorised
+        self._linearization: BandMatrix | None = None
         self._last_solve: tuple[NewtonSystem, np.ndarray] | None = None
 
     def step(
+        self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
+    ) -> tuple[RodState, NewtonResult]:
+        """Advance ``state`` by ``dt`` seconds; raises :class:`StepFailure` if Newton fails."""
+        return self.advance(state, dt, dead_load, end_moments)[:2]
+
+    def advance(
         self,
         state: RodState,
         dt: float,
         dead_load: np.ndarray,
         end_moments: dict[int, float],
-        *,
         forces: bool = False,
     ) -> tuple[RodState, NewtonResult, np.ndarray | None]:
-        """Advance ``state`` by ``dt`` seconds: the new state, the Newton result and, with
-        ``forces``, the elastic forces ``-grad E`` (N, N m per DOF) at the new state, computed
-        with its frames in one pass (else None). Raises :class:`StepFailure` if Newton fails."""
+        """:meth:`step`, and with ``forces`` the elastic forces ``-grad E`` (N, N m per DOF)
+        at the new state, computed with its frames in one pass (else None)."""
         c, y_tilde, y0 = self._system(state, dt)
         system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
-        result = newton_solve(self.model, system, y0, self._jacobian, options=self.options)
+        # The last step's factors serve while the step and the constraints stay the same; if
+        # the solve from them fails, it is redone from a fresh Jacobian before the step is cut.
+        last = self._factors_of
+        same = last is not None and last[0] == c and last[1] is self.model.fixed_dofs
+        self._factors_of = None
+        result = newton_solve(
+            self.model, system, y0, self._jacobian, options=self.options, reuse=same
+        )
+        if same and not result.converged:
+            first = result
+            result = newton_solve(self.model, system, y0, self._jacobian, options=self.options)
+            work = tuple(a + b for a, b in zip(first.work, result.work, strict=True))
+            result = replace(result, iterations=first.iterations + result.iterations, work=work)
         if not result.converged:
             raise StepFailure(result)
+        if self._jacobian.factored:
+            self._factors_of = (c, self.model.fixed_dofs)
         self._last_solve = (system, result.y)
         q, v, a = self._finish(state, result.y, dt)
         new, force = self._new_state(state, q, v, a, dt, forces)
@@ -95,6 +115,8 @@ class TimeStepper(ABC):
         if self._last_solve is None:
             raise RuntimeError("last_jacobian needs a converged step")
         system, y = self._last_solve
+        if self._linearization is None:
+            self._linearization = self.model.new_jacobian()
         self.model.assemble(
             y,
             system.source,
@@ -102,9 +124,9 @@ class TimeStepper(ABC):
             y_tilde=system.y_tilde,
             dead_load=system.dead_load,
             end_moments=system.end_moments,
-            jacobian=self._jacobian,
+            jacobian=self._linearization,
         )
-        return self._jacobian
+        return self._linearization
 
     @abstractmethod
     def _system(self, state: RodState, dt: float) -> tuple[float, np.ndarray, np.ndarray]:
@@ -391,7 +413,7 @@ def integrate(
             if load_scale is not None:
                 factor = float(load_scale(current.time + stepper.load_fraction * step))
                 dead = gravity_only + factor * (model.dead_load_vector(loads) - gravity_only)
-            new, res, force = stepper.step(current, step, dead, moments, forces=forces)
+            new, res, force = stepper.advance(current, step, dead, moments, forces)
         except StepFailure as failure:
             out.n_rejected += 1
             h, good = 0.5 * step, 0

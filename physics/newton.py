@@ -118,6 +118,7 @@ def newton_solve(
     *,
     options: NewtonOptions = DEFAULT_NEWTON,
     control: LoadControl | None = None,
+    reuse: bool = False,
 ) -> NewtonResult:
     """Solve ``system`` for the model's coordinates from ``y0`` by Newton's method.
 
@@ -145,6 +146,11 @@ def newton_solve(
     Jacobian is assembled again. Afterwards ``jacobian`` holds the LU factors of a Jacobian near
     the solution.
 
+    With ``reuse`` (and ``jacobian.factored``) the solve starts from the factors ``jacobian``
+    holds, those of a nearby system with the same mass coefficient and fixed DOFs (the last
+    time step's): its first corrections are chord steps, and a Jacobian is assembled only when
+    they do not pay.
+
     With a ``control`` the pulling force is an unknown too (a bordered system); its
     ``multiplier`` is updated in place.
     """
@@ -171,7 +177,8 @@ def newton_solve(
         moments,
     )
     controls = (active, pattern, direction, control.target if active else 0.0, base)
-    settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks)
+    reuse = reuse and jacobian.factored
+    settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks, reuse)
     band = (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints)
     buffers = _workspace(model, jacobian)
     buffers[0][0] = y0
@@ -246,18 +253,18 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
     """The iteration of :func:`newton_solve` on double buffers (``k`` and ``1 - k``: the
     current iterate and the trial). Returns ``(code, iterations, residual norm, multiplier,
     buffer of the result, its potential, whether the band holds valid factors)``; ``code``
-    indexes :data:`MESSAGES`."""
-    x_tol, max_iter, max_backtracks = settings
+    indexes :data:`MESSAGES`. With ``reuse`` the band holds factors to start with."""
+    x_tol, max_iter, max_backtracks, reuse = settings
     ys, rs, dys = buffers[0], buffers[1], buffers[2]
     # run-time values: literals would compile the functions they reach a second time
     full = max_iter >= 0
     k = max_iter * 0
     potential, multiplier = _evaluate(geometry, source, system, controls, multiplier, band,
-                                      buffers, k, full)  # fmt: skip
+                                      buffers, k, not reuse)  # fmt: skip
     r_norm = _norm(rs[k])
     if not np.isfinite(r_norm):
-        return 1, 0, r_norm, multiplier, k, potential, False
-    ok, d_lam = _correction(controls, lapack, band, buffers, k, full)
+        return 1, 0, r_norm, multiplier, k, potential, reuse
+    ok, d_lam = _correction(controls, lapack, band, buffers, k, not reuse)
     if not ok:
         return 2, 0, r_norm, multiplier, k, potential, False
     prev_dy = np.inf
