@@ -24,6 +24,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numba import njit
 from scipy.optimize import brentq
 
 from physics.banded import BandMatrix
@@ -139,13 +140,6 @@ class TimeStepper(ABC):
         """Coordinates, rates and accelerations at the end of the step from the Newton
         solution ``y`` (new arrays)."""
 
-    def _damped_target(self, q, v, h: float, c_inertia: float) -> tuple[float, np.ndarray]:
-        """Fold mass-proportional damping ``gamma M (y - q) / h`` into ``c`` and ``y_tilde``."""
-        gamma = self.model.damping
-        c = c_inertia + gamma / h
-        y_tilde = (c_inertia * (q + h * v) + gamma / h * q) / c
-        return c, y_tilde
-
     def _new_state(self, old: RodState, q, v, a, dt: float, forces: bool):
         """The state at ``old.time + dt`` with its frames (and elastic forces, or None)."""
         ev = self.model.frames_at(q, old, forces=forces)
@@ -163,19 +157,10 @@ class ImplicitEuler(TimeStepper):
     order = 1
 
     def _system(self, state, dt):
-        c, y_tilde = self._damped_target(state.q, state.v, dt, 1.0 / dt**2)
-        return c, y_tilde, self._guess(state, dt)
-
-    def _guess(self, state, dt):
-        y0 = state.q + dt * state.v
-        y0[self.model.fixed] = state.q[self.model.fixed]
-        return y0
+        return _backward_euler_system(state.q, state.v, dt, self.model.damping, self.model.fixed)
 
     def _finish(self, state, y, dt):
-        q = y.copy()
-        v = (q - state.q) / dt
-        v[self.model.fixed] = 0.0
-        return q, v, (v - state.v) / dt
+        return _euler_finish(y, state.q, state.v, dt, self.model.fixed)
 
 
 class ImplicitMidpoint(ImplicitEuler):
@@ -190,15 +175,10 @@ class ImplicitMidpoint(ImplicitEuler):
 
     def _system(self, state, dt):
         h = 0.5 * dt
-        c, y_tilde = self._damped_target(state.q, state.v, h, 1.0 / h**2)
-        return c, y_tilde, self._guess(state, h)
+        return _backward_euler_system(state.q, state.v, h, self.model.damping, self.model.fixed)
 
     def _finish(self, state, y, dt):
-        q = 2.0 * y - state.q
-        v = 2.0 * (y - state.q) / (0.5 * dt) - state.v
-        v[self.model.fixed] = 0.0
-        q[self.model.fixed] = state.q[self.model.fixed]
-        return q, v, (v - state.v) / dt
+        return _midpoint_finish(y, state.q, state.v, dt, self.model.fixed)
 
 
 class Newmark(TimeStepper):
@@ -212,17 +192,7 @@ class Newmark(TimeStepper):
 
     def _system(self, state, dt):
         a0 = self._acceleration(state)
-        gamma = self.model.damping
-        c_in = 4.0 / dt**2
-        c = c_in + 2.0 * gamma / dt
-        target = c_in * (state.q + dt * state.v) + a0 + gamma * (2.0 * state.q / dt + state.v)
-        # The constant-velocity guess: a0 carries the ringing of stiff axial modes.
-        return c, target / c, self._guess(state, dt)
-
-    def _guess(self, state, dt):
-        y0 = state.q + dt * state.v
-        y0[self.model.fixed] = state.q[self.model.fixed]
-        return y0
+        return _newmark_system(state.q, state.v, a0, dt, self.model.damping, self.model.fixed)
 
     def _acceleration(self, state: RodState) -> np.ndarray:
         if state.a is not None:
@@ -230,13 +200,74 @@ class Newmark(TimeStepper):
         raise ValueError("the Newmark scheme needs state.a; integrate() computes it at the start")
 
     def _finish(self, state, y, dt):
-        q = y.copy()
-        a0 = state.a
-        a1 = 4.0 * (q - state.q - dt * state.v) / dt**2 - a0
-        v = state.v + 0.5 * dt * (a0 + a1)
-        v[self.model.fixed] = 0.0
-        a1[self.model.fixed] = 0.0
-        return q, v, a1
+        return _newmark_finish(y, state.q, state.v, state.a, dt, self.model.fixed)
+
+
+# The schemes' arithmetic, one compiled pass over the DOFs each (``fixed``: the model's mask).
+@njit(cache=True)
+def _backward_euler_system(q, v, h, gamma, fixed):
+    """``c``, ``y_tilde`` and the constant-velocity guess of a backward-Euler step of ``h``
+    (s), with mass-proportional damping ``gamma M (y - q) / h`` folded into ``c`` and
+    ``y_tilde``."""
+    c_inertia = 1.0 / h**2
+    c = c_inertia + gamma / h
+    y_tilde, y0 = np.empty_like(q), np.empty_like(q)
+    for i in range(q.shape[0]):
+        y_tilde[i] = (c_inertia * (q[i] + h * v[i]) + gamma / h * q[i]) / c
+        y0[i] = q[i] if fixed[i] else q[i] + h * v[i]
+    return c, y_tilde, y0
+
+
+@njit(cache=True)
+def _euler_finish(y, q0, v0, dt, fixed):
+    """``q1 = y``, ``v1 = (q1 - q0) / dt`` (zero on fixed DOFs), ``a1 = (v1 - v0) / dt``."""
+    q, v, a = y.copy(), np.empty_like(y), np.empty_like(y)
+    for i in range(y.shape[0]):
+        v[i] = 0.0 if fixed[i] else (q[i] - q0[i]) / dt
+        a[i] = (v[i] - v0[i]) / dt
+    return q, v, a
+
+
+@njit(cache=True)
+def _midpoint_finish(y, q0, v0, dt, fixed):
+    """``q1 = 2 y - q0``, ``v1 = 2 (y - q0) / (dt / 2) - v0`` (q0 and zero on fixed DOFs),
+    ``a1 = (v1 - v0) / dt``."""
+    q, v, a = np.empty_like(y), np.empty_like(y), np.empty_like(y)
+    for i in range(y.shape[0]):
+        if fixed[i]:
+            q[i], v[i] = q0[i], 0.0
+        else:
+            q[i], v[i] = 2.0 * y[i] - q0[i], 2.0 * (y[i] - q0[i]) / (0.5 * dt) - v0[i]
+        a[i] = (v[i] - v0[i]) / dt
+    return q, v, a
+
+
+@njit(cache=True)
+def _newmark_system(q, v, a0, dt, gamma, fixed):
+    """``c``, ``y_tilde`` and the guess of a Newmark step. The constant-velocity guess:
+    ``a0`` carries the ringing of stiff axial modes."""
+    c_in = 4.0 / dt**2
+    c = c_in + 2.0 * gamma / dt
+    y_tilde, y0 = np.empty_like(q), np.empty_like(q)
+    for i in range(q.shape[0]):
+        target = c_in * (q[i] + dt * v[i]) + a0[i] + gamma * (2.0 * q[i] / dt + v[i])
+        y_tilde[i] = target / c
+        y0[i] = q[i] if fixed[i] else q[i] + dt * v[i]
+    return c, y_tilde, y0
+
+
+@njit(cache=True)
+def _newmark_finish(y, q0, v0, a0, dt, fixed):
+    """``q1 = y``, ``a1 = 4 (q1 - q0 - dt v0) / dt^2 - a0``, ``v1 = v0 + dt (a0 + a1) / 2``
+    (both zero on fixed DOFs)."""
+    q, v, a = y.copy(), np.empty_like(y), np.empty_like(y)
+    for i in range(y.shape[0]):
+        if fixed[i]:
+            v[i], a[i] = 0.0, 0.0
+        else:
+            a[i] = 4.0 * (q[i] - q0[i] - dt * v0[i]) / dt**2 - a0[i]
+            v[i] = v0[i] + 0.5 * dt * (a0[i] + a[i])
+    return q, v, a
 
 
 STEPPERS: dict[str, type[TimeStepper]] = {
