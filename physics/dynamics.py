@@ -40,6 +40,8 @@ from physics.newton import (
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_int_at_least, check_positive
 
+MAX_FRESH_STEPS = 16  # longest run of steps from fresh Jacobians before old factors are tried
+
 
 class StepFailure(Exception):
     """One time step did not converge (handled by :func:`integrate`, which cuts the step)."""
@@ -66,6 +68,7 @@ class TimeStepper(ABC):
         self.options = options
         self._jacobian = model.new_jacobian()
         self._factors_of: tuple[float, np.ndarray] | None = None  # (c, fixed DOFs) factorised
+        self._wait, self._backoff = 0, 1  # steps until the factors are tried again, next wait
         self._linearization: BandMatrix | None = None
         self._last_solve: tuple[NewtonSystem, np.ndarray] | None = None
 
@@ -87,27 +90,42 @@ class TimeStepper(ABC):
         at the new state, computed with its frames in one pass (else None)."""
         c, y_tilde, y0 = self._system(state, dt)
         system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
-        # The last step's factors serve while the step and the constraints stay the same; if
-        # the solve from them fails, it is redone from a fresh Jacobian before the step is cut.
-        last = self._factors_of
-        same = last is not None and last[0] == c and last[1] is self.model.fixed_dofs
-        self._factors_of = None
-        result = newton_solve(
-            self.model, system, y0, self._jacobian, options=self.options, reuse=same
-        )
-        if same and not result.converged:
-            first = result
-            result = newton_solve(self.model, system, y0, self._jacobian, options=self.options)
-            work = tuple(a + b for a, b in zip(first.work, result.work, strict=True))
-            result = replace(result, iterations=first.iterations + result.iterations, work=work)
+        result = self._solve(system, y0)
         if not result.converged:
             raise StepFailure(result)
-        if self._jacobian.factored:
-            self._factors_of = (c, self.model.fixed_dofs)
         self._last_solve = (system, result.y)
         q, v, a = self._finish(state, result.y, dt)
         new, force = self._new_state(state, q, v, a, dt, forces)
         return new, result, force
+
+    def _solve(self, system: NewtonSystem, y0: np.ndarray) -> NewtonResult:
+        """The Newton solve of a step, from the last step's factors where they pay.
+
+        They serve while the step and the constraints stay the same (chord steps; a slow
+        contraction assembles a Jacobian, see :func:`~physics.newton.newton_solve`). A solve
+        from them that still needed a Jacobian makes the next steps start from fresh ones,
+        1, 2, 4, ... up to ``MAX_FRESH_STEPS`` steps after such solves in a row (the old factors
+        of a fast-changing Jacobian lead Newton further away); a solve from them that fails is
+        redone from a fresh Jacobian before the step is cut.
+        """
+        model, c, last = self.model, system.mass_coefficient, self._factors_of
+        same = last is not None and last[0] == c and last[1] is model.fixed_dofs
+        reuse = same and self._wait == 0
+        self._wait = max(0, self._wait - 1)
+        self._factors_of = None
+        result = newton_solve(model, system, y0, self._jacobian, options=self.options, reuse=reuse)
+        if reuse and result.converged and result.work[1] == 0:
+            self._backoff = 1
+        elif reuse:
+            self._wait, self._backoff = self._backoff, min(2 * self._backoff, MAX_FRESH_STEPS)
+        if reuse and not result.converged:
+            first = result
+            result = newton_solve(model, system, y0, self._jacobian, options=self.options)
+            work = tuple(a + b for a, b in zip(first.work, result.work, strict=True))
+            result = replace(result, iterations=first.iterations + result.iterations, work=work)
+        if result.converged and self._jacobian.factored:
+            self._factors_of = (c, model.fixed_dofs)
+        return result
 
     @property
     def last_jacobian(self) -> BandMatrix:

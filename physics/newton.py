@@ -305,9 +305,14 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
             alpha *= 0.5
         if not accepted:
             return 5, it, r_norm, lam0, k, potential, False
-        k, d_lam = trial, d_lam_new
+        slow = simplified and not _chord_pays(np.abs(dys[trial]).max(), prev_dy, x_tol)
+        if slow and it == 0 and reuse:
+            # factors of another system that do not serve: Newton from the first iterate
+            multiplier, prev_dy = lam0, np.inf
+        else:
+            k, d_lam = trial, d_lam_new
         r_norm = _norm(rs[k])
-        if simplified and not _chord_pays(np.abs(dys[k]).max(), prev_dy, x_tol):
+        if slow:
             # the old factors contract too slowly: Newton again
             potential, multiplier = _evaluate(geometry, source, system, controls, multiplier,
                                               band, buffers, k, full)  # fmt: skip
