@@ -8,33 +8,43 @@ and factorised by ``dgbsv`` (partial pivoting: the Jacobian need not be symmetri
 
 from __future__ import annotations
 
-import ctypes
-
 import numpy as np
-import scipy.linalg.cython_lapack
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import get_cython_function_address, intrinsic
+
+#: The addresses of (dgbtrf, dgbtrs): banded LU factorisation with partial pivoting, and its
+#: back substitution, as SciPy links them (``scipy.linalg.cython_lapack``). Compiled code takes
+#: them as arguments (integers, cheap to pass; numba's cache cannot keep an address held in a
+#: global, which changes from process to process).
+LAPACK = tuple(
+    get_cython_function_address("scipy.linalg.cython_lapack", name) for name in ("dgbtrf", "dgbtrs")
+)
 
 
-def _lapack_function(name: str, n_args: int):
-    """A ctypes handle on the LAPACK routine ``name`` that SciPy links
-    (``scipy.linalg.cython_lapack``; all arguments by reference).
+@intrinsic
+def _call_by_reference(typingctx, address, arrays):
+    """Call the C function at ``address`` (an integer) with the data pointers of ``arrays``
+    (a tuple of arrays) as its arguments: a Fortran routine taking every argument by
+    reference, a scalar as a one-element array (or a view starting at it)."""
+    if not isinstance(address, types.Integer) or not all(
+        isinstance(t, types.Array) for t in arrays
+    ):
+        return None
 
-    Compiled code takes these handles as arguments: numba's cache cannot keep a ctypes
-    pointer held in a global.
-    """
-    get_pointer = ctypes.pythonapi.PyCapsule_GetPointer
-    get_pointer.restype = ctypes.c_void_p
-    get_pointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
-    get_name = ctypes.pythonapi.PyCapsule_GetName
-    get_name.restype = ctypes.c_char_p
-    get_name.argtypes = [ctypes.py_object]
-    capsule = scipy.linalg.cython_lapack.__pyx_capi__[name]
-    prototype = ctypes.CFUNCTYPE(None, *([ctypes.c_void_p] * n_args))
-    return prototype(get_pointer(capsule, get_name(capsule)))
+    def codegen(context, builder, signature, args):
+        pointer = ir.IntType(8).as_pointer()
+        function_type = ir.FunctionType(ir.VoidType(), [pointer] * len(arrays))
+        function = builder.inttoptr(args[0], function_type.as_pointer())
+        data = []
+        for i, array_type in enumerate(arrays):
+            value = builder.extract_value(args[1], i)
+            array = context.make_array(array_type)(context, builder, value)
+            data.append(builder.bitcast(array.data, pointer))
+        builder.call(function, data)
+        return context.get_dummy_value()
 
-
-#: (dgbtrf, dgbtrs): banded LU factorisation with partial pivoting, and its back substitution
-LAPACK = (_lapack_function("dgbtrf", 8), _lapack_function("dgbtrs", 11))
+    return types.void(address, arrays), codegen
 
 
 @njit(cache=True)
@@ -45,10 +55,8 @@ def band_factor(lapack, ab, kl, ipiv, ints):
     ints[1] = kl
     ints[2] = ab.shape[0]
     ints[3] = 0
-    lapack[0](
-        ints.ctypes, ints.ctypes, ints[1:].ctypes, ints[1:].ctypes, ab.ctypes, ints[2:].ctypes,
-        ipiv.ctypes, ints[3:].ctypes,
-    )  # fmt: skip
+    # dgbtrf(m, n, kl, ku, ab, ldab, ipiv, info)
+    _call_by_reference(lapack[0], (ints, ints, ints[1:], ints[1:], ab, ints[2:], ipiv, ints[3:]))
     return ints[3]
 
 
@@ -61,11 +69,12 @@ def band_solve(lapack, ab, kl, ipiv, ints, b):
     ints[2] = ab.shape[0]
     ints[3] = 0
     ints[4] = b.size // ab.shape[1]
-    ints[5] = ord("N")  # TRANS, read as one byte
-    lapack[1](
-        ints[5:].ctypes, ints.ctypes, ints[1:].ctypes, ints[1:].ctypes, ints[4:].ctypes,
-        ab.ctypes, ints[2:].ctypes, ipiv.ctypes, b.ctypes, ints.ctypes, ints[3:].ctypes,
-    )  # fmt: skip
+    ints[5] = 78  # TRANS = "N", read as one byte
+    # dgbtrs(trans, n, kl, ku, nrhs, ab, ldab, ipiv, b, ldb, info)
+    _call_by_reference(
+        lapack[1],
+        (ints[5:], ints, ints[1:], ints[1:], ints[4:], ab, ints[2:], ipiv, b, ints, ints[3:]),
+    )
     return ints[3]
 
 

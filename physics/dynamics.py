@@ -447,6 +447,7 @@ def integrate(
     control = _StepControl.make(model, stepper, dt, error_tolerance, max_step)
     dead = model.dead_load_vector(loads)
     gravity_only = model.gravity_vector.copy()
+    scaled = dead - gravity_only  # the loads that load_scale multiplies
     moments = loads.end_moments if loads is not None else {}
     current = state.copy()
     current.a = accelerations(model, current, dead, moments)
@@ -461,7 +462,7 @@ def integrate(
         try:
             if load_scale is not None:
                 factor = float(load_scale(current.time + stepper.load_fraction * step))
-                dead = gravity_only + factor * (model.dead_load_vector(loads) - gravity_only)
+                dead = gravity_only + factor * scaled
             new, res, force = stepper.advance(current, step, dead, moments, forces)
         except StepFailure as failure:
             out.n_rejected += 1
@@ -477,7 +478,7 @@ def integrate(
                 ) from None
             continue
         out.n_newton += res.iterations
-        out.work += res.work
+        out.add_work(res.work)
         if control is not None:
             h, accepted = control.next_step(current, new, step)
             if not accepted:
@@ -609,6 +610,10 @@ class _Recorder:
         self.n_newton = 0
         self.work = np.zeros(4, dtype=np.int64)
         self.result: DynamicsResult | None = None
+
+    def add_work(self, work: tuple[int, int, int, int]) -> None:
+        for i, count in enumerate(work):
+            self.work[i] += count
 
     def store(self, state: RodState) -> None:
         self.t.append(state.time)

@@ -233,6 +233,7 @@ def _workspace(model: Model, jacobian: BandMatrix) -> tuple:
 
 
 _EMPTY = np.zeros(0)
+EPS = float(np.finfo(np.float64).eps)
 
 #: The outcome of :func:`_newton`, by its code.
 MESSAGES = (
@@ -270,12 +271,13 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
     prev_dy = np.inf
     growths = 0
     for it in range(max_iter + 1):
-        dy_max = np.abs(dys[k]).max()
+        dy_max = _max_abs(dys[k])
         if not np.isfinite(dy_max + d_lam):
             return 3, it, r_norm, multiplier, k, potential, True
         r_tol, round_off = _tolerance(scales, system, buffers, k)
         if _converged(r_norm, dy_max, prev_dy, x_tol, r_tol, round_off):
-            ys[k] += dys[k]  # the correction is computed: apply it (its error is second order)
+            for i in range(ys.shape[1]):  # the correction is computed: apply it (its error
+                ys[k, i] += dys[k, i]  # is second order)
             return 0, it, r_norm, multiplier + d_lam, k, potential, True
         if it == max_iter:
             break
@@ -292,7 +294,8 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
         simplified = False
         d_lam_new = 0.0
         for _ in range(max_backtracks + 1):
-            ys[trial] = ys[k] + alpha * dys[k]
+            for i in range(ys.shape[1]):
+                ys[trial, i] = ys[k, i] + alpha * dys[k, i]
             multiplier = lam0 + alpha * d_lam
             simplified = lean and alpha == 1.0
             potential, multiplier = _evaluate(geometry, source, system, controls, multiplier,
@@ -305,7 +308,7 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
             alpha *= 0.5
         if not accepted:
             return 5, it, r_norm, lam0, k, potential, False
-        slow = simplified and not _chord_pays(np.abs(dys[trial]).max(), prev_dy, x_tol)
+        slow = simplified and not _chord_pays(_max_abs(dys[trial]), prev_dy, x_tol)
         if slow and it == 0 and reuse:
             # factors of another system that do not serve: Newton from the first iterate
             multiplier, prev_dy = lam0, np.inf
@@ -360,7 +363,8 @@ def _correction(controls, lapack, band, buffers, k, factorise):
     if not active:
         return True, 0.0
     # [J, -p; d^T, 0] [dy; dlam] = [-r; gap]: dy = J^-1 (-r) + dlam J^-1 p
-    bvec[:] = pattern
+    for i in range(bvec.shape[0]):  # loops, not slice copies: less code to compile
+        bvec[i] = pattern[i]
     band_solve(lapack, ab, half_width, ipiv, ints, bvec)
     gap = target - direction @ ys[k]
     d_lam = (gap - direction @ dy) / (direction @ bvec)
@@ -400,13 +404,13 @@ def _tolerance(scales, system, buffers, k):
         if g >= 0:
             total += sums[g] * sums[g]
             sums[g] = 0.0  # each support once
-    eps = np.finfo(np.float64).eps
+    eps = EPS
     size = 0.0
     for i in positions:
         size = max(size, abs(y[i]))
     floor = eps * size * stiffness
     if c != 0.0:
-        floor += 2.0 * eps * c * mass_norm * (np.abs(y).max() + np.abs(y_tilde).max())
+        floor += 2.0 * eps * c * mass_norm * (_max_abs(y) + _max_abs(y_tilde))
     return max(rtol * np.sqrt(total), floor), floor
 
 
@@ -438,3 +442,16 @@ def _converged(r_norm, dy_max, prev_dy, x_tol, r_tol, round_off) -> bool:
 @njit(cache=True)
 def _norm(v) -> float:
     return np.sqrt(v @ v)
+
+
+@njit(cache=True)
+def _max_abs(v) -> float:
+    """``max |v_i|`` (0 for an empty ``v``; NaN if any is)."""
+    out = 0.0
+    for x in v:
+        a = abs(x)
+        if a > out or a != a:
+            out = a
+            if a != a:
+                break
+    return out

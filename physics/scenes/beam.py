@@ -38,6 +38,7 @@ the cheaper fidelity levels (``with_fidelity``) and their errors are in ``docs/a
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -489,25 +490,24 @@ class BeamCatapult:
         d_vel[:, 1] += _turn(v)
         return np.insert(d_pos, 1, 0.0, axis=0), np.insert(d_vel, 1, 0.0, axis=0)
 
-    @staticmethod
-    def _tip_frame(model, state, tip, prev):
-        x = state.q[model.node_dofs[[prev, tip]]]
-        t = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
-        return x[1], np.array([t[1], -t[0]])  # tip position, forward normal
-
     def _separation_event(self, model, hand, tip, prev) -> Event:
-        tip_dofs = model.node_dofs[tip]
+        (tip_x, tip_z), (prev_x, prev_z) = model.node_dofs[tip], model.node_dofs[prev]
         t0 = hand.start
         hand_force = model.dead_load_vector(hand.loads) - model.gravity_vector
+        hand_x, hand_z = float(hand_force[tip_x]), float(hand_force[tip_z])
         share = self.params.bird_mass / model.node_mass[tip]
 
         def contact_force(state: RodState, elastic: np.ndarray) -> float:
             """Normal force of the tip on the bird (N), from the elastic forces at the state
-            and the hand's: positive while the beam pushes it."""
+            and the hand's, along the tip's forward normal (the last edge's tangent turned
+            clockwise): positive while the beam pushes it."""
             held = self._hand_scale(state.time, t0)
-            force = elastic[tip_dofs] + held * hand_force[tip_dofs]
-            _, normal = self._tip_frame(model, state, tip, prev)
-            return float(share * force @ normal)
+            fx, fz = elastic[tip_x] + held * hand_x, elastic[tip_z] + held * hand_z
+            q = state.q
+            ex, ez = q[tip_x] - q[prev_x], q[tip_z] - q[prev_z]
+            length = math.sqrt(ex * ex + ez * ez)
+            tx, tz = ex / length, ez / length
+            return float((share * fx) * tz + (share * fz) * -tx)
 
         return Event(contact_force, terminal=True, direction=-1.0, name="separation", forces=True)
 
