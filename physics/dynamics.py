@@ -14,6 +14,10 @@ One interface, three schemes; each step solves one nonlinear system of the form
 growing it back), and locates events like :func:`scipy.integrate.solve_ivp` does: an event is a
 function of the state whose sign change inside a step is found by Brent's method on the cubic
 Hermite interpolant of the step.
+
+A step runs compiled (:func:`_step_kernel`): the Newton solve, the scheme's update of ``q, v, a``
+and, for events that take forces, the elastic forces at the new state, in one call; it starts
+from the last step's LU factors while they pay (:meth:`TimeStepper._solve`).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import numpy as np
 from numba import njit
 from scipy.optimize import brentq
 
+from physics.assembly import evaluate_kernel
 from physics.banded import BandMatrix
 from physics.errors import ConvergenceError
 from physics.model import Model
@@ -35,7 +40,9 @@ from physics.newton import (
     NewtonOptions,
     NewtonResult,
     NewtonSystem,
-    newton_solve,
+    _newton,
+    newton_arguments,
+    newton_result,
 )
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_int_at_least, check_positive
@@ -61,6 +68,7 @@ class TimeStepper(ABC):
 
     name: str = ""
     order: int = 0
+    code: int = -1  # the scheme's finish in _step_kernel
     load_fraction: float = 1.0  # where in the step time-dependent loads are evaluated
 
     def __init__(self, model: Model, options: NewtonOptions = DEFAULT_NEWTON) -> None:
@@ -90,16 +98,18 @@ class TimeStepper(ABC):
         at the new state, computed with its frames in one pass (else None)."""
         c, y_tilde, y0 = self._system(state, dt)
         system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
-        result = self._solve(system, y0)
+        result, (q, v, a, frames, residual) = self._solve(system, y0, dt, forces)
         if not result.converged:
             raise StepFailure(result)
         self._last_solve = (system, result.y)
-        q, v, a = self._finish(state, result.y, dt)
-        new, force = self._new_state(state, q, v, a, dt, forces)
-        return new, result, force
+        if not forces:
+            frames = self.model.frames_at(q, state)[3:7]
+        # every step allocates its own arrays, so the state can own them
+        new = RodState(state.time + dt, q, v, *frames, a)
+        return new, result, (-residual if forces else None)
 
-    def _solve(self, system: NewtonSystem, y0: np.ndarray) -> NewtonResult:
-        """The Newton solve of a step, from the last step's factors where they pay.
+    def _solve(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool):
+        """The step's :meth:`_run`, from the last step's factors where they pay.
 
         They serve while the step and the constraints stay the same (chord steps; a slow
         contraction assembles a Jacobian, see :func:`~physics.newton.newton_solve`). A solve
@@ -113,19 +123,35 @@ class TimeStepper(ABC):
         reuse = same and self._wait == 0
         self._wait = max(0, self._wait - 1)
         self._factors_of = None
-        result = newton_solve(model, system, y0, self._jacobian, options=self.options, reuse=reuse)
+        result, end = self._run(system, y0, dt, forces, reuse)
         if reuse and result.converged and result.work[1] == 0:
             self._backoff = 1
         elif reuse:
             self._wait, self._backoff = self._backoff, min(2 * self._backoff, MAX_FRESH_STEPS)
         if reuse and not result.converged:
             first = result
-            result = newton_solve(model, system, y0, self._jacobian, options=self.options)
+            result, end = self._run(system, y0, dt, forces, False)
             work = tuple(a + b for a, b in zip(first.work, result.work, strict=True))
             result = replace(result, iterations=first.iterations + result.iterations, work=work)
         if result.converged and self._jacobian.factored:
             self._factors_of = (c, model.fixed_dofs)
-        return result
+        return result, end
+
+    def _run(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool, reuse: bool):
+        """One compiled step (:func:`_step_kernel`): the Newton result and the new ``q, v, a``
+        (those of the last iterate if Newton failed), with ``forces`` also the frames and the
+        elastic residual ``grad E`` at ``q``."""
+        model, source = self.model, system.source
+        arguments = newton_arguments(model, system, y0, self._jacobian, self.options, None, reuse)
+        frames = model.new_frames()
+        residual = np.empty(model.n_dofs if forces else 0)
+        a0 = source.a if source.a is not None else _NO_ACCELERATIONS
+        returned, q, v, a = _step_kernel(
+            self.code, dt, source.q, source.v, a0, model.fixed, arguments, forces,
+            model._no_load, residual, frames,
+        )  # fmt: skip
+        result = newton_result(model, system, self._jacobian, None, returned, arguments)
+        return result, (q, v, a, frames, residual)
 
     @property
     def last_jacobian(self) -> BandMatrix:
@@ -151,34 +177,16 @@ class TimeStepper(ABC):
     def _system(self, state: RodState, dt: float) -> tuple[float, np.ndarray, np.ndarray]:
         """Mass coefficient ``c`` (1/s^2), target ``y_tilde`` and initial guess of the step."""
 
-    @abstractmethod
-    def _finish(
-        self, state: RodState, y: np.ndarray, dt: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Coordinates, rates and accelerations at the end of the step from the Newton
-        solution ``y`` (new arrays)."""
-
-    def _new_state(self, old: RodState, q, v, a, dt: float, forces: bool):
-        """The state at ``old.time + dt`` with its frames (and elastic forces, or None)."""
-        ev = self.model.frames_at(q, old, forces=forces)
-        # every evaluation allocates its own frame arrays, so the state can own them
-        new = RodState(
-            old.time + dt, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a
-        )
-        return new, (-ev.residual if forces else None)
-
 
 class ImplicitEuler(TimeStepper):
     """Backward Euler: ``M (q1 - q0 - dt v0) / dt^2 = f(q1)``, ``v1 = (q1 - q0) / dt``."""
 
     name = "implicit_euler"
     order = 1
+    code = 0
 
     def _system(self, state, dt):
         return _backward_euler_system(state.q, state.v, dt, self.model.damping, self.model.fixed)
-
-    def _finish(self, state, y, dt):
-        return _euler_finish(y, state.q, state.v, dt, self.model.fixed)
 
 
 class ImplicitMidpoint(ImplicitEuler):
@@ -189,14 +197,12 @@ class ImplicitMidpoint(ImplicitEuler):
 
     name = "implicit_midpoint"
     order = 2
+    code = 1
     load_fraction = 0.5
 
     def _system(self, state, dt):
         h = 0.5 * dt
         return _backward_euler_system(state.q, state.v, h, self.model.damping, self.model.fixed)
-
-    def _finish(self, state, y, dt):
-        return _midpoint_finish(y, state.q, state.v, dt, self.model.fixed)
 
 
 class Newmark(TimeStepper):
@@ -207,6 +213,7 @@ class Newmark(TimeStepper):
 
     name = "newmark"
     order = 2
+    code = 2
 
     def _system(self, state, dt):
         a0 = self._acceleration(state)
@@ -217,8 +224,34 @@ class Newmark(TimeStepper):
             return state.a
         raise ValueError("the Newmark scheme needs state.a; integrate() computes it at the start")
 
-    def _finish(self, state, y, dt):
-        return _newmark_finish(y, state.q, state.v, state.a, dt, self.model.fixed)
+
+_NO_ACCELERATIONS = np.zeros(0)
+
+
+@njit(cache=True)
+def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, residual, frames):
+    """A time step in compiled code: Newton's solve (:func:`physics.newton._newton` on its
+    arguments ``newton``), the finish of the scheme ``code`` (:class:`ImplicitEuler` 0,
+    :class:`ImplicitMidpoint` 1, :class:`Newmark` 2) and, with ``forces``, the elastic
+    residual ``grad E`` (no loads, no inertia, fixed DOFs kept) into ``residual`` and the
+    frames at the new state into ``frames``. Returns what ``_newton`` returned and ``q, v, a``.
+    """
+    returned = _newton(newton[0], newton[1], newton[2], newton[3], newton[4], newton[5],
+                       newton[6], newton[7], newton[8], newton[9])  # fmt: skip
+    y = newton[9][0][returned[4]]
+    if code == 0:
+        q, v, a = _euler_finish(y, q0, v0, dt, fixed)
+    elif code == 1:
+        q, v, a = _midpoint_finish(y, q0, v0, dt, fixed)
+    else:
+        q, v, a = _newmark_finish(y, q0, v0, a0, dt, fixed)
+    if forces and returned[0] == 0:
+        geometry, source, system, band, buffers = newton[:3] + newton[8:]
+        off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
+        elastic = (system[0], 0.0, q, no_load, system[4], off, system[6], system[7])
+        evaluate_kernel(geometry, source, elastic, q, off, band[0], band[1], band[2], residual,
+                        frames, buffers[4][1], buffers[5][1])  # fmt: skip
+    return returned, q, v, a
 
 
 # The schemes' arithmetic, one compiled pass over the DOFs each (``fixed``: the model's mask).

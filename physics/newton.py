@@ -154,6 +154,21 @@ def newton_solve(
     With a ``control`` the pulling force is an unknown too (a bordered system); its
     ``multiplier`` is updated in place.
     """
+    arguments = newton_arguments(model, system, y0, jacobian, options, control, reuse)
+    return newton_result(model, system, jacobian, control, _newton(*arguments), arguments)
+
+
+def newton_arguments(
+    model: Model,
+    system: NewtonSystem,
+    y0: np.ndarray,
+    jacobian: BandMatrix,
+    options: NewtonOptions,
+    control: LoadControl | None,
+    reuse: bool,
+) -> tuple:
+    """The arguments of :func:`_newton` for :func:`newton_solve` (``y0`` copied into its
+    first buffer): for compiled code that runs the solve itself (a time step)."""
     y_tilde = y0 if system.y_tilde is None else system.y_tilde
     base = model.gravity_vector if system.dead_load is None else system.dead_load
     active = control is not None
@@ -182,7 +197,7 @@ def newton_solve(
     band = (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints)
     buffers = _workspace(model, jacobian)
     buffers[0][0] = y0
-    code, iterations, r_norm, multiplier, cur, _, factored = _newton(
+    return (
         model.kernel_geometry(),
         model.frames_of(system.source),
         kernel_system,
@@ -194,9 +209,23 @@ def newton_solve(
         band,
         buffers,
     )
-    if active:
+
+
+def newton_result(
+    model: Model,
+    system: NewtonSystem,
+    jacobian: BandMatrix,
+    control: LoadControl | None,
+    returned: tuple,
+    arguments: tuple,
+) -> NewtonResult:
+    """The :class:`NewtonResult` of what :func:`_newton` ``returned`` on ``arguments``; updates
+    the control's multiplier and whether ``jacobian`` holds factors."""
+    code, iterations, r_norm, multiplier, cur, _, factored = returned
+    if control is not None:
         control.multiplier = multiplier
     jacobian.factored = factored
+    buffers = arguments[-1]
     work = buffers[7]
     return NewtonResult(
         buffers[0][cur].copy(),
