@@ -641,12 +641,11 @@ class _Recorder:
         self.n_steps = 0
         self.n_rejected = 0
         self.n_newton = 0
-        self.work = np.zeros(4, dtype=np.int64)
+        self.work = [0, 0, 0, 0]  # the NewtonResult.work counts, summed
         self.result: DynamicsResult | None = None
 
     def add_work(self, work: tuple[int, int, int, int]) -> None:
-        for i, count in enumerate(work):
-            self.work[i] += count
+        self.work = [a + b for a, b in zip(self.work, work, strict=True)]
 
     def store(self, state: RodState) -> None:
         self.t.append(state.time)
@@ -668,5 +667,5 @@ class _Recorder:
             n_rejected=self.n_rejected,
             n_newton=self.n_newton,
             wall_time=_time.perf_counter() - started,
-            extras={"newton_work": self.work.copy()},
+            extras={"newton_work": np.array(self.work, dtype=np.int64)},
         )

@@ -180,7 +180,9 @@ def newton_arguments(
     c = float(system.mass_coefficient)
     kernel_system = (model.mass, c, y_tilde, dead, model.fixed_dofs, True, moment_edges,
                      moment_values)  # fmt: skip
-    moments = sum(m * m for m in system.end_moments.values()) / model.length_scale**2
+    moments = 0.0
+    if system.end_moments:
+        moments = sum(m * m for m in system.end_moments.values()) / model.length_scale**2
     scales = (
         options.rtol,
         model._free_dofs,

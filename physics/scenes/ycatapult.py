@@ -675,19 +675,19 @@ class YCatapult:
     def separation_event(self, model: Model, pouch: int) -> Event:
         """The terminal event of the release: the pouch's push on the bird (N) falls through
         zero (also what :meth:`_separation_derivatives` differentiates)."""
-        dofs = model.node_dofs[pouch]
+        x, y, z = (int(i) for i in model.node_dofs[pouch])
         share = self.params.bird_mass / model.node_mass[pouch]
 
         def contact_force(state: RodState, elastic: np.ndarray) -> float:
             """Force of the pouch on the bird along the pouch's motion (N), from the elastic
             forces at the state; from rest, along the elastic force (the direction the pouch
             starts to move in)."""
-            force = elastic[dofs]
-            v = state.v[dofs]
-            speed = math.sqrt(float(v @ v))
+            fx, fy, fz = float(elastic[x]), float(elastic[y]), float(elastic[z])
+            vx, vy, vz = float(state.v[x]), float(state.v[y]), float(state.v[z])
+            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
             if speed > 0.0:
-                return share * float(force @ v) / speed
-            return share * math.sqrt(float(force @ force))
+                return share * (fx * vx + fy * vy + fz * vz) / speed
+            return share * math.sqrt(fx * fx + fy * fy + fz * fz)
 
         return Event(contact_force, terminal=True, direction=-1.0, name="separation", forces=True)
 
