@@ -146,9 +146,10 @@ class TimeStepper(ABC):
         frames = model.new_frames()
         residual = np.empty(model.n_dofs if forces else 0)
         a0 = source.a if source.a is not None else _NO_ACCELERATIONS
-        returned, q, v, a = _step_kernel(
+        q, v, a = np.empty_like(source.q), np.empty_like(source.q), np.empty_like(source.q)
+        returned = _step_kernel(
             self.code, dt, source.q, source.v, a0, model.fixed, arguments, forces,
-            model._no_load, residual, frames,
+            model._no_load, residual, frames, q, v, a,
         )  # fmt: skip
         result = newton_result(model, system, self._jacobian, None, returned, arguments)
         return result, (q, v, a, frames, residual)
@@ -186,7 +187,7 @@ class ImplicitEuler(TimeStepper):
     code = 0
 
     def _system(self, state, dt):
-        return _backward_euler_system(state.q, state.v, dt, self.model.damping, self.model.fixed)
+        return _backward_euler(state, dt, self.model)
 
 
 class ImplicitMidpoint(ImplicitEuler):
@@ -202,7 +203,7 @@ class ImplicitMidpoint(ImplicitEuler):
 
     def _system(self, state, dt):
         h = 0.5 * dt
-        return _backward_euler_system(state.q, state.v, h, self.model.damping, self.model.fixed)
+        return _backward_euler(state, h, self.model)
 
 
 class Newmark(TimeStepper):
@@ -217,7 +218,10 @@ class Newmark(TimeStepper):
 
     def _system(self, state, dt):
         a0 = self._acceleration(state)
-        return _newmark_system(state.q, state.v, a0, dt, self.model.damping, self.model.fixed)
+        y_tilde, y0 = np.empty_like(state.q), np.empty_like(state.q)
+        model = self.model
+        c = _newmark_system(state.q, state.v, a0, dt, model.damping, model.fixed, y_tilde, y0)
+        return c, y_tilde, y0
 
     def _acceleration(self, state: RodState) -> np.ndarray:
         if state.a is not None:
@@ -228,97 +232,102 @@ class Newmark(TimeStepper):
 _NO_ACCELERATIONS = np.zeros(0)
 
 
+def _backward_euler(state: RodState, h: float, model: Model):
+    """``c, y_tilde, y0`` of a backward-Euler step of ``h`` (s) from ``state``, new arrays."""
+    y_tilde, y0 = np.empty_like(state.q), np.empty_like(state.q)
+    c = _backward_euler_system(state.q, state.v, h, model.damping, model.fixed, y_tilde, y0)
+    return c, y_tilde, y0
+
+
 @njit(cache=True)
-def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, residual, frames):
+def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, residual, frames, q, v, a):
     """A time step in compiled code: Newton's solve (:func:`physics.newton._newton` on its
     arguments ``newton``), the finish of the scheme ``code`` (:class:`ImplicitEuler` 0,
     :class:`ImplicitMidpoint` 1, :class:`Newmark` 2) and, with ``forces``, the elastic
     residual ``grad E`` (no loads, no inertia, fixed DOFs kept) into ``residual`` and the
-    frames at the new state into ``frames``. Returns what ``_newton`` returned and ``q, v, a``.
+    frames at the new state into ``frames``; the new state's coordinates, rates and
+    accelerations into ``q, v, a``. Returns what ``_newton`` returned.
+
+    Compiled code called from Python here returns no arrays: boxing one runs Python code, where
+    a signal handler's exception (a time limit) would be lost inside the call.
     """
     returned = _newton(newton[0], newton[1], newton[2], newton[3], newton[4], newton[5],
                        newton[6], newton[7], newton[8], newton[9])  # fmt: skip
     y = newton[9][0][returned[4]]
     if code == 0:
-        q, v, a = _euler_finish(y, q0, v0, dt, fixed)
+        _euler_finish(y, q0, v0, dt, fixed, q, v, a)
     elif code == 1:
-        q, v, a = _midpoint_finish(y, q0, v0, dt, fixed)
+        _midpoint_finish(y, q0, v0, dt, fixed, q, v, a)
     else:
-        q, v, a = _newmark_finish(y, q0, v0, a0, dt, fixed)
+        _newmark_finish(y, q0, v0, a0, dt, fixed, q, v, a)
     if forces and returned[0] == 0:
         geometry, source, system, band, buffers = newton[:3] + newton[8:]
         off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
         elastic = (system[0], 0.0, q, no_load, system[4], off, system[6], system[7])
         evaluate_kernel(geometry, source, elastic, q, off, band[0], band[1], band[2], residual,
                         frames, buffers[4][1], buffers[5][1])  # fmt: skip
-    return returned, q, v, a
+    return returned
 
 
 # The schemes' arithmetic, one compiled pass over the DOFs each (``fixed``: the model's mask).
 @njit(cache=True)
-def _backward_euler_system(q, v, h, gamma, fixed):
-    """``c``, ``y_tilde`` and the constant-velocity guess of a backward-Euler step of ``h``
-    (s), with mass-proportional damping ``gamma M (y - q) / h`` folded into ``c`` and
-    ``y_tilde``."""
+def _backward_euler_system(q, v, h, gamma, fixed, y_tilde, y0):
+    """``c`` (returned), ``y_tilde`` and the constant-velocity guess ``y0`` of a backward-Euler
+    step of ``h`` (s), with mass-proportional damping ``gamma M (y - q) / h`` folded into ``c``
+    and ``y_tilde``."""
     c_inertia = 1.0 / h**2
     c = c_inertia + gamma / h
-    y_tilde, y0 = np.empty_like(q), np.empty_like(q)
     for i in range(q.shape[0]):
         y_tilde[i] = (c_inertia * (q[i] + h * v[i]) + gamma / h * q[i]) / c
         y0[i] = q[i] if fixed[i] else q[i] + h * v[i]
-    return c, y_tilde, y0
+    return c
 
 
 @njit(cache=True)
-def _euler_finish(y, q0, v0, dt, fixed):
+def _euler_finish(y, q0, v0, dt, fixed, q, v, a):
     """``q1 = y``, ``v1 = (q1 - q0) / dt`` (zero on fixed DOFs), ``a1 = (v1 - v0) / dt``."""
-    q, v, a = y.copy(), np.empty_like(y), np.empty_like(y)
     for i in range(y.shape[0]):
+        q[i] = y[i]
         v[i] = 0.0 if fixed[i] else (q[i] - q0[i]) / dt
         a[i] = (v[i] - v0[i]) / dt
-    return q, v, a
 
 
 @njit(cache=True)
-def _midpoint_finish(y, q0, v0, dt, fixed):
+def _midpoint_finish(y, q0, v0, dt, fixed, q, v, a):
     """``q1 = 2 y - q0``, ``v1 = 2 (y - q0) / (dt / 2) - v0`` (q0 and zero on fixed DOFs),
     ``a1 = (v1 - v0) / dt``."""
-    q, v, a = np.empty_like(y), np.empty_like(y), np.empty_like(y)
     for i in range(y.shape[0]):
         if fixed[i]:
             q[i], v[i] = q0[i], 0.0
         else:
             q[i], v[i] = 2.0 * y[i] - q0[i], 2.0 * (y[i] - q0[i]) / (0.5 * dt) - v0[i]
         a[i] = (v[i] - v0[i]) / dt
-    return q, v, a
 
 
 @njit(cache=True)
-def _newmark_system(q, v, a0, dt, gamma, fixed):
-    """``c``, ``y_tilde`` and the guess of a Newmark step. The constant-velocity guess:
-    ``a0`` carries the ringing of stiff axial modes."""
+def _newmark_system(q, v, a0, dt, gamma, fixed, y_tilde, y0):
+    """``c`` (returned), ``y_tilde`` and the guess ``y0`` of a Newmark step. The
+    constant-velocity guess: ``a0`` carries the ringing of stiff axial modes."""
     c_in = 4.0 / dt**2
     c = c_in + 2.0 * gamma / dt
-    y_tilde, y0 = np.empty_like(q), np.empty_like(q)
     for i in range(q.shape[0]):
         target = c_in * (q[i] + dt * v[i]) + a0[i] + gamma * (2.0 * q[i] / dt + v[i])
         y_tilde[i] = target / c
         y0[i] = q[i] if fixed[i] else q[i] + dt * v[i]
-    return c, y_tilde, y0
+    return c
 
 
 @njit(cache=True)
-def _newmark_finish(y, q0, v0, a0, dt, fixed):
+def _newmark_finish(y, q0, v0, a0, dt, fixed, q, v, a):
     """``q1 = y``, ``a1 = 4 (q1 - q0 - dt v0) / dt^2 - a0``, ``v1 = v0 + dt (a0 + a1) / 2``
     (both zero on fixed DOFs)."""
-    q, v, a = y.copy(), np.empty_like(y), np.empty_like(y)
     for i in range(y.shape[0]):
+        q[i] = y[i]
         if fixed[i]:
             v[i], a[i] = 0.0, 0.0
         else:
             a[i] = 4.0 * (q[i] - q0[i] - dt * v0[i]) / dt**2 - a0[i]
             v[i] = v0[i] + 0.5 * dt * (a0[i] + a[i])
-    return q, v, a
 
 
 STEPPERS: dict[str, type[TimeStepper]] = {
