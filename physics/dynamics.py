@@ -14,6 +14,10 @@ One interface, three schemes; each step solves one nonlinear system of the form
 growing it back), and locates events like :func:`scipy.integrate.solve_ivp` does: an event is a
 function of the state whose sign change inside a step is found by Brent's method on the cubic
 Hermite interpolant of the step.
+
+A step runs compiled (:func:`_step_kernel`): the Newton solve, the scheme's update of ``q, v, a``
+and, for events that take forces, the elastic forces at the new state, in one call; it starts
+from the last step's LU factors while they pay (:meth:`TimeStepper._solve`).
 """
 
 from __future__ import annotations
@@ -21,23 +25,29 @@ from __future__ import annotations
 import time as _time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numba import njit
 from scipy.optimize import brentq
 
+from physics.assembly import evaluate_kernel
 from physics.banded import BandMatrix
 from physics.errors import ConvergenceError
-from physics.model import Evaluation, Model
+from physics.model import Model
 from physics.newton import (
     DEFAULT_NEWTON,
     NewtonOptions,
     NewtonResult,
     NewtonSystem,
-    newton_solve,
+    _newton,
+    newton_arguments,
+    newton_result,
 )
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_int_at_least, check_positive
+
+MAX_FRESH_STEPS = 16  # longest run of steps from fresh Jacobians before old factors are tried
 
 
 class StepFailure(Exception):
@@ -58,25 +68,92 @@ class TimeStepper(ABC):
 
     name: str = ""
     order: int = 0
+    code: int = -1  # the scheme's finish in _step_kernel
     load_fraction: float = 1.0  # where in the step time-dependent loads are evaluated
 
     def __init__(self, model: Model, options: NewtonOptions = DEFAULT_NEWTON) -> None:
         self.model = model
         self.options = options
         self._jacobian = model.new_jacobian()
+        self._factors_of: tuple[float, np.ndarray] | None = None  # (c, fixed DOFs) factorised
+        self._wait, self._backoff = 0, 1  # steps until the factors are tried again, next wait
+        self._linearization: BandMatrix | None = None
         self._last_solve: tuple[NewtonSystem, np.ndarray] | None = None
 
     def step(
         self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
     ) -> tuple[RodState, NewtonResult]:
         """Advance ``state`` by ``dt`` seconds; raises :class:`StepFailure` if Newton fails."""
+        return self.advance(state, dt, dead_load, end_moments)[:2]
+
+    def advance(
+        self,
+        state: RodState,
+        dt: float,
+        dead_load: np.ndarray,
+        end_moments: dict[int, float],
+        forces: bool = False,
+    ) -> tuple[RodState, NewtonResult, np.ndarray | None]:
+        """:meth:`step`, and with ``forces`` the elastic forces ``-grad E`` (N, N m per DOF)
+        at the new state, computed with its frames in one pass (else None)."""
         c, y_tilde, y0 = self._system(state, dt)
         system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
-        result = newton_solve(self.model, system, y0, self._jacobian, options=self.options)
+        result, (q, v, a, frames, residual) = self._solve(system, y0, dt, forces)
         if not result.converged:
             raise StepFailure(result)
         self._last_solve = (system, result.y)
-        return self._finish(state, result, dt, dead_load, end_moments), result
+        if not forces:
+            frames = self.model.frames_at(q, state)[3:7]
+        # every step allocates its own arrays, so the state can own them
+        tangents, directors, ref_twist, edge_angles = frames
+        new = RodState(state.time + dt, q, v, tangents, directors, ref_twist, edge_angles, a)
+        return new, result, (-residual if forces else None)
+
+    def _solve(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool):
+        """The step's :meth:`_run`, from the last step's factors where they pay.
+
+        They serve while the step and the constraints stay the same (chord steps; a slow
+        contraction assembles a Jacobian, see :func:`~physics.newton.newton_solve`). A solve
+        from them that still needed a Jacobian makes the next steps start from fresh ones,
+        1, 2, 4, ... up to ``MAX_FRESH_STEPS`` steps after such solves in a row (the old factors
+        of a fast-changing Jacobian lead Newton further away); a solve from them that fails is
+        redone from a fresh Jacobian before the step is cut.
+        """
+        model, c, last = self.model, system.mass_coefficient, self._factors_of
+        same = last is not None and last[0] == c and last[1] is model.fixed_dofs
+        reuse = same and self._wait == 0
+        self._wait = max(0, self._wait - 1)
+        self._factors_of = None
+        result, end = self._run(system, y0, dt, forces, reuse)
+        if reuse and result.converged and result.work[1] == 0:
+            self._backoff = 1
+        elif reuse:
+            self._wait, self._backoff = self._backoff, min(2 * self._backoff, MAX_FRESH_STEPS)
+        if reuse and not result.converged:
+            first = result
+            result, end = self._run(system, y0, dt, forces, False)
+            work = tuple(a + b for a, b in zip(first.work, result.work, strict=True))
+            result = replace(result, iterations=first.iterations + result.iterations, work=work)
+        if result.converged and self._jacobian.factored:
+            self._factors_of = (c, model.fixed_dofs)
+        return result, end
+
+    def _run(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool, reuse: bool):
+        """One compiled step (:func:`_step_kernel`): the Newton result and the new ``q, v, a``
+        (those of the last iterate if Newton failed), with ``forces`` also the frames and the
+        elastic residual ``grad E`` at ``q``."""
+        model, source = self.model, system.source
+        arguments = newton_arguments(model, system, y0, self._jacobian, self.options, None, reuse)
+        frames = model.new_frames()
+        residual = np.empty(model.n_dofs if forces else 0)
+        a0 = source.a if source.a is not None else _NO_ACCELERATIONS
+        q, v, a = np.empty_like(source.q), np.empty_like(source.q), np.empty_like(source.q)
+        returned = _step_kernel(
+            self.code, dt, source.q, source.v, a0, model.fixed, arguments, forces,
+            model._no_load, residual, frames, q, v, a,
+        )  # fmt: skip
+        result = newton_result(model, system, self._jacobian, None, returned, arguments)
+        return result, (q, v, a, frames, residual)
 
     @property
     def last_jacobian(self) -> BandMatrix:
@@ -85,6 +162,8 @@ class TimeStepper(ABC):
         if self._last_solve is None:
             raise RuntimeError("last_jacobian needs a converged step")
         system, y = self._last_solve
+        if self._linearization is None:
+            self._linearization = self.model.new_jacobian()
         self.model.assemble(
             y,
             system.source,
@@ -92,30 +171,13 @@ class TimeStepper(ABC):
             y_tilde=system.y_tilde,
             dead_load=system.dead_load,
             end_moments=system.end_moments,
-            jacobian=self._jacobian,
+            jacobian=self._linearization,
         )
-        return self._jacobian
+        return self._linearization
 
     @abstractmethod
     def _system(self, state: RodState, dt: float) -> tuple[float, np.ndarray, np.ndarray]:
         """Mass coefficient ``c`` (1/s^2), target ``y_tilde`` and initial guess of the step."""
-
-    @abstractmethod
-    def _finish(self, state, result, dt, dead_load, end_moments) -> RodState:
-        """The state at the end of the step from the Newton solution ``y``."""
-
-    def _damped_target(self, q, v, h: float, c_inertia: float) -> tuple[float, np.ndarray]:
-        """Fold mass-proportional damping ``gamma M (y - q) / h`` into ``c`` and ``y_tilde``."""
-        gamma = self.model.damping
-        c = c_inertia + gamma / h
-        y_tilde = (c_inertia * (q + h * v) + gamma / h * q) / c
-        return c, y_tilde
-
-    def _new_state(self, old: RodState, q, v, a, ev: Evaluation, dt: float) -> RodState:
-        # every evaluation allocates its own frame arrays, so the state can own them
-        return RodState(
-            old.time + dt, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a
-        )
 
 
 class ImplicitEuler(TimeStepper):
@@ -123,21 +185,10 @@ class ImplicitEuler(TimeStepper):
 
     name = "implicit_euler"
     order = 1
+    code = 0
 
     def _system(self, state, dt):
-        c, y_tilde = self._damped_target(state.q, state.v, dt, 1.0 / dt**2)
-        return c, y_tilde, self._guess(state, dt)
-
-    def _guess(self, state, dt):
-        y0 = state.q + dt * state.v
-        y0[self.model.fixed] = state.q[self.model.fixed]
-        return y0
-
-    def _finish(self, state, result, dt, dead_load, end_moments):
-        q = result.y.copy()
-        v = (q - state.q) / dt
-        v[self.model.fixed] = 0.0
-        return self._new_state(state, q, v, (v - state.v) / dt, result.frames, dt)
+        return _backward_euler(state, dt, self.model)
 
 
 class ImplicitMidpoint(ImplicitEuler):
@@ -148,21 +199,12 @@ class ImplicitMidpoint(ImplicitEuler):
 
     name = "implicit_midpoint"
     order = 2
+    code = 1
     load_fraction = 0.5
 
     def _system(self, state, dt):
         h = 0.5 * dt
-        c, y_tilde = self._damped_target(state.q, state.v, h, 1.0 / h**2)
-        return c, y_tilde, self._guess(state, h)
-
-    def _finish(self, state, result, dt, dead_load, end_moments):
-        y = result.y
-        q = 2.0 * y - state.q
-        v = 2.0 * (y - state.q) / (0.5 * dt) - state.v
-        v[self.model.fixed] = 0.0
-        q[self.model.fixed] = state.q[self.model.fixed]
-        ev = self.model.frames_at(q, state)
-        return self._new_state(state, q, v, (v - state.v) / dt, ev, dt)
+        return _backward_euler(state, h, self.model)
 
 
 class Newmark(TimeStepper):
@@ -173,34 +215,120 @@ class Newmark(TimeStepper):
 
     name = "newmark"
     order = 2
+    code = 2
 
     def _system(self, state, dt):
         a0 = self._acceleration(state)
-        gamma = self.model.damping
-        c_in = 4.0 / dt**2
-        c = c_in + 2.0 * gamma / dt
-        target = c_in * (state.q + dt * state.v) + a0 + gamma * (2.0 * state.q / dt + state.v)
-        # The constant-velocity guess: a0 carries the ringing of stiff axial modes.
-        return c, target / c, self._guess(state, dt)
-
-    def _guess(self, state, dt):
-        y0 = state.q + dt * state.v
-        y0[self.model.fixed] = state.q[self.model.fixed]
-        return y0
+        y_tilde, y0 = np.empty_like(state.q), np.empty_like(state.q)
+        model = self.model
+        c = _newmark_system(state.q, state.v, a0, dt, model.damping, model.fixed, y_tilde, y0)
+        return c, y_tilde, y0
 
     def _acceleration(self, state: RodState) -> np.ndarray:
         if state.a is not None:
             return state.a
         raise ValueError("the Newmark scheme needs state.a; integrate() computes it at the start")
 
-    def _finish(self, state, result, dt, dead_load, end_moments):
-        q = result.y.copy()
-        a0 = state.a
-        a1 = 4.0 * (q - state.q - dt * state.v) / dt**2 - a0
-        v = state.v + 0.5 * dt * (a0 + a1)
-        v[self.model.fixed] = 0.0
-        a1[self.model.fixed] = 0.0
-        return self._new_state(state, q, v, a1, result.frames, dt)
+
+_NO_ACCELERATIONS = np.zeros(0)
+
+
+def _backward_euler(state: RodState, h: float, model: Model):
+    """``c, y_tilde, y0`` of a backward-Euler step of ``h`` (s) from ``state``, new arrays."""
+    y_tilde, y0 = np.empty_like(state.q), np.empty_like(state.q)
+    c = _backward_euler_system(state.q, state.v, h, model.damping, model.fixed, y_tilde, y0)
+    return c, y_tilde, y0
+
+
+@njit(cache=True)
+def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, residual, frames, q, v, a):
+    """A time step in compiled code: Newton's solve (:func:`physics.newton._newton` on its
+    arguments ``newton``), the finish of the scheme ``code`` (:class:`ImplicitEuler` 0,
+    :class:`ImplicitMidpoint` 1, :class:`Newmark` 2) and, with ``forces``, the elastic
+    residual ``grad E`` (no loads, no inertia, fixed DOFs kept) into ``residual`` and the
+    frames at the new state into ``frames``; the new state's coordinates, rates and
+    accelerations into ``q, v, a``. Returns what ``_newton`` returned.
+
+    Compiled code called from Python here returns no arrays: boxing one runs Python code, where
+    a signal handler's exception (a time limit) would be lost inside the call.
+    """
+    returned = _newton(newton[0], newton[1], newton[2], newton[3], newton[4], newton[5],
+                       newton[6], newton[7], newton[8], newton[9])  # fmt: skip
+    y = newton[9][0][returned[4]]
+    if code == 0:
+        _euler_finish(y, q0, v0, dt, fixed, q, v, a)
+    elif code == 1:
+        _midpoint_finish(y, q0, v0, dt, fixed, q, v, a)
+    else:
+        _newmark_finish(y, q0, v0, a0, dt, fixed, q, v, a)
+    if forces and returned[0] == 0:
+        geometry, source, system, band, buffers = newton[:3] + newton[8:]
+        off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
+        elastic = (system[0], 0.0, q, no_load, system[4], off, system[6], system[7])
+        evaluate_kernel(geometry, source, elastic, q, off, band[0], band[1], band[2], residual,
+                        frames, buffers[4][1], buffers[5][1])  # fmt: skip
+    return returned
+
+
+# The schemes' arithmetic, one compiled pass over the DOFs each (``fixed``: the model's mask).
+@njit(cache=True)
+def _backward_euler_system(q, v, h, gamma, fixed, y_tilde, y0):
+    """``c`` (returned), ``y_tilde`` and the constant-velocity guess ``y0`` of a backward-Euler
+    step of ``h`` (s), with mass-proportional damping ``gamma M (y - q) / h`` folded into ``c``
+    and ``y_tilde``."""
+    c_inertia = 1.0 / h**2
+    c = c_inertia + gamma / h
+    for i in range(q.shape[0]):
+        y_tilde[i] = (c_inertia * (q[i] + h * v[i]) + gamma / h * q[i]) / c
+        y0[i] = q[i] if fixed[i] else q[i] + h * v[i]
+    return c
+
+
+@njit(cache=True)
+def _euler_finish(y, q0, v0, dt, fixed, q, v, a):
+    """``q1 = y``, ``v1 = (q1 - q0) / dt`` (zero on fixed DOFs), ``a1 = (v1 - v0) / dt``."""
+    for i in range(y.shape[0]):
+        q[i] = y[i]
+        v[i] = 0.0 if fixed[i] else (q[i] - q0[i]) / dt
+        a[i] = (v[i] - v0[i]) / dt
+
+
+@njit(cache=True)
+def _midpoint_finish(y, q0, v0, dt, fixed, q, v, a):
+    """``q1 = 2 y - q0``, ``v1 = 2 (y - q0) / (dt / 2) - v0`` (q0 and zero on fixed DOFs),
+    ``a1 = (v1 - v0) / dt``."""
+    for i in range(y.shape[0]):
+        if fixed[i]:
+            q[i], v[i] = q0[i], 0.0
+        else:
+            q[i], v[i] = 2.0 * y[i] - q0[i], 2.0 * (y[i] - q0[i]) / (0.5 * dt) - v0[i]
+        a[i] = (v[i] - v0[i]) / dt
+
+
+@njit(cache=True)
+def _newmark_system(q, v, a0, dt, gamma, fixed, y_tilde, y0):
+    """``c`` (returned), ``y_tilde`` and the guess ``y0`` of a Newmark step. The
+    constant-velocity guess: ``a0`` carries the ringing of stiff axial modes."""
+    c_in = 4.0 / dt**2
+    c = c_in + 2.0 * gamma / dt
+    for i in range(q.shape[0]):
+        target = c_in * (q[i] + dt * v[i]) + a0[i] + gamma * (2.0 * q[i] / dt + v[i])
+        y_tilde[i] = target / c
+        y0[i] = q[i] if fixed[i] else q[i] + dt * v[i]
+    return c
+
+
+@njit(cache=True)
+def _newmark_finish(y, q0, v0, a0, dt, fixed, q, v, a):
+    """``q1 = y``, ``a1 = 4 (q1 - q0 - dt v0) / dt^2 - a0``, ``v1 = v0 + dt (a0 + a1) / 2``
+    (both zero on fixed DOFs)."""
+    for i in range(y.shape[0]):
+        q[i] = y[i]
+        if fixed[i]:
+            v[i], a[i] = 0.0, 0.0
+        else:
+            a[i] = 4.0 * (q[i] - q0[i] - dt * v0[i]) / dt**2 - a0[i]
+            v[i] = v0[i] + 0.5 * dt * (a0[i] + a[i])
 
 
 STEPPERS: dict[str, type[TimeStepper]] = {
@@ -230,16 +358,24 @@ class Event:
     """A scalar function of the state whose zero crossing is located in time.
 
     Attributes:
-        function: ``g(state) -> float``.
+        function: ``g(state) -> float``, or with ``forces`` ``g(state, force) -> float``.
         terminal: stop the integration at the first crossing.
         direction: +1 counts only rising crossings, -1 only falling ones, 0 both.
         name: label used in results.
+        forces: ``function`` also takes the elastic forces ``-grad E`` at the state (N, N m
+            per DOF, fixed DOFs included), which the integrator computes with the state's
+            frames in one compiled pass instead of the event assembling the model again.
     """
 
-    function: Callable[[RodState], float]
+    function: Callable[..., float]
     terminal: bool = False
     direction: float = 0.0
     name: str = ""
+    forces: bool = False
+
+    def value(self, state: RodState, force: np.ndarray | None) -> float:
+        """``g`` at ``state`` (``force``: its elastic forces, used if ``forces``)."""
+        return float(self.function(state, force) if self.forces else self.function(state))
 
 
 @dataclass
@@ -278,6 +414,11 @@ class DynamicsResult:
 
 def hermite_state(model: Model, s0: RodState, s1: RodState, t: float) -> RodState:
     """The state at ``t`` in [s0.time, s1.time] from cubic Hermite interpolation of q and v."""
+    return _interpolate(model, s0, s1, t, False)[0]
+
+
+def _interpolate(model, s0, s1, t, forces: bool) -> tuple[RodState, np.ndarray | None]:
+    """:func:`hermite_state`, with the elastic forces at it if ``forces`` (else None)."""
     h = s1.time - s0.time
     tau = (t - s0.time) / h
     h00 = 2 * tau**3 - 3 * tau**2 + 1
@@ -295,8 +436,9 @@ def hermite_state(model: Model, s0: RodState, s1: RodState, t: float) -> RodStat
     e01 = (-12 * tau + 6) / h**2
     e11 = (6 * tau - 2) / h
     a = e00 * s0.q + e10 * s0.v + e01 * s1.q + e11 * s1.v
-    ev = model.frames_at(q, s0)
-    return RodState(t, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a)
+    ev = model.frames_at(q, s0, forces=forces)
+    state = RodState(t, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a)
+    return state, (-ev.residual if forces else None)
 
 
 def integrate(
@@ -348,20 +490,23 @@ def integrate(
     control = _StepControl.make(model, stepper, dt, error_tolerance, max_step)
     dead = model.dead_load_vector(loads)
     gravity_only = model.gravity_vector.copy()
+    scaled = dead - gravity_only  # the loads that load_scale multiplies
     moments = loads.end_moments if loads is not None else {}
     current = state.copy()
     current.a = accelerations(model, current, dead, moments)
     out = _Recorder(model, loads, record_energies, len(events))
     out.store(current)
-    g_prev = [float(e.function(current)) for e in events]
+    forces = any(e.forces for e in events)
+    force = -model.frames_at(current.q, current, forces=True).residual if forces else None
+    g_prev = [e.value(current, force) for e in events]
     h, good, k, status, message = dt, 0, 0, 0, "reached t_end"
     while current.time < t_end - 1e-9 * dt:
         step = min(h, t_end - current.time)
         try:
             if load_scale is not None:
                 factor = float(load_scale(current.time + stepper.load_fraction * step))
-                dead = gravity_only + factor * (model.dead_load_vector(loads) - gravity_only)
-            new, res = stepper.step(current, step, dead, moments)
+                dead = gravity_only + factor * scaled
+            new, res, force = stepper.advance(current, step, dead, moments, forces)
         except StepFailure as failure:
             out.n_rejected += 1
             h, good = 0.5 * step, 0
@@ -376,7 +521,7 @@ def integrate(
                 ) from None
             continue
         out.n_newton += res.iterations
-        out.work += res.work
+        out.add_work(res.work)
         if control is not None:
             h, accepted = control.next_step(current, new, step)
             if not accepted:
@@ -399,7 +544,7 @@ def integrate(
             h, good = min(2 * h, dt), 0
         if on_step is not None:
             on_step(stepper, current, new, step)
-        hit = _locate_events(model, events, current, new, g_prev, out) if events else None
+        hit = _locate_events(model, events, current, new, force, g_prev, out) if events else None
         if hit is not None:
             index, current = hit
             out.store(current)
@@ -446,16 +591,17 @@ class _StepControl:
         return min(h * min(2.0, max(0.2, factor)), self.max_step), error <= self.tolerance
 
 
-def _locate_events(model, events, s0, s1, g_prev, out) -> tuple[int, RodState] | None:
-    """Record the crossings of every event in the step s0 -> s1; the first terminal one."""
+def _locate_events(model, events, s0, s1, force1, g_prev, out) -> tuple[int, RodState] | None:
+    """Record the crossings of every event in the step s0 -> s1 (``force1``: the elastic
+    forces at s1, for events that take them); the first terminal one."""
     first_terminal: tuple[float, int, RodState] | None = None
     for i, event in enumerate(events):
-        g1 = float(event.function(s1))
+        g1 = event.value(s1, force1)
         g0 = g_prev[i]
         g_prev[i] = g1
 
-        def g(t, fn=event.function):
-            return float(fn(hermite_state(model, s0, s1, t)))
+        def g(t, event=event):
+            return event.value(*_interpolate(model, s0, s1, t, event.forces))
 
         bracket = _bracket(g, s0.time, s1.time, g0, g1, event.direction)
         if bracket is None:
@@ -505,8 +651,11 @@ class _Recorder:
         self.n_steps = 0
         self.n_rejected = 0
         self.n_newton = 0
-        self.work = np.zeros(4, dtype=np.int64)
+        self.work = [0, 0, 0, 0]  # the NewtonResult.work counts, summed
         self.result: DynamicsResult | None = None
+
+    def add_work(self, work: tuple[int, int, int, int]) -> None:
+        self.work = [a + b for a, b in zip(self.work, work, strict=True)]
 
     def store(self, state: RodState) -> None:
         self.t.append(state.time)
@@ -528,5 +677,5 @@ class _Recorder:
             n_rejected=self.n_rejected,
             n_newton=self.n_newton,
             wall_time=_time.perf_counter() - started,
-            extras={"newton_work": self.work.copy()},
+            extras={"newton_work": np.array(self.work, dtype=np.int64)},
         )

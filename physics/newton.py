@@ -118,6 +118,7 @@ def newton_solve(
     *,
     options: NewtonOptions = DEFAULT_NEWTON,
     control: LoadControl | None = None,
+    reuse: bool = False,
 ) -> NewtonResult:
     """Solve ``system`` for the model's coordinates from ``y0`` by Newton's method.
 
@@ -145,9 +146,29 @@ def newton_solve(
     Jacobian is assembled again. Afterwards ``jacobian`` holds the LU factors of a Jacobian near
     the solution.
 
+    With ``reuse`` (and ``jacobian.factored``) the solve starts from the factors ``jacobian``
+    holds, those of a nearby system with the same mass coefficient and fixed DOFs (the last
+    time step's): its first corrections are chord steps, and a Jacobian is assembled only when
+    they do not pay.
+
     With a ``control`` the pulling force is an unknown too (a bordered system); its
     ``multiplier`` is updated in place.
     """
+    arguments = newton_arguments(model, system, y0, jacobian, options, control, reuse)
+    return newton_result(model, system, jacobian, control, _newton(*arguments), arguments)
+
+
+def newton_arguments(
+    model: Model,
+    system: NewtonSystem,
+    y0: np.ndarray,
+    jacobian: BandMatrix,
+    options: NewtonOptions,
+    control: LoadControl | None,
+    reuse: bool,
+) -> tuple:
+    """The arguments of :func:`_newton` for :func:`newton_solve` (``y0`` copied into its
+    first buffer): for compiled code that runs the solve itself (a time step)."""
     y_tilde = y0 if system.y_tilde is None else system.y_tilde
     base = model.gravity_vector if system.dead_load is None else system.dead_load
     active = control is not None
@@ -159,7 +180,9 @@ def newton_solve(
     c = float(system.mass_coefficient)
     kernel_system = (model.mass, c, y_tilde, dead, model.fixed_dofs, True, moment_edges,
                      moment_values)  # fmt: skip
-    moments = sum(m * m for m in system.end_moments.values()) / model.length_scale**2
+    moments = 0.0
+    if system.end_moments:
+        moments = sum(m * m for m in system.end_moments.values()) / model.length_scale**2
     scales = (
         options.rtol,
         model._free_dofs,
@@ -171,11 +194,12 @@ def newton_solve(
         moments,
     )
     controls = (active, pattern, direction, control.target if active else 0.0, base)
-    settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks)
+    reuse = reuse and jacobian.factored
+    settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks, reuse)
     band = (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints)
     buffers = _workspace(model, jacobian)
     buffers[0][0] = y0
-    code, iterations, r_norm, multiplier, cur, _, factored = _newton(
+    return (
         model.kernel_geometry(),
         model.frames_of(system.source),
         kernel_system,
@@ -187,9 +211,23 @@ def newton_solve(
         band,
         buffers,
     )
-    if active:
+
+
+def newton_result(
+    model: Model,
+    system: NewtonSystem,
+    jacobian: BandMatrix,
+    control: LoadControl | None,
+    returned: tuple,
+    arguments: tuple,
+) -> NewtonResult:
+    """The :class:`NewtonResult` of what :func:`_newton` ``returned`` on ``arguments``; updates
+    the control's multiplier and whether ``jacobian`` holds factors."""
+    code, iterations, r_norm, multiplier, cur, _, factored = returned
+    if control is not None:
         control.multiplier = multiplier
     jacobian.factored = factored
+    buffers = arguments[-1]
     work = buffers[7]
     return NewtonResult(
         buffers[0][cur].copy(),
@@ -226,6 +264,7 @@ def _workspace(model: Model, jacobian: BandMatrix) -> tuple:
 
 
 _EMPTY = np.zeros(0)
+EPS = float(np.finfo(np.float64).eps)
 
 #: The outcome of :func:`_newton`, by its code.
 MESSAGES = (
@@ -246,29 +285,30 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
     """The iteration of :func:`newton_solve` on double buffers (``k`` and ``1 - k``: the
     current iterate and the trial). Returns ``(code, iterations, residual norm, multiplier,
     buffer of the result, its potential, whether the band holds valid factors)``; ``code``
-    indexes :data:`MESSAGES`."""
-    x_tol, max_iter, max_backtracks = settings
+    indexes :data:`MESSAGES`. With ``reuse`` the band holds factors to start with."""
+    x_tol, max_iter, max_backtracks, reuse = settings
     ys, rs, dys = buffers[0], buffers[1], buffers[2]
     # run-time values: literals would compile the functions they reach a second time
     full = max_iter >= 0
     k = max_iter * 0
     potential, multiplier = _evaluate(geometry, source, system, controls, multiplier, band,
-                                      buffers, k, full)  # fmt: skip
+                                      buffers, k, not reuse)  # fmt: skip
     r_norm = _norm(rs[k])
     if not np.isfinite(r_norm):
-        return 1, 0, r_norm, multiplier, k, potential, False
-    ok, d_lam = _correction(controls, lapack, band, buffers, k, full)
+        return 1, 0, r_norm, multiplier, k, potential, reuse
+    ok, d_lam = _correction(controls, lapack, band, buffers, k, not reuse)
     if not ok:
         return 2, 0, r_norm, multiplier, k, potential, False
     prev_dy = np.inf
     growths = 0
     for it in range(max_iter + 1):
-        dy_max = np.abs(dys[k]).max()
+        dy_max = _max_abs(dys[k])
         if not np.isfinite(dy_max + d_lam):
             return 3, it, r_norm, multiplier, k, potential, True
         r_tol, round_off = _tolerance(scales, system, buffers, k)
         if _converged(r_norm, dy_max, prev_dy, x_tol, r_tol, round_off):
-            ys[k] += dys[k]  # the correction is computed: apply it (its error is second order)
+            for i in range(ys.shape[1]):  # the correction is computed: apply it (its error
+                ys[k, i] += dys[k, i]  # is second order)
             return 0, it, r_norm, multiplier + d_lam, k, potential, True
         if it == max_iter:
             break
@@ -285,7 +325,8 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
         simplified = False
         d_lam_new = 0.0
         for _ in range(max_backtracks + 1):
-            ys[trial] = ys[k] + alpha * dys[k]
+            for i in range(ys.shape[1]):
+                ys[trial, i] = ys[k, i] + alpha * dys[k, i]
             multiplier = lam0 + alpha * d_lam
             simplified = lean and alpha == 1.0
             potential, multiplier = _evaluate(geometry, source, system, controls, multiplier,
@@ -298,9 +339,14 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
             alpha *= 0.5
         if not accepted:
             return 5, it, r_norm, lam0, k, potential, False
-        k, d_lam = trial, d_lam_new
+        slow = simplified and not _chord_pays(_max_abs(dys[trial]), prev_dy, x_tol)
+        if slow and it == 0 and reuse:
+            # factors of another system that do not serve: Newton from the first iterate
+            multiplier, prev_dy = lam0, np.inf
+        else:
+            k, d_lam = trial, d_lam_new
         r_norm = _norm(rs[k])
-        if simplified and not _chord_pays(np.abs(dys[k]).max(), prev_dy, x_tol):
+        if slow:
             # the old factors contract too slowly: Newton again
             potential, multiplier = _evaluate(geometry, source, system, controls, multiplier,
                                               band, buffers, k, full)  # fmt: skip
@@ -348,7 +394,8 @@ def _correction(controls, lapack, band, buffers, k, factorise):
     if not active:
         return True, 0.0
     # [J, -p; d^T, 0] [dy; dlam] = [-r; gap]: dy = J^-1 (-r) + dlam J^-1 p
-    bvec[:] = pattern
+    for i in range(bvec.shape[0]):  # loops, not slice copies: less code to compile
+        bvec[i] = pattern[i]
     band_solve(lapack, ab, half_width, ipiv, ints, bvec)
     gap = target - direction @ ys[k]
     d_lam = (gap - direction @ dy) / (direction @ bvec)
@@ -388,13 +435,13 @@ def _tolerance(scales, system, buffers, k):
         if g >= 0:
             total += sums[g] * sums[g]
             sums[g] = 0.0  # each support once
-    eps = np.finfo(np.float64).eps
+    eps = EPS
     size = 0.0
     for i in positions:
         size = max(size, abs(y[i]))
     floor = eps * size * stiffness
     if c != 0.0:
-        floor += 2.0 * eps * c * mass_norm * (np.abs(y).max() + np.abs(y_tilde).max())
+        floor += 2.0 * eps * c * mass_norm * (_max_abs(y) + _max_abs(y_tilde))
     return max(rtol * np.sqrt(total), floor), floor
 
 
@@ -426,3 +473,16 @@ def _converged(r_norm, dy_max, prev_dy, x_tol, r_tol, round_off) -> bool:
 @njit(cache=True)
 def _norm(v) -> float:
     return np.sqrt(v @ v)
+
+
+@njit(cache=True)
+def _max_abs(v) -> float:
+    """``max |v_i|`` (0 for an empty ``v``; NaN if any is)."""
+    out = 0.0
+    for x in v:
+        a = abs(x)
+        if a > out or a != a:
+            out = a
+            if a != a:
+                break
+    return out
