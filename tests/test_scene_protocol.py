@@ -208,7 +208,11 @@ def test_beam_observer_and_separation_event():
     tip, prev = model.network.rods[0].nodes[-1], model.network.rods[0].nodes[-2]
     forward = np.array([np.cos(0.3), np.sin(0.3)])
     hand = Hand(Loads(forces={tip: -forward * launch.result.pull_force}), launch.hold.time)
-    contact = scene.separation_event(model, tip, hand).function
+    event = scene.separation_event(model, tip, hand)
+
+    def contact(state):  # the event on the state's elastic forces, -grad E
+        return event.value(state, -model.frames_at(state.q, state, forces=True).residual)
+
     at_hold = contact(launch.hold)
     assert at_hold > 0.0
     assert abs(contact(launch.release)) < 1e-6 * at_hold
