@@ -221,7 +221,8 @@ class TrainConfig:
     """One training run.
 
     Attributes:
-        algo: ``"ppo"``, ``"sac"`` or ``"td3"``.
+        algo: a key of :data:`agents.policy_solver.ALGOS` (``"ppo"``, ``"sac"``, ``"td3"``,
+            ``"tqc"``).
         out: run directory.
         timesteps: total env steps of the run (each one full simulation), those of a loaded
             agent included; None takes ``n_timesteps`` from the hyperparameters.

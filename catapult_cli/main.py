@@ -15,6 +15,8 @@ option with its default).
     catapult train --algo ppo|sac|td3 --out DIR [--timesteps N] [--seed S]
                    [--resume | -i MODEL.zip] [--env-id ID] [--env-kwargs KEY=VALUE ...]
                    [--conf-file FILE.yml] [--hyperparams KEY=VALUE ...] [--max-minutes M]
+    catapult train-seeds --algos ALGO [ALGO ...] --seeds 0-4 --timesteps N --out DIR
+                         [--env-kwargs KEY=VALUE ...] [--workers N | --scheduler ADDR]
     catapult evaluate --out DIR [--methods NAME[,NAME ...]] [--targets N] [--seed S]
                       [--env-id ID] [--env-kwargs KEY=VALUE ...] [--no-progress]
 
@@ -553,6 +555,46 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_train_seeds(args: argparse.Namespace) -> int:
+    """Train and score several algorithms and seeds as Dask jobs (``studies.seeds``), resumably;
+    print each job as it finishes."""
+    from agents.training import parse_env_kwargs
+    from studies.seeds import SeedRuns, parse_seeds, train_seeds
+
+    runs = SeedRuns(
+        algos=tuple(args.algos),
+        seeds=parse_seeds(args.seeds),
+        timesteps=args.timesteps,
+        env_kwargs=parse_env_kwargs(args.env_kwargs),
+        eval_freq=args.eval_freq,
+        n_eval_targets=args.eval_targets,
+        save_freq=args.save_freq,
+        n_held_out=args.held_out,
+    )
+
+    def done(outcome) -> None:
+        print(
+            f"{outcome.algo} seed {outcome.seed}: {outcome.status}, {outcome.timesteps} steps, "
+            f"{outcome.wall_time:.0f} s training",
+            flush=True,
+        )
+
+    if args.scheduler and args.workers is not None:
+        raise ValueError("--workers is for the local cluster; the --scheduler's sets its own")
+    if args.scheduler:
+        with requires_extra("cluster"):
+            from distributed import Client
+
+        with Client(args.scheduler) as client:
+            summary = train_seeds(runs, Path(args.out), client=client, on_done=done)
+    else:
+        summary = train_seeds(runs, Path(args.out), workers=args.workers, on_done=done)
+    for algo, seed in summary.skipped:
+        print(f"{algo} seed {seed}: finished and scored before, skipped")
+    print(f"held-out misses: {summary.misses}\nlearning curves: {summary.curves}")
+    return 0
+
+
 ALGO_HELP = (
     "the stable-baselines3 algorithm: sac (off-policy, entropy-regularised; the shipped policy), "
     "td3 (off-policy, deterministic actor with target smoothing) or ppo (on-policy)"
@@ -852,6 +894,37 @@ def _add_sweep_parser(sub) -> None:
     sweep.set_defaults(run=run_sweep_command)
 
 
+def _add_train_seeds_parser(sub) -> None:
+    seeds = sub.add_parser(
+        "train-seeds",
+        help="train several algorithms and seeds as Dask jobs and score them on held-out targets",
+        description="Each (algorithm, seed) is one training run in OUT/ALGO/seed_S, one Dask "
+        "job (studies.seeds): a finished run is never retrained, an interrupted one resumes "
+        "from its checkpoint; every run is then scored on the held-out targets of catapult "
+        "evaluate (OUT/held_out.csv) and the learning curves gathered (OUT/learning_curves.csv).",
+        formatter_class=HelpFormatter,
+    )
+    seeds.add_argument("--algos", nargs="+", required=True, help="ppo, sac, td3, tqc")
+    seeds.add_argument("--seeds", default="0-4", help="seeds: 0-4, 0,2,5 or 0-2,7")
+    seeds.add_argument("-n", "--timesteps", type=int, required=True, help="env steps of each run")
+    seeds.add_argument("--out", required=True, help="folder of the runs and their tables")
+    seeds.add_argument(
+        "--env-kwargs",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="training env arguments, values read as YAML (fidelity=launch_map); the scores "
+        "are on the full simulator",
+    )
+    seeds.add_argument("--eval-freq", type=int, default=1000, help="env steps between evals")
+    seeds.add_argument("--eval-targets", type=int, default=50, help="targets per evaluation")
+    seeds.add_argument("--save-freq", type=int, default=1000, help="env steps between checkpoints")
+    seeds.add_argument("--held-out", type=int, default=200, help="held-out targets per model")
+    seeds.add_argument("--workers", type=int, help="local cluster processes (default 1)")
+    seeds.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler, e.g. tcp://host:8786")
+    seeds.set_defaults(run=run_train_seeds)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="catapult", description="Elastic catapult simulator")
     parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
@@ -862,6 +935,7 @@ def main(argv: list[str] | None = None) -> int:
         _add_study_parser,
         _add_sweep_parser,
         _add_train_parser,
+        _add_train_seeds_parser,
         _add_evaluate_parser,
     ):
         add(sub)

@@ -40,12 +40,12 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import closing
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -68,6 +68,7 @@ RESULT_COLUMNS = tuple(
     for column in ([f"{f.name}_{axis}" for axis in "xyz"] if f.name in VECTOR_FIELDS else [f.name])
 )
 FAILED_STATUSES = ("failed", "error")
+T = TypeVar("T")
 PARENT_POLL_S = 0.5  # how often a pool worker checks that the sweep process is alive
 
 
@@ -411,10 +412,19 @@ def _local_rows(workers: int, tasks: list[tuple]) -> Iterator[tuple[int, dict[st
 
 def _dask_rows(client: Client, tasks: list[tuple]) -> Iterator[tuple[int, dict[str, str]]]:
     """(task index, result cells) as launches finish on a Dask cluster."""
+    return dask_results(client, launch_point, tasks)
+
+
+def dask_results(
+    client: Client, func: Callable[..., T], tasks: Sequence[tuple]
+) -> Iterator[tuple[int, T]]:
+    """(task index, ``func(*task)``) as the tasks finish on the cluster of ``client``, each
+    task run once (``pure=False``); the tasks not yet done are cancelled when the iterator is
+    closed or an exception leaves it."""
     with requires_extra("cluster"):
         from distributed import as_completed as dask_completed
 
-    futures = {client.submit(launch_point, *task, pure=False): k for k, task in enumerate(tasks)}
+    futures = {client.submit(func, *task, pure=False): k for k, task in enumerate(tasks)}
     try:
         for future in dask_completed(futures):
             yield futures.pop(future), future.result()

@@ -50,6 +50,7 @@ SHORT = {  # few steps before learning starts, short PPO rollouts
     "ppo": {"n_steps": 50, "batch_size": 25, "n_epochs": 2},
     "sac": {"learning_starts": 50, "batch_size": 32, "gradient_steps": 1},
     "td3": {"learning_starts": 50, "batch_size": 32, "gradient_steps": 1},
+    "tqc": {"learning_starts": 50, "batch_size": 32, "gradient_steps": 1},
 }
 
 
@@ -84,8 +85,11 @@ def test_rl_zoo3_builds_the_algorithm_from_the_repository_yaml(algo, tmp_path):
     if algo == "td3":
         assert isinstance(model.action_noise, NormalActionNoise)
         assert model.action_noise._sigma == pytest.approx([0.1, 0.1])
-    if algo == "sac":
+    if algo in ("sac", "tqc"):
         assert model.target_entropy == entry["target_entropy"]
+    if algo == "tqc":
+        assert model.top_quantiles_to_drop_per_net == entry["top_quantiles_to_drop_per_net"]
+        assert model.policy_kwargs["n_quantiles"] == 25
     assert (tmp_path / ENV_ID / "config.yml").exists()  # rl-zoo3's record of the run
 
 

@@ -1,0 +1,639 @@
+"""Seeds as independent training jobs, their held-out scores, and a report with intervals.
+
+:func:`train_seeds` trains every (algorithm, seed) of a :class:`SeedRuns` plan as one
+:func:`agents.training.train` run in its own directory, ``OUT/ALGO/seed_S``, each run one task on
+a Dask cluster (a ``LocalCluster`` of ``workers`` processes, or the cluster of a given client:
+``catapult train-seeds --scheduler ADDRESS``), through :func:`studies.sweep.dask_results`.
+It resumes: a finished run (its final model ``ENV_ID.zip`` and its ``card.json`` present) is
+never retrained, an interrupted one continues from its last checkpoint, and a run already
+scored is not scored again.
+
+Every finished run's ``best_model.zip`` (its best evaluation on the training's own evaluation
+targets) and final model are aimed through :class:`~agents.policy_solver.PolicySolver` at the
+comparison's held-out targets (:func:`studies.aiming.held_out_targets`, the targets of
+``catapult evaluate``) on the full simulator, whatever fidelity the run trained on, one
+simulation per target. The misses go to ``OUT/held_out.csv`` (:data:`MISS_COLUMNS`, a
+:class:`~agents.records.ResultsTable` whose spec is the plan's budget, so runs of two budgets never
+mix); every run's learning curve to ``OUT/learning_curves.csv`` (:data:`CURVE_COLUMNS`). Both
+are small and are what :func:`report` reads, so the report is redrawn without the runs.
+
+:func:`report` aggregates with ``rliable`` over seeds, lower misses being better: the
+interquartile mean and the median of the per-seed median miss with 95 % stratified-bootstrap
+intervals, performance profiles (the fraction of (seed, target) pairs with a miss within tau),
+and learning curves (IQM across seeds of the evaluation median miss, with its 95 % band) against
+env steps and training wall time. :func:`choose_shipped` is the rule that picks the shipped
+policy (:data:`SHIPPING_RULE`). ``python -m studies.seeds report ...`` writes the table and
+the figures. Units: m, s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from agents.learning_curves import CURVE_FIELDS, read_curve
+from agents.records import ResultsTable, read_frame
+from physics.extras import requires_extra
+from physics.validation import check_int_at_least
+from studies.sweep import dask_results
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from distributed import Client
+
+    from agents.training import TrainConfig
+
+__all__ = [
+    "CURVES",
+    "CURVE_COLUMNS",
+    "MISSES",
+    "MISS_COLUMNS",
+    "MODELS",
+    "SHIPPING_RULE",
+    "SeedOutcome",
+    "SeedRuns",
+    "SeedsSummary",
+    "aggregate",
+    "interval_estimates",
+    "choose_shipped",
+    "is_finished",
+    "parse_seeds",
+    "report",
+    "run_dir",
+    "score_model",
+    "seed_job",
+    "train_seeds",
+]
+
+ENV_ID = "YCatapult-v0"
+MISSES = "held_out.csv"
+CURVES = "learning_curves.csv"
+MISS_COLUMNS = ("algo", "seed", "model", "index", "target_m", "miss_m", "simulations")
+CURVE_COLUMNS = ("algo", "seed", *CURVE_FIELDS)
+MODELS = {"best": "best_model.zip", "final": f"{ENV_ID}.zip"}  # the scored models of a run
+SIMULATOR_KWARGS = ("fidelity", "launch_map_points", "launch_map_file")  # not the full env's
+BOOTSTRAP_REPS = 50_000
+CURVE_REPS = 2_000  # per point of a learning curve
+SHIPPING_RULE = (
+    "the algorithm with the lowest interquartile mean over seeds of the per-seed median miss "
+    "of best_model.zip on the held-out targets; of its seeds, the median one (sorted by median "
+    "miss, the one at index (n - 1) // 2, so the lower of the two middle ones for even n)"
+)
+
+
+# ---------------------------------------------------------------------------------- the plan
+@dataclass(frozen=True)
+class SeedRuns:
+    """Training runs of several algorithms and seeds on one budget.
+
+    Attributes:
+        algos: keys of :data:`agents.policy_solver.ALGOS` (hyperparameters from
+            ``agents/hyperparams/ALGO.yml``).
+        seeds: training seeds (each seeds the algorithm and its env, :class:`TrainConfig`).
+        timesteps: env steps of every run (each a simulation of the training fidelity).
+        env_kwargs: the training env's arguments (e.g. ``{"fidelity": "launch_map"}``); the
+            held-out scores are always on the full simulator.
+        eval_freq, n_eval_targets, save_freq: as in :class:`agents.training.TrainConfig`.
+        n_held_out: held-out targets per scored model.
+    """
+
+    algos: tuple[str, ...]
+    seeds: tuple[int, ...]
+    timesteps: int
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_freq: int = 1000
+    n_eval_targets: int = 50
+    save_freq: int = 1000
+    n_held_out: int = 200
+
+    def __post_init__(self) -> None:
+        from agents.policy_solver import check_algo
+
+        if not self.algos or not self.seeds:
+            raise ValueError("algos and seeds must each name at least one")
+        object.__setattr__(self, "algos", tuple(check_algo(a) for a in self.algos))
+        seeds = tuple(check_int_at_least("seed", s, 0) for s in self.seeds)
+        if len(set(seeds)) < len(seeds) or len(set(self.algos)) < len(self.algos):
+            raise ValueError(f"repeated algos or seeds: {self.algos}, {seeds}")
+        object.__setattr__(self, "seeds", seeds)
+        for name in ("timesteps", "eval_freq", "n_eval_targets", "save_freq", "n_held_out"):
+            check_int_at_least(name, getattr(self, name), 1)
+
+    def budget(self) -> dict[str, Any]:
+        """What every run shares (the held-out table's spec): all but the algos and seeds."""
+        return {k: v for k, v in asdict(self).items() if k not in ("algos", "seeds")}
+
+    def config(self, out: Path, algo: str, seed: int) -> TrainConfig:
+        """The training run of ``algo`` and ``seed``, resuming its checkpoint if it has one."""
+        from agents.training import TrainConfig, last_checkpoint
+
+        run = run_dir(out, algo, seed)
+        return TrainConfig(
+            algo=algo,
+            out=run,
+            timesteps=self.timesteps,
+            env_id=ENV_ID,
+            env_kwargs=dict(self.env_kwargs),
+            seed=seed,
+            resume=not is_finished(run) and last_checkpoint(run) is not None,
+            eval_freq=self.eval_freq,
+            n_eval_targets=self.n_eval_targets,
+            save_freq=self.save_freq,
+            progress_bar=False,
+        )
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``"0-4"``, ``"0,2,5"`` or ``"0-2,7"`` as seeds (ranges include both ends)."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            first, last = int(lo), int(hi) if sep else int(lo)
+        except ValueError:
+            raise ValueError(f"seeds must look like 0-4 or 0,2,5, got {text!r}") from None
+        if last < first:
+            raise ValueError(f"seed range {part!r} runs backwards")
+        seeds.extend(range(first, last + 1))
+    return tuple(seeds)
+
+
+def run_dir(out: Path, algo: str, seed: int) -> Path:
+    """The run directory of ``algo`` and ``seed`` under ``out``."""
+    return Path(out) / algo / f"seed_{seed}"
+
+
+def is_finished(run: Path) -> bool:
+    """The run's final model and card are both there (the card is written last)."""
+    return (run / MODELS["final"]).is_file() and (run / "card.json").is_file()
+
+
+def _check_finished(runs: SeedRuns, run: Path, algo: str, seed: int) -> None:
+    """A finished run must be the one the plan asks for: it is never retrained."""
+    card = json.loads((run / "card.json").read_text())
+    asked = {"algo": algo, "seed": seed, "env_kwargs": dict(runs.env_kwargs)}
+    found = {k: card.get(k) for k in asked}
+    short = int(card.get("timesteps", 0)) < runs.timesteps
+    if found != asked or short:
+        raise ValueError(
+            f"{run} holds a finished run of {found} and {card.get('timesteps')} steps, not "
+            f"{asked} and {runs.timesteps}: it is never retrained; give another --out"
+        )
+
+
+# ---------------------------------------------------------------------------------- one job
+@dataclass
+class SeedOutcome:
+    """What one job did: ``status`` "trained", "resumed" or "finished before" (not trained),
+    the training's steps and wall time (s, from the card), and the held-out rows."""
+
+    algo: str
+    seed: int
+    status: str
+    timesteps: int
+    wall_time: float
+    rows: list[dict[str, Any]]
+
+
+def seed_job(config: TrainConfig, n_held_out: int, score: bool) -> SeedOutcome:
+    """Train the run of ``config`` unless it is finished (resuming its checkpoint if
+    ``config.resume``), then, if ``score``, aim its models at the held-out targets."""
+    from agents.training import train
+
+    if is_finished(config.out):
+        status = "finished before"
+    else:
+        status = "resumed" if config.resume else "trained"
+        train(config)
+    card = json.loads((config.out / "card.json").read_text())
+    rows = []
+    if score:
+        for model, name in MODELS.items():
+            for index, (target, miss, simulations) in enumerate(
+                score_model(config.out / name, n_held_out)
+            ):
+                rows.append(
+                    {
+                        "algo": config.algo,
+                        "seed": config.seed,
+                        "model": model,
+                        "index": index,
+                        "target_m": target,
+                        "miss_m": miss,
+                        "simulations": simulations,
+                    }
+                )
+    return SeedOutcome(
+        config.algo, config.seed, status, int(card["timesteps"]), float(card["wall_time_s"]), rows
+    )
+
+
+def score_model(path: Path, n_targets: int) -> list[tuple[float, float, int]]:
+    """(downrange target, miss, simulations) of the policy ``path`` on each of the
+    comparison's ``n_targets`` held-out targets (m), on the full simulator whatever the
+    fidelity it trained on; a failed launch is an infinite miss."""
+    import gymnasium as gym
+
+    from agents.base import AimProblem
+    from agents.policy_solver import PolicySolver, find_card
+    from studies.aiming import held_out_targets
+
+    policy = PolicySolver.load(path)
+    kwargs = dict(find_card(path).get("env_kwargs", {}))
+    for name in SIMULATOR_KWARGS:
+        kwargs.pop(name, None)
+    problem = AimProblem.from_env(gym.make(ENV_ID, **kwargs))
+    out = []
+    for target in held_out_targets(problem, n_targets):
+        solution = policy.solve(problem, target)
+        miss = math.inf if solution.miss is None else float(solution.miss)
+        out.append((float(target[0]), miss, int(solution.simulations)))
+    return out
+
+
+# ---------------------------------------------------------------------------------- all jobs
+@dataclass(frozen=True)
+class SeedsSummary:
+    """What :func:`train_seeds` did: the outcome of each job it ran (in the order they
+    finished), the jobs skipped (finished and scored before) and the files written."""
+
+    outcomes: list[SeedOutcome]
+    skipped: list[tuple[str, int]]
+    misses: Path
+    curves: Path
+
+
+def train_seeds(
+    runs: SeedRuns,
+    out: str | Path,
+    *,
+    client: Client | None = None,
+    workers: int | None = None,
+    on_done: Callable[[SeedOutcome], None] | None = None,
+) -> SeedsSummary:
+    """Train and score every run of ``runs`` under ``out`` (module docstring), the jobs on the
+    cluster of ``client`` or on a ``LocalCluster`` of ``workers`` processes (default 1) of one
+    thread each. ``on_done(outcome)`` is called as each job finishes. A job that fails raises
+    after the others' rows are written; a rerun resumes."""
+    out = Path(out)
+    if client is not None and workers is not None:
+        raise ValueError("workers applies to the local cluster; the scheduler's sets its own")
+    n_workers = check_int_at_least("workers", 1 if workers is None else workers, 1)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(algo, seed) for algo in runs.algos for seed in runs.seeds]
+    for algo, seed in jobs:
+        if is_finished(run_dir(out, algo, seed)):
+            _check_finished(runs, run_dir(out, algo, seed), algo, seed)
+    table = ResultsTable(
+        out / MISSES,
+        MISS_COLUMNS,
+        key=("algo", "seed", "model", "index"),
+        spec=runs.budget(),
+        what="held-out misses",
+    )
+    outcomes: list[SeedOutcome] = []
+    with table:
+        todo, skipped = [], []
+        for algo, seed in jobs:
+            keys = [
+                {"algo": algo, "seed": seed, "model": m, "index": i}
+                for m in MODELS
+                for i in range(runs.n_held_out)
+            ]
+            if table.missing(keys):
+                todo.append((runs.config(out, algo, seed), runs.n_held_out, True))
+            else:
+                skipped.append((algo, seed))
+        if todo:
+            with _client(client, n_workers) as cluster:
+                for _, outcome in dask_results(cluster, seed_job, todo):
+                    for row in outcome.rows:  # rows a killed rerun wrote stay as they were
+                        if table.get(row) is None:
+                            table.append(row)
+                    outcomes.append(outcome)
+                    if on_done is not None:
+                        on_done(outcome)
+    curves = write_curves(runs, out)
+    return SeedsSummary(outcomes, skipped, out / MISSES, curves)
+
+
+class _client:
+    """The given client, or a ``LocalCluster`` of ``workers`` processes and its client, closed
+    on exit (a context manager)."""
+
+    def __init__(self, client: Client | None, workers: int) -> None:
+        self.given = client
+        self.workers = workers
+        self._own: list[Any] = []
+
+    def __enter__(self) -> Client:
+        if self.given is not None:
+            return self.given
+        with requires_extra("cluster"):
+            from distributed import Client, LocalCluster
+
+        cluster = LocalCluster(
+            n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        client = Client(cluster)
+        self._own = [client, cluster]
+        return client
+
+    def __exit__(self, *exc: object) -> None:
+        for thing in self._own:
+            thing.close()
+
+
+def write_curves(runs: SeedRuns, out: Path) -> Path:
+    """Every run's ``learning_curve.csv`` rows in one table, ``out/learning_curves.csv``
+    (rewritten whole; runs not started yet have no rows)."""
+    path = out / CURVES
+    with ResultsTable(path, CURVE_COLUMNS, what="learning curves") as table:
+        table.retain(lambda row: False)
+        for algo in runs.algos:
+            for seed in runs.seeds:
+                for row in read_curve(run_dir(out, algo, seed) / "learning_curve.csv"):
+                    table.append({"algo": algo, "seed": seed, **row})
+    return path
+
+
+# ---------------------------------------------------------------------------------- the report
+def _misses(frame: pd.DataFrame, model: str) -> dict[str, np.ndarray]:
+    """Algorithm -> (seeds, targets) misses of ``model`` (m), seeds in increasing order; only
+    the seeds scored on every target."""
+    out = {}
+    rows = frame[frame["model"] == model]
+    for algo, group in rows.groupby("algo", sort=False):
+        table = group.pivot(index="seed", columns="index", values="miss_m").sort_index()
+        out[str(algo)] = table.dropna().to_numpy(float)
+    return out
+
+
+def _seed_ids(frame: pd.DataFrame, model: str, algo: str) -> list[int]:
+    rows = frame[(frame["model"] == model) & (frame["algo"] == algo)]
+    table = rows.pivot(index="seed", columns="index", values="miss_m").sort_index().dropna()
+    return [int(s) for s in table.index]
+
+
+def _iqm_and_median(scores: np.ndarray) -> np.ndarray:
+    """[interquartile mean, median] over the runs of a (runs, 1) matrix: rliable's IQM, and
+    the plain median (rliable's ``aggregate_median`` is the median over tasks of the mean over
+    runs, with one task a mean)."""
+    from rliable import metrics
+
+    return np.array([metrics.aggregate_iqm(scores), np.median(scores)])
+
+
+def interval_estimates(
+    scores: Mapping[str, np.ndarray], func: Callable[[np.ndarray], np.ndarray], reps: int
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """``rliable.library.get_interval_estimates`` (95 % percentile intervals of the
+    stratified bootstrap over runs, ``scores[k]`` of shape (runs, tasks, ...)), seeded and
+    made to work with the current ``arch``: rliable 1.2 builds its bootstrap with arch's
+    former ``random_state`` argument, which arch 8 (the first to import with pandas 3) takes
+    for data, and draws its resamples from numpy's global generator whatever it is given. So
+    its bootstrap is built here without that argument, and the global generator is seeded
+    (and restored) around the call: the intervals are the same from run to run."""
+    with requires_extra("rl"):
+        import arch.bootstrap
+        from rliable import library
+
+    class Stratified(library.StratifiedBootstrap):  # rliable's, but for arch's argument
+        def __init__(self, *args: np.ndarray, random_state: Any = None, **kwargs: Any) -> None:
+            task_bootstrap = kwargs.pop("task_bootstrap", False)
+            arch.bootstrap.IIDBootstrap.__init__(self, *args, **kwargs)
+            self._args_shape = args[0].shape
+            self._num_tasks = self._args_shape[1]
+            self._parameters = [self._num_tasks, task_bootstrap]
+            self._task_bootstrap = task_bootstrap
+            self._strata_indices = self._get_strata_indices()
+
+    original, state = library.StratifiedBootstrap, np.random.get_state()  # noqa: NPY002
+    library.StratifiedBootstrap = Stratified
+    np.random.seed(0)  # noqa: NPY002  (rliable's resamples come from the global generator)
+    try:
+        return library.get_interval_estimates(dict(scores), func, reps=reps)
+    finally:
+        library.StratifiedBootstrap = original
+        np.random.set_state(state)  # noqa: NPY002
+
+
+def aggregate(frame: pd.DataFrame, model: str = "best", reps: int = BOOTSTRAP_REPS) -> dict:
+    """Per algorithm, over seeds of the per-seed median miss of ``model`` on the held-out
+    targets (m): ``iqm`` and ``median`` with their 95 % stratified-bootstrap intervals
+    (``rliable.library.get_interval_estimates``, seeded), ``seeds`` (the per-seed medians),
+    ``p95`` (the per-seed 95th percentiles' median) and ``hit_1cm`` (the fraction of all
+    (seed, target) pairs within 1 cm)."""
+    misses = _misses(frame, model)
+    medians = {a: np.median(m, axis=1)[:, None] for a, m in misses.items()}
+    points, intervals = interval_estimates(medians, _iqm_and_median, reps)
+    return {
+        algo: {
+            "n_seeds": len(medians[algo]),
+            "iqm": float(points[algo][0]),
+            "iqm_ci": tuple(float(v) for v in intervals[algo][:, 0]),
+            "median": float(points[algo][1]),
+            "median_ci": tuple(float(v) for v in intervals[algo][:, 1]),
+            "seeds": [float(v) for v in medians[algo][:, 0]],
+            "p95": float(np.median(np.percentile(misses[algo], 95, axis=1, method="higher"))),
+            "hit_1cm": float(np.mean(misses[algo] <= 0.01)),
+        }
+        for algo in medians
+    }
+
+
+def choose_shipped(frame: pd.DataFrame, model: str = "best") -> tuple[str, int, float]:
+    """(algorithm, seed, its median miss in m) by :data:`SHIPPING_RULE`."""
+    from rliable import metrics
+
+    medians = {a: np.median(m, axis=1) for a, m in _misses(frame, model).items()}
+    algo = min(medians, key=lambda a: metrics.aggregate_iqm(medians[a][:, None]))
+    order = np.argsort(medians[algo], kind="stable")
+    pick = int(order[(len(order) - 1) // 2])
+    return algo, _seed_ids(frame, model, algo)[pick], float(medians[algo][pick])
+
+
+def markdown_table(stats: Mapping[str, Mapping[str, Any]], budgets: Mapping[str, str]) -> str:
+    """The aggregates of :func:`aggregate` as a markdown table, misses in cm."""
+
+    def cm(value: float) -> str:
+        return f"{100.0 * value:.2f}"
+
+    lines = [
+        "| algorithm | budget | seeds | IQM of per-seed median miss (cm) [95 % CI] | "
+        "median of per-seed median miss (cm) [95 % CI] | per-seed median misses (cm) | "
+        "median p95 miss (cm) | targets within 1 cm |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for algo, s in stats.items():
+        lo, hi = s["iqm_ci"]
+        mlo, mhi = s["median_ci"]
+        lines.append(
+            f"| {algo.upper()} | {budgets.get(algo, '')} | {s['n_seeds']} | {cm(s['iqm'])} "
+            f"[{cm(lo)}, {cm(hi)}] | {cm(s['median'])} [{cm(mlo)}, {cm(mhi)}] | "
+            f"{', '.join(cm(v) for v in s['seeds'])} | {cm(s['p95'])} | {s['hit_1cm']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_profiles(
+    frame: pd.DataFrame, path: Path, model: str = "best", reps: int = CURVE_REPS
+) -> Path:
+    """Performance profiles: the fraction of (seed, target) pairs whose miss is within tau,
+    with 95 % stratified-bootstrap bands (what ``rliable.library.create_performance_profile``
+    computes, on minus the miss, so that "score > -tau" is "miss < tau"), tau on a log axis
+    (cm)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from rliable import library
+
+    misses = _misses(frame, model)
+    taus = np.geomspace(1e-3, 0.3, 60)
+    # create_performance_profile's own computation, through interval_estimates
+    profiles, bands = interval_estimates(
+        {a: -m for a, m in misses.items()},
+        lambda scores: library.score_distributions(scores, -taus),
+        reps,
+    )
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for algo in misses:
+        label = f"{algo.upper()} ({len(misses[algo])} seeds)"
+        (line,) = ax.plot(100 * taus, profiles[algo], label=label)
+        lo, hi = bands[algo]
+        ax.fill_between(100 * taus, lo, hi, color=line.get_color(), alpha=0.2)
+    ax.set_xscale("log")
+    ax.set_xlabel("miss threshold tau (cm)")
+    ax.set_ylabel("fraction of targets with miss <= tau")
+    ax.set_ylim(0.0, 1.0)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def curve_bands(
+    curves: pd.DataFrame, axis: str, points: int = 40, reps: int = CURVE_REPS
+) -> dict[str, tuple]:
+    """Per algorithm, (x, IQM, lower, upper) of the evaluation median miss across seeds (m)
+    against ``axis`` ("timesteps": at the evaluations every run shares; "wall_s": on a grid up
+    to the shortest run's wall time, each run's last evaluation before each point), the band
+    the 95 % stratified-bootstrap interval (``rliable``)."""
+    from rliable import metrics
+
+    out = {}
+    for algo, group in curves.groupby("algo", sort=False):
+        runs = [g.sort_values("timesteps") for _, g in group.groupby("seed")]
+        if axis == "timesteps":
+            shared = sorted(set.intersection(*(set(r["timesteps"]) for r in runs)))
+            x = np.array(shared, float)
+            y = np.array([r.set_index("timesteps").loc[shared, "median_miss"] for r in runs])
+        else:
+            end = min(float(r["wall_s"].max()) for r in runs)
+            start = max(float(r["wall_s"].min()) for r in runs)
+            x = np.linspace(start, end, points)
+            y = np.array(
+                [
+                    r["median_miss"].to_numpy()[
+                        np.searchsorted(r["wall_s"].to_numpy(), x, side="right") - 1
+                    ]
+                    for r in runs
+                ]
+            )
+        y = np.where(np.isfinite(y), y, np.nan)
+        scores = {algo: y[:, None, :]}  # (seeds, 1 task, points)
+
+        def iqm_per_point(s: np.ndarray) -> np.ndarray:
+            return np.array([metrics.aggregate_iqm(s[..., k]) for k in range(s.shape[-1])])
+
+        point, band = interval_estimates(scores, iqm_per_point, reps)
+        out[str(algo)] = (x, point[algo], band[algo][0], band[algo][1])
+    return out
+
+
+def plot_curves(
+    curves: pd.DataFrame, folder: Path, prefix: str = "seeds", reps: int = CURVE_REPS
+) -> list[Path]:
+    """``PREFIX_learning_steps.png`` and ``PREFIX_learning_time.png``: :func:`curve_bands`
+    (log scale, cm)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for axis, name, label in (
+        ("timesteps", "steps", "env steps (launches)"),
+        ("wall_s", "time", "training wall time (s)"),
+    ):
+        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        for algo, (x, y, lo, hi) in curve_bands(curves, axis, reps=reps).items():
+            (line,) = ax.plot(x, 100 * y, label=f"{algo.upper()} IQM over seeds")
+            ax.fill_between(x, 100 * lo, 100 * hi, color=line.get_color(), alpha=0.2)
+        ax.set_yscale("log")
+        ax.set_xlabel(label)
+        ax.set_ylabel("median miss on the evaluation targets (cm)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        path = folder / f"{prefix}_learning_{name}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def report(
+    misses: Path,
+    curves: Path,
+    out: Path,
+    prefix: str = "seeds",
+    reps: tuple[int, int] = (BOOTSTRAP_REPS, CURVE_REPS),
+) -> str:
+    """From the two tables of :func:`train_seeds` (as committed): the markdown table (also
+    written to ``out/PREFIX_table.md``), the chosen seed, and the figures
+    ``PREFIX_profiles.png``, ``PREFIX_learning_steps.png`` and ``PREFIX_learning_time.png``
+    in ``out``. ``reps``: bootstrap resamples of the table's intervals and of the figures'
+    bands."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    frame = read_frame(misses)
+    curve_frame = read_frame(curves)
+    steps = curve_frame.groupby("algo", sort=False)["timesteps"].max()
+    budgets = {str(a): f"{int(n)} steps" for a, n in steps.items()}
+    text = markdown_table(aggregate(frame, reps=reps[0]), budgets)
+    algo, seed, miss = choose_shipped(frame)
+    text += f"\nChosen by the rule: {algo} seed {seed}, median miss {100 * miss:.2f} cm.\n"
+    (out / f"{prefix}_table.md").write_text(text)
+    plot_profiles(frame, out / f"{prefix}_profiles.png", reps=reps[1])
+    plot_curves(curve_frame, out, prefix, reps=reps[1])
+    return text
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
+    """``python -m studies.seeds report --misses CSV --curves CSV --out DIR [--prefix P]``."""
+    parser = argparse.ArgumentParser(prog="python -m studies.seeds")
+    sub = parser.add_subparsers(dest="command", required=True)
+    rep = sub.add_parser("report", help="the table and figures from the two CSV files")
+    rep.add_argument("--misses", type=Path, required=True, help="held_out.csv of train-seeds")
+    rep.add_argument("--curves", type=Path, required=True, help="learning_curves.csv")
+    rep.add_argument("--out", type=Path, required=True, help="folder of the table and figures")
+    rep.add_argument("--prefix", default="seeds", help="file name prefix")
+    args = parser.parse_args(argv)
+    print(report(args.misses, args.curves, args.out, args.prefix), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main())
