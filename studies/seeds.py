@@ -319,6 +319,7 @@ def train_seeds(
                         if table.get(row) is None:
                             table.append(row)
                     outcomes.append(outcome)
+                    write_curves(runs, out)  # kept up to date, should the rest be stopped
                     if on_done is not None:
                         on_done(outcome)
     curves = write_curves(runs, out)
@@ -341,7 +342,7 @@ class _client:
             from distributed import Client, LocalCluster
 
         cluster = LocalCluster(
-            n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=":0"
         )
         client = Client(cluster)
         self._own = [client, cluster]
@@ -609,7 +610,10 @@ def report(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     frame = read_frame(misses)
+    scored = set(zip(frame["algo"], frame["seed"], strict=True))
     curve_frame = read_frame(curves)
+    keep = [(a, s) in scored for a, s in zip(curve_frame["algo"], curve_frame["seed"], strict=True)]
+    curve_frame = curve_frame[keep]  # the curves of the runs in the table only
     steps = curve_frame.groupby("algo", sort=False)["timesteps"].max()
     budgets = {str(a): f"{int(n)} steps" for a, n in steps.items()}
     text = markdown_table(aggregate(frame, reps=reps[0]), budgets)

@@ -53,7 +53,7 @@ def test_seeds_train_on_a_local_cluster_resume_and_are_never_retrained(tmp_path)
         (tqc / name).unlink()
     assert last_checkpoint(tqc).name == "rl_model_200_steps.zip"
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster:
         with Client(cluster) as client:
             summary = train_seeds(runs, tmp_path, client=client)
     status = {(o.algo, o.seed): o.status for o in summary.outcomes}
