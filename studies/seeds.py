@@ -602,8 +602,9 @@ def report(
     prefix: str = "seeds",
     reps: tuple[int, int] = (BOOTSTRAP_REPS, CURVE_REPS),
 ) -> str:
-    """From the two tables of :func:`train_seeds` (as committed): the markdown table (also
-    written to ``out/PREFIX_table.md``), the chosen seed, and the figures
+    """From the two tables of :func:`train_seeds` (as committed): the markdown tables of the
+    best and the final models (also written to ``out/PREFIX_table.md``), the chosen seed,
+    and the figures (of the best models)
     ``PREFIX_profiles.png``, ``PREFIX_learning_steps.png`` and ``PREFIX_learning_time.png``
     in ``out``. ``reps``: bootstrap resamples of the table's intervals and of the figures'
     bands."""
@@ -616,7 +617,10 @@ def report(
     curve_frame = curve_frame[keep]  # the curves of the runs in the table only
     steps = curve_frame.groupby("algo", sort=False)["timesteps"].max()
     budgets = {str(a): f"{int(n)} steps" for a, n in steps.items()}
-    text = markdown_table(aggregate(frame, reps=reps[0]), budgets)
+    text = ""
+    for model, name in MODELS.items():
+        text += f"\n{name} of each run:\n\n"
+        text += markdown_table(aggregate(frame, model, reps=reps[0]), budgets)
     algo, seed, miss = choose_shipped(frame)
     text += f"\nChosen by the rule: {algo} seed {seed}, median miss {100 * miss:.2f} cm.\n"
     (out / f"{prefix}_table.md").write_text(text)
