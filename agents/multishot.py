@@ -359,4 +359,3 @@ def run_episode(
         )
         done = terminated or truncated
     return record
-

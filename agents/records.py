@@ -288,10 +288,14 @@ class ResultsTable:
     def retain(self, keep: Callable[[dict[str, Any]], bool]) -> None:
         """Keep only the rows for which ``keep(row)`` is true (the file is rewritten whole)."""
         kept = [row for row in self.rows if keep(row)]
-        lines = [json.dumps(r) for r in kept] if self.jsonl else [
-            _csv_line(self.columns),
-            *(_csv_line(r[c] for c in self.columns) for r in kept),
-        ]
+        lines = (
+            [json.dumps(r) for r in kept]
+            if self.jsonl
+            else [
+                _csv_line(self.columns),
+                *(_csv_line(r[c] for c in self.columns) for r in kept),
+            ]
+        )
         self._records.rewrite(lines)
         self.rows, self._index = [], {}
         for row in kept:

@@ -315,10 +315,7 @@ def run_all(case: Cantilever, quick: bool = False) -> list[Run]:
     run_ours(case, 5, 4)
     run_ours(case, 5, 4, planar=False)
     runs = [
-        run_ours(case, n, s, planar)
-        for planar in (True, False)
-        for n in nodes
-        for s in OUR_STEPS
+        run_ours(case, n, s, planar) for planar in (True, False) for n in nodes for s in OUR_STEPS
     ]
     if elastica_available():
         run_elastica(case, 5, samples=4)
@@ -372,8 +369,7 @@ def print_report(case: Cantilever, runs: list[Run]) -> None:
     print(f"{'engine':<15}{'nodes':>6}{'dt (s)':>11}{'steps':>8}{'tip error':>11}{'wall (s)':>10}")
     for r in [r for r in runs if r.engine == "pyelastica" or r in front(runs, r.engine)]:
         print(
-            f"{r.engine:<15}{r.nodes:>6}{r.dt:>11.3e}{r.steps:>8}{r.error:>11.2e}"
-            f"{r.wall_s:>10.3f}"
+            f"{r.engine:<15}{r.nodes:>6}{r.dt:>11.3e}{r.steps:>8}{r.error:>11.2e}{r.wall_s:>10.3f}"
         )
     if not elastica_available():
         print(INSTALL_HINT)
@@ -382,8 +378,7 @@ def print_report(case: Cantilever, runs: list[Run]) -> None:
     print(f"{'target':>8}  {'engine':<15}{'ours (s)':>10}{'PyElastica (s)':>16}{'ratio':>10}")
     for r in ratios(runs):
         cells = [
-            "-" if r[k] is None else f"{r[k]:.3f}"
-            for k in ("ours_wall_s", "pyelastica_wall_s")
+            "-" if r[k] is None else f"{r[k]:.3f}" for k in ("ours_wall_s", "pyelastica_wall_s")
         ]
         ratio = "-" if r["ratio"] is None else f"{r['ratio']:.3g}"
         print(f"{r['target']:>8.2g}  {r['engine']:<15}{cells[0]:>10}{cells[1]:>16}{ratio:>10}")

@@ -139,9 +139,10 @@ class Case:
     @property
     def key(self) -> str:
         """Identifies the case among the rows of a resumed run."""
-        return "/".join(
-            (self.scene, self.family, self.preset, self.string_model, self.params.scheme)
-        ) + f"/{self.value:g}"
+        return (
+            "/".join((self.scene, self.family, self.preset, self.string_model, self.params.scheme))
+            + f"/{self.value:g}"
+        )
 
 
 class CaseTimeout(BaseException):
@@ -354,9 +355,10 @@ def run_grid(
     table = None
     if out is not None:
         table = ResultsTable(out, key=("key",), spec={"time_limit_s": seconds}, what="grid")
-    with table if table is not None else nullcontext(), ProgressBar(
-        "stability", "case", enabled=progress
-    ) as bar:
+    with (
+        table if table is not None else nullcontext(),
+        ProgressBar("stability", "case", enabled=progress) as bar,
+    ):
         done = {} if table is None else {row["key"]: row for row in table.rows}
         bar.expect(sum(case.key not in done for case in cases))
         for case in cases:
@@ -460,7 +462,8 @@ def markdown(rows: list[dict]) -> str:
             "defects": f["defect"],
             "max abs dE/E, midpoint and Newmark (ok)": _cell(f["max_balance"], ".1e"),
             "dE/E, implicit Euler (ok)": (
-                "-" if f["euler_balance"] is None
+                "-"
+                if f["euler_balance"] is None
                 else "{:.1e} to {:.1e}".format(*f["euler_balance"])
             ),
             "max wall (s)": f"{f['max_wall_s']:.2f}",

@@ -669,9 +669,7 @@ def _add_train_parser(sub) -> None:
     train.add_argument(
         "--eval-targets", "--eval-episodes", type=int, default=50, help="targets per evaluation"
     )
-    train.add_argument(
-        "--save-freq", type=int, default=5000, help="env steps between checkpoints"
-    )
+    train.add_argument("--save-freq", type=int, default=5000, help="env steps between checkpoints")
     train.add_argument(
         "--max-minutes", type=float, help="stop after this much training time (default: none)"
     )
@@ -785,8 +783,7 @@ def _add_evaluate_parser(sub) -> None:
     )
     evaluate.add_argument(
         "--env-id",
-        help="Gymnasium id (default: YCatapult-v0; with --task multishot, "
-        f"{multishot.ENV_ID})",
+        help=f"Gymnasium id (default: YCatapult-v0; with --task multishot, {multishot.ENV_ID})",
     )
     evaluate.add_argument(
         "--env-kwargs",

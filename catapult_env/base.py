@@ -52,6 +52,7 @@ FAILURE_MARGIN = 10.0  # m beyond the farthest target: the miss scale of the dis
 SHAPED_FAILURE_REWARD = -1.0  # below every completed launch's shaped reward, which is > 0
 HIT_FRACTION = 0.02  # default hit radius, as a fraction of the target interval's length
 
+
 @functools.cache
 def cached_launch_map(
     scene_class: type[Scene],

@@ -65,9 +65,7 @@ def close(figure: Figure) -> None:
 def draw(figure: Figure, frame: Frame) -> None:
     """The catapult close up, the flight from the side and (lateral targets) from above."""
     views = (2, 1) if frame.lateral else (2,)
-    axes = figure.subplots(
-        1, 1 + len(views), gridspec_kw={"width_ratios": [1, *[2] * len(views)]}
-    )
+    axes = figure.subplots(1, 1 + len(views), gridspec_kw={"width_ratios": [1, *[2] * len(views)]})
     _draw_structure(axes[0], frame.launch)
     for ax, view in zip(axes[1:], views, strict=True):
         _draw_flight(ax, view, frame)

@@ -53,9 +53,7 @@ class Context:
     """Where a study writes (``out``, file ``prefix``), its preset and grid size, and the count
     of launches it has computed."""
 
-    def __init__(
-        self, out: Path, preset: str, quick: bool, bar: ProgressBar | None = None
-    ) -> None:
+    def __init__(self, out: Path, preset: str, quick: bool, bar: ProgressBar | None = None) -> None:
         self.out, self.preset, self.quick = out, preset, quick
         self.base: YParams = PRESETS[preset]
         self.prefix = "paper_" if preset == "paper" else f"paper_{preset}_"
@@ -400,7 +398,8 @@ def run_paper_study(
     summary["launches_computed"] = ctx.computed
     summary_file = ctx.path("summary", ".json")
     summary["files"] = sorted(
-        str(f) for f in {*out.glob(f"{ctx.prefix}fig*.csv"), *out.glob(f"{ctx.prefix}fig*.png")}
+        str(f)
+        for f in {*out.glob(f"{ctx.prefix}fig*.csv"), *out.glob(f"{ctx.prefix}fig*.png")}
         if not f.name.startswith(f"{ctx.prefix}fig9_height_runs")
     ) + [str(summary_file)]
     summary_file.write_text(json.dumps(summary, indent=2, default=_plain) + "\n")

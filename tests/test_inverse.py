@@ -137,9 +137,7 @@ def test_a_launch_without_a_derivative_keeps_its_landing(problem, monkeypatch):
     assert launcher.simulations == 1 and not launcher.failures
 
 
-def test_sensitivities_raise_a_typed_error_where_the_release_has_no_derivative(
-    scene, monkeypatch
-):
+def test_sensitivities_raise_a_typed_error_where_the_release_has_no_derivative(scene, monkeypatch):
     import physics.scenes.sensitivity as sensitivity
     from physics.errors import SolverError
     from physics.launch import NotDifferentiableError
@@ -163,9 +161,7 @@ def test_seed_energy_method_is_checked_and_stays_approximate(problem):
     assert "angle: 45 deg" in repr(solution) and " m, " in repr(solution)  # units shown
 
 
-def test_seed_energy_method_reports_targets_behind_or_aside_as_unreachable(
-    problem, yaw_problem
-):
+def test_seed_energy_method_reports_targets_behind_or_aside_as_unreachable(problem, yaw_problem):
     # Its projectile flies forwards: a target behind the catapult has no pull (the method
     # used to aim at the distance and land 2.33 m on the other side of the base).
     cases = ((problem, [-2.33]), (yaw_problem, [-2.0, 0.5]), (yaw_problem, [3.0, 3.0]))
@@ -366,9 +362,7 @@ def test_cli_evaluates_resumably_and_writes_table_and_plot(tmp_path, capsys):
 def test_seed_inverse_method_stores_the_energy_but_misses_the_range():
     """The returned pull stores m v^2 / 2 with v from R = v^2 sin(2 theta) / g; simulated, it
     falls short of the target: the structure keeps part of the energy."""
-    scene = YCatapult(
-        PRESETS["realistic"].with_values(**COARSE, drag=False, string_law="hookean")
-    )
+    scene = YCatapult(PRESETS["realistic"].with_values(**COARSE, drag=False, string_law="hookean"))
     target = 20.0
     pull = seed_energy_pull(scene, target, SEED_ANGLE)
     p = scene.params

@@ -255,9 +255,7 @@ def test_bad_reset_options_are_value_errors(options, message):
 
 # ---------------------------------------------------------------------------------- vectors
 def test_make_vec_resets_ended_episodes_in_the_same_step():
-    vector = gym.make_vec(
-        f"catapult_env:{ENV_ID}", num_envs=2, workers=0, max_shots=2, **QUICK
-    )
+    vector = gym.make_vec(f"catapult_env:{ENV_ID}", num_envs=2, workers=0, max_shots=2, **QUICK)
     try:
         obs, info = vector.reset(seed=0)
         assert obs.shape == (2, *vector.single_observation_space.shape)

@@ -181,9 +181,7 @@ class Scene(Protocol):
         """One launch: ``pull`` (m) at ``angle`` (rad), further components by keyword."""
         ...
 
-    def simulate(
-        self, pull: float, angle: float, *, observer: Observer | None = None
-    ) -> Launch:
+    def simulate(self, pull: float, angle: float, *, observer: Observer | None = None) -> Launch:
         """As ``launch``, keeping the model and states; ``observer`` (see :data:`Observer`)
         is called when the bird's carrier is let go."""
         ...

@@ -517,9 +517,7 @@ class BeamCatapult:
             return
         drag = Drag(p.drag_coefficient, p.bird_diameter, p.air_density) if p.drag else None
         try:
-            flight = fly(
-                pos[tip], vel, mass=p.bird_mass, drag=drag, ground=0.0, gravity=p.gravity
-            )
+            flight = fly(pos[tip], vel, mass=p.bird_mass, drag=drag, ground=0.0, gravity=p.gravity)
         except SolverError as exc:
             result.status, result.message = "failed", f"flight: {exc}"
             return

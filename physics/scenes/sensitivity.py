@@ -229,9 +229,7 @@ def launch_jacobian(scene: Any, *action: float) -> tuple[LaunchResult, np.ndarra
     return sens.result, sens.jacobian
 
 
-def launch_sensitivities(
-    scene: Any, *action: float, parameters: bool = False
-) -> LaunchSensitivity:
+def launch_sensitivities(scene: Any, *action: float, parameters: bool = False) -> LaunchSensitivity:
     """The launch and the sensitivities of its release and landing (see the module docstring),
     with respect to the action and, if ``parameters``, to the scene parameters its release's
     linearisation names (the Y: the band's Young's modulus, the bird's mass, the wind's x and
@@ -392,8 +390,7 @@ def _completed(scene: Any, action: np.ndarray) -> LaunchResult:
     result = scene.launch(*action)
     if result.status != "ok":
         raise LaunchError(
-            f"the launch at {action.tolist()} did not complete ({result.status}): "
-            f"{result.message}",
+            f"the launch at {action.tolist()} did not complete ({result.status}): {result.message}",
             result,
         )
     return result
