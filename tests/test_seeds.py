@@ -192,3 +192,17 @@ def test_report_writes_the_table_and_figures_from_the_csv_files(tmp_path):
     for name in ("table.md", "profiles.png", "learning_steps.png", "learning_time.png"):
         assert (tmp_path / "out" / f"seeds_{name}").stat().st_size > 0
     assert math.isfinite(aggregate(frame, reps=100)["td3"]["iqm"])
+
+
+def test_cli_refuses_bad_plans_before_training(tmp_path, capsys):
+    from catapult_cli.main import main as cli
+
+    out = str(tmp_path / "runs")
+    for argv, message in (
+        (["--algos", "dqn", "-n", "10"], "algo must be one of"),
+        (["--algos", "sac", "--seeds", "3-1", "-n", "10"], "backwards"),
+    ):
+        with pytest.raises(SystemExit) as stop:
+            cli(["train-seeds", *argv, "--out", out])
+        assert stop.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
