@@ -12,7 +12,7 @@ option with its default).
                    [--set KEY=VALUE] [--pull M] [--angle DEG] [--yaw DEG] [--spec FILE.json]
                    --out FILE.csv [--workers N | --scheduler ADDR] [--no-progress]
     catapult sweep --resume FILE.csv [--workers N | --scheduler ADDR]
-    catapult train --algo ppo|sac|td3 --out DIR [--timesteps N] [--seed S]
+    catapult train --algo ppo|sac|td3|tqc --out DIR [--timesteps N] [--seed S]
                    [--resume | -i MODEL.zip] [--env-id ID] [--env-kwargs KEY=VALUE ...]
                    [--conf-file FILE.yml] [--hyperparams KEY=VALUE ...] [--max-minutes M]
     catapult train-seeds --algos ALGO [ALGO ...] --seeds 0-4 --timesteps N --out DIR
@@ -597,7 +597,8 @@ def run_train_seeds(args: argparse.Namespace) -> int:
 
 ALGO_HELP = (
     "the stable-baselines3 algorithm: sac (off-policy, entropy-regularised; the shipped policy), "
-    "td3 (off-policy, deterministic actor with target smoothing) or ppo (on-policy)"
+    "td3 (off-policy, deterministic actor with target smoothing), tqc (sb3-contrib: SAC with "
+    "truncated quantile critics) or ppo (on-policy)"
 )
 
 
@@ -610,7 +611,9 @@ def _add_train_parser(sub) -> None:
         "Ctrl-C saves one first.",
         formatter_class=HelpFormatter,
     )
-    train.add_argument("--algo", required=True, choices=["ppo", "sac", "td3"], help=ALGO_HELP)
+    train.add_argument(
+        "--algo", required=True, choices=["ppo", "sac", "td3", "tqc"], help=ALGO_HELP
+    )
     train.add_argument(
         "-n",
         "--timesteps",
