@@ -165,19 +165,7 @@ class CalibratingSolver(MultiShotSolver):
     def _aim(self, problem: AimProblem, start: Mapping[str, float] | None) -> dict[str, float]:
         """The action ``problem``'s model aims at the target with, from ``start`` (its angle
         kept) or the aiming solver's own start; ``start`` again if the model finds none."""
-        solver = self.aim
-        if start is not None:
-            solver = NewtonSolver("exact", initial=lambda _: start, name=self.aim.name)
-        solution = solver.solve(problem, self._target)
-        self.charge(solution.simulations)
-        if solution.action is not None:
-            return solution.action
-        if start is not None:
-            return dict(start)
-        raise RuntimeError(
-            f"{self.name}: the model found no action for the target {self._target.tolist()} m "
-            f"({solution.message})"
-        )
+        return self._model_action(self.aim, problem, self._target, start)
 
     # ------------------------------------------------------------------ calibration
     def calibrated_params(self, values: Mapping[str, float]) -> SceneParams:

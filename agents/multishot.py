@@ -148,6 +148,30 @@ class MultiShotSolver(ABC):
     def _next_shot(self, history: ShotHistory) -> Mapping[str, float]:
         """The next shot's physical action, from the target and the shots so far."""
 
+    def _model_action(
+        self,
+        aim: InverseSolver,
+        problem: AimProblem,
+        point: np.ndarray,
+        start: Mapping[str, float] | None,
+    ) -> dict[str, float]:
+        """The action ``problem``'s model lands on ``point`` with, by ``aim`` or, from ``start``
+        (its pull angle kept), by exact Newton; ``start`` again if the model finds none.
+        Charges the solve's simulations; RuntimeError if there is neither."""
+        solver = aim
+        if start is not None:
+            solver = NewtonSolver("exact", initial=lambda _: start, name=aim.name)
+        solution = solver.solve(problem, point)
+        self.charge(solution.simulations)
+        if solution.action is not None:
+            return solution.action
+        if start is not None:
+            return dict(start)
+        raise RuntimeError(
+            f"{self.name}: the model found no action for the target {point.tolist()} m "
+            f"({solution.message})"
+        )
+
 
 class AdjustFireSolver(MultiShotSolver):
     """Aim the nominal model, then correct from the observed misses (the module docstring).
@@ -198,20 +222,7 @@ class AdjustFireSolver(MultiShotSolver):
     def _aim_at(self, point: np.ndarray, start: Mapping[str, float] | None) -> dict[str, float]:
         """The nominal model's action for ``point``, from the last action if given (its pull
         angle kept); the last action again if the model finds none."""
-        problem = self._problem()
-        solver = self.aim
-        if start is not None:
-            solver = NewtonSolver("exact", initial=lambda _: start, name=self.aim.name)
-        solution = solver.solve(problem, point)
-        self.charge(solution.simulations)
-        if solution.action is not None:
-            return solution.action
-        if start is not None:
-            return dict(start)
-        raise RuntimeError(
-            f"{self.name}: the nominal model found no action for the target {point.tolist()} m "
-            f"({solution.message})"
-        )
+        return self._model_action(self.aim, self._problem(), point, start)
 
     def _broyden_step(self, history: ShotHistory) -> dict[str, float]:
         """Newton on the observed landing error with the Broyden-updated Jacobian."""
