@@ -26,14 +26,20 @@ from physics.extras import requires_extra
 with requires_extra("rl"):
     import gymnasium as gym
     import yaml
-    from sb3_contrib import TQC
+    from sb3_contrib import TQC, RecurrentPPO
     from stable_baselines3 import PPO, SAC, TD3
     from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 __all__ = ["ALGOS", "SHIPPED_POLICY", "PolicySolver", "eval_targets", "score_policy"]
 
-ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3, "tqc": TQC}
+ALGOS: dict[str, type[BaseAlgorithm]] = {
+    "ppo": PPO,
+    "ppo_lstm": RecurrentPPO,
+    "sac": SAC,
+    "td3": TD3,
+    "tqc": TQC,
+}
 SHIPPED_POLICY = Path(__file__).parent / "policies" / "ycatapult_sac.zip"
 
 

@@ -5,7 +5,7 @@ read from ``agents/hyperparams/{algo}.yml``, schedules, action noise, ``policy_k
 VecNormalize, env creation and seeding, saving) in one fixed run directory, and adds:
 
 * :class:`MissEvalCallback`: rl-zoo3's evaluation replaced by one on a fixed set of held-out
-  targets, writing their miss distances to ``learning_curve.csv``
+  targets, writing their episodes' misses to ``learning_curve.csv``
   (:mod:`agents.learning_curves`);
 * checkpoints with their replay buffer and VecNormalize statistics, so that a run killed at any
   point resumes from its last checkpoint with the total step count kept; Ctrl-C saves one
@@ -43,7 +43,7 @@ import numpy as np
 
 from agents.learning_curves import append_row as append_curve_row
 from agents.learning_curves import curve_row, read_curve, truncate_curve
-from agents.policy_solver import check_algo, eval_targets
+from agents.policy_solver import check_algo
 from physics.extras import requires_extra
 from physics.validation import check_int_at_least, check_positive
 
@@ -58,11 +58,12 @@ with requires_extra("rl"):
 __all__ = [
     "HYPERPARAMS_DIR",
     "CatapultExperiment",
-    "FixedTargets",
+    "FixedEpisodes",
     "MissEvalCallback",
     "TrainConfig",
     "TrainResult",
     "TrainingInterrupted",
+    "eval_episodes",
     "last_checkpoint",
     "train",
 ]
@@ -72,37 +73,54 @@ CHECKPOINT_PREFIX = "rl_model"  # rl-zoo3's name for its checkpoints
 
 
 # ---------------------------------------------------------------------- evaluation
-class FixedTargets(gym.Wrapper):
-    """Resets cycle through a fixed list of targets; each step's miss (m, None for a failed
-    launch) is kept, and ``info["is_success"]`` is the env's hit, which ``EvalCallback`` logs
-    as ``eval/success_rate``. An evaluation of ``len(targets)`` episodes sees every target
-    once, whichever target it starts at."""
+class FixedEpisodes(gym.Wrapper):
+    """Resets cycle through a fixed list of reset options (each a target, and for the
+    multi-shot env the hidden parameters too: :func:`eval_episodes`); the miss of each
+    episode's last step (m, None for a failed launch) is kept, and ``info["is_success"]`` is
+    the env's hit, which ``EvalCallback`` logs as ``eval/success_rate``. An evaluation of
+    ``len(episodes)`` episodes plays every one once, whichever it starts at. With one-step
+    episodes the last step is the only one; with several shots it is the hit, or the last
+    shot of an episode without one."""
 
-    def __init__(self, env: gym.Env, targets: Sequence[np.ndarray]) -> None:
+    def __init__(self, env: gym.Env, episodes: Sequence[Mapping[str, Any]]) -> None:
         super().__init__(env)
-        self.targets = [np.asarray(t, float) for t in targets]
+        self.episodes = [dict(e) for e in episodes]
         self._next = 0
         self._misses: list[float | None] = []
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        target = self.targets[self._next % len(self.targets)]
+        episode = self.episodes[self._next % len(self.episodes)]
         self._next += 1
-        return self.env.reset(seed=seed, options={**(options or {}), "target": target})
+        return self.env.reset(seed=seed, options={**(options or {}), **episode})
 
     def step(self, action: np.ndarray):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self._misses.append(info.get("miss_distance"))
+        if terminated or truncated:
+            self._misses.append(info.get("miss_distance"))
         info["is_success"] = info["hit"]
         return obs, reward, terminated, truncated, info
 
     def pop_misses(self) -> list[float | None]:
-        """The misses since the last call, oldest first."""
+        """The misses of the episodes ended since the last call, oldest first."""
         misses, self._misses = self._misses, []
         return misses
 
 
+def eval_episodes(
+    env_id: str, env_kwargs: Mapping[str, Any], n: int, seed: int
+) -> list[dict[str, Any]]:
+    """The reset options of ``n`` evaluation episodes: the targets (m) the env draws after
+    ``reset(seed=seed)``, with the hidden parameters it draws (SI units) where it has them."""
+    env = gym.make(env_id, **env_kwargs)
+    infos = [env.reset(seed=seed)[1]]
+    infos += [env.reset()[1] for _ in range(n - 1)]
+    env.close()
+    keys = ("target", "hidden")
+    return [{k: info[k] for k in keys if k in info} for info in infos]
+
+
 class MissEvalCallback(EvalCallback):
-    """``EvalCallback`` on an env of :class:`FixedTargets` that also writes the miss distances
+    """``EvalCallback`` on an env of :class:`FixedEpisodes` that also writes the miss distances
     of each evaluation to ``curve_path`` (:data:`agents.learning_curves.CURVE_FIELDS`) and to
     the logger (``eval/median_miss`` etc., m), against env steps and the training wall time
     (s) with the time spent evaluating left out.
@@ -208,7 +226,7 @@ class TrainConfig:
 
     Attributes:
         algo: a key of :data:`agents.policy_solver.ALGOS` (``"ppo"``, ``"sac"``, ``"td3"``,
-            ``"tqc"``).
+            ``"tqc"``, ``"ppo_lstm"``: RecurrentPPO).
         out: run directory.
         timesteps: total env steps of the run (each one full simulation), those of a loaded
             agent included; None takes ``n_timesteps`` from the hyperparameters.
@@ -220,7 +238,7 @@ class TrainConfig:
         trained_agent: continue from this saved model (rl-zoo3's ``--trained-agent``); its
             replay buffer and VecNormalize statistics are read from beside it.
         eval_freq: env steps between evaluations.
-        n_eval_targets: targets of every evaluation (one launch each).
+        n_eval_targets: episodes of every evaluation (a target each; one launch per shot).
         save_freq: env steps between checkpoints (a multiple of ``eval_freq`` keeps the
             resumed learning curve's wall time exact).
         max_wall_s: stop once training has taken this long (s, evaluations excluded); None
@@ -336,17 +354,17 @@ class CatapultExperiment(ExperimentManager):
     def create_callbacks(self) -> None:
         if self.show_progress:
             self.callbacks.append(ProgressBarCallback())
-        targets = eval_targets(
+        episodes = eval_episodes(
             self.env_name.gym_id, self.eval_env_kwargs, self.n_eval_episodes, self.run.seed + 1
         )
-        eval_env = self._fixed_target_env(targets)
+        eval_env = self._fixed_episodes_env(episodes)
         self.miss_callback = MissEvalCallback(
             eval_env,
             curve_path=Path(self.save_path) / "learning_curve.csv",
             hit_radius=float(eval_env.get_attr("hit_radius")[0]),
             max_wall_s=self.run.max_wall_s,
             callback_on_new_best=SaveVecNormalizeCallback(save_freq=1, save_path=self.params_path),
-            n_eval_episodes=len(targets),
+            n_eval_episodes=len(episodes),
             eval_freq=max(self.eval_freq // self.n_envs, 1),
             log_path=self.save_path,
             best_model_save_path=self.save_path,
@@ -360,12 +378,12 @@ class CatapultExperiment(ExperimentManager):
             CheckpointEvery(max(self.save_freq // self.n_envs, 1), Path(self.save_path))
         )
 
-    def _fixed_target_env(self, targets: Sequence[np.ndarray]) -> VecEnv:
-        """rl-zoo3's evaluation env, each env wrapped last in :class:`FixedTargets`."""
+    def _fixed_episodes_env(self, episodes: Sequence[Mapping[str, Any]]) -> VecEnv:
+        """rl-zoo3's evaluation env, each env wrapped last in :class:`FixedEpisodes`."""
         inner = self.env_wrapper
 
         def wrap(env: gym.Env) -> gym.Env:
-            return FixedTargets(env if inner is None else inner(env), targets)
+            return FixedEpisodes(env if inner is None else inner(env), episodes)
 
         self.env_wrapper = wrap
         try:
@@ -557,7 +575,7 @@ def _write_card(
         "eval": {
             "targets": config.n_eval_targets,
             "every": config.eval_freq,
-            "simulations": config.n_eval_targets * len(rows),
+            "simulations": _eval_simulations(config.out / "evaluations.npz"),
             "best": _best_row(config.out / "evaluations.npz", rows),
             "last": result.last_eval,
         },
@@ -565,6 +583,13 @@ def _write_card(
         "versions": _versions(),
     }
     path.write_text(json.dumps(card, indent=2, default=str) + "\n")
+
+
+def _eval_simulations(evaluations: Path) -> int:
+    """The launches of all evaluations: one per step of every evaluation episode."""
+    if not evaluations.exists():
+        return 0
+    return int(np.sum(np.load(evaluations)["ep_lengths"]))
 
 
 def _best_row(evaluations: Path, rows: Sequence[dict[str, float]]) -> dict[str, float] | None:

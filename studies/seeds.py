@@ -57,6 +57,7 @@ __all__ = [
     "MISSES",
     "MISS_COLUMNS",
     "MODELS",
+    "model_file",
     "SHIPPING_RULE",
     "SeedOutcome",
     "SeedRuns",
@@ -78,7 +79,7 @@ MISSES = "held_out.csv"
 CURVES = "learning_curves.csv"
 MISS_COLUMNS = ("algo", "seed", "model", "index", "target_m", "miss_m", "simulations")
 CURVE_COLUMNS = ("algo", "seed", *CURVE_FIELDS)
-MODELS = {"best": "best_model.zip", "final": f"{ENV_ID}.zip"}  # the scored models of a run
+MODELS = ("best", "final")  # the scored models of a run: model_file(kind, env_id)
 SIMULATOR_KWARGS = ("fidelity", "launch_map_points", "launch_map_file")  # not the full env's
 BOOTSTRAP_REPS = 50_000
 CURVE_REPS = 2_000  # per point of a learning curve
@@ -99,6 +100,8 @@ class SeedRuns:
             ``agents/hyperparams/ALGO.yml``).
         seeds: training seeds (each seeds the algorithm and its env, :class:`TrainConfig`).
         timesteps: env steps of every run (each a simulation of the training fidelity).
+        env_id: the env trained on: ``"YCatapult-v0"`` (default) or
+            ``"YCatapultMultiShot-v0"`` (whose runs :mod:`studies.multishot_seeds` scores).
         env_kwargs: the training env's arguments (e.g. ``{"fidelity": "launch_map"}``); the
             held-out scores are always on the full simulator.
         eval_freq, n_eval_targets, save_freq: as in :class:`agents.training.TrainConfig`.
@@ -108,6 +111,7 @@ class SeedRuns:
     algos: tuple[str, ...]
     seeds: tuple[int, ...]
     timesteps: int
+    env_id: str = ENV_ID
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     eval_freq: int = 1000
     n_eval_targets: int = 50
@@ -140,10 +144,10 @@ class SeedRuns:
             algo=algo,
             out=run,
             timesteps=self.timesteps,
-            env_id=ENV_ID,
+            env_id=self.env_id,
             env_kwargs=dict(self.env_kwargs),
             seed=seed,
-            resume=not is_finished(run) and last_checkpoint(run) is not None,
+            resume=not is_finished(run, self.env_id) and last_checkpoint(run) is not None,
             eval_freq=self.eval_freq,
             n_eval_targets=self.n_eval_targets,
             save_freq=self.save_freq,
@@ -171,15 +175,20 @@ def run_dir(out: Path, algo: str, seed: int) -> Path:
     return Path(out) / algo / f"seed_{seed}"
 
 
-def is_finished(run: Path) -> bool:
+def model_file(kind: str, env_id: str = ENV_ID) -> str:
+    """The file name of a run's ``"best"`` or ``"final"`` model."""
+    return "best_model.zip" if kind == "best" else f"{env_id}.zip"
+
+
+def is_finished(run: Path, env_id: str = ENV_ID) -> bool:
     """The run's final model and card are both there (the card is written last)."""
-    return (run / MODELS["final"]).is_file() and (run / "card.json").is_file()
+    return (run / model_file("final", env_id)).is_file() and (run / "card.json").is_file()
 
 
 def _check_finished(runs: SeedRuns, run: Path, algo: str, seed: int) -> None:
     """A finished run must be the one the plan asks for: it is never retrained."""
     card = json.loads((run / "card.json").read_text())
-    asked = {"algo": algo, "seed": seed, "env_kwargs": dict(runs.env_kwargs)}
+    asked = {"algo": algo, "seed": seed, "env_id": runs.env_id, "env_kwargs": dict(runs.env_kwargs)}
     found = {k: card.get(k) for k in asked}
     short = int(card.get("timesteps", 0)) < runs.timesteps
     if found != asked or short:
@@ -208,7 +217,7 @@ def seed_job(config: TrainConfig, n_held_out: int, score: bool) -> SeedOutcome:
     ``config.resume``), then, if ``score``, aim its models at the held-out targets."""
     from agents.training import train
 
-    if is_finished(config.out):
+    if is_finished(config.out, config.env_id):
         status = "finished before"
     else:
         status = "resumed" if config.resume else "trained"
@@ -216,9 +225,9 @@ def seed_job(config: TrainConfig, n_held_out: int, score: bool) -> SeedOutcome:
     card = json.loads((config.out / "card.json").read_text())
     rows = []
     if score:
-        for model, name in MODELS.items():
+        for model in MODELS:
             for index, (target, miss, simulations) in enumerate(
-                score_model(config.out / name, n_held_out)
+                score_model(config.out / model_file(model, config.env_id), n_held_out)
             ):
                 rows.append(
                     {
@@ -290,7 +299,7 @@ def train_seeds(
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(algo, seed) for algo in runs.algos for seed in runs.seeds]
     for algo, seed in jobs:
-        if is_finished(run_dir(out, algo, seed)):
+        if is_finished(run_dir(out, algo, seed), runs.env_id):
             _check_finished(runs, run_dir(out, algo, seed), algo, seed)
     table = ResultsTable(
         out / MISSES,
@@ -618,8 +627,8 @@ def report(
     steps = curve_frame.groupby("algo", sort=False)["timesteps"].max()
     budgets = {str(a): f"{int(n)} steps" for a, n in steps.items()}
     text = ""
-    for model, name in MODELS.items():
-        text += f"\n{name} of each run:\n\n"
+    for model in MODELS:
+        text += f"\n{model_file(model)} of each run:\n\n"
         text += markdown_table(aggregate(frame, model, reps=reps[0]), budgets)
     algo, seed, miss = choose_shipped(frame)
     text += f"\nChosen by the rule: {algo} seed {seed}, median miss {100 * miss:.2f} cm.\n"

@@ -71,26 +71,46 @@ def short_config(algo: str, out: Path, timesteps: int, every: int = 100, **kwarg
 
 
 # ------------------------------------------------------------------------- hyperparameters
-@pytest.mark.parametrize("algo", sorted(ALGOS))
-def test_rl_zoo3_builds_the_algorithm_from_the_repository_yaml(algo, tmp_path):
-    entry = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())[ENV_ID]
+MULTISHOT_ID = "YCatapultMultiShot-v0"
+YAML_ENTRIES = [
+    (path.stem, env_id)
+    for path in sorted(HYPERPARAMS_DIR.glob("*.yml"))
+    for env_id in yaml.safe_load(path.read_text())
+]
+
+
+def test_every_algorithm_has_its_hyperparameters():
+    assert {algo for algo, _ in YAML_ENTRIES} == set(ALGOS)
+    assert {env_id for _, env_id in YAML_ENTRIES} == {ENV_ID, MULTISHOT_ID}
+
+
+@pytest.mark.parametrize(("algo", "env_id"), YAML_ENTRIES)
+def test_rl_zoo3_builds_the_algorithm_from_the_repository_yaml(algo, env_id, tmp_path):
+    entry = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())[env_id]
     # Every value is plain YAML: nothing for rl-zoo3 to evaluate as Python.
     assert isinstance(entry["policy_kwargs"], dict) and entry.get("normalize") is False
-    config = TrainConfig(algo=algo, out=tmp_path, env_kwargs=FAST, n_eval_targets=2)
+    kwargs = FAST if env_id == ENV_ID else {"overrides": COARSE, "fidelity": "coarse"}
+    config = TrainConfig(
+        algo=algo, out=tmp_path, env_id=env_id, env_kwargs=kwargs, n_eval_targets=2
+    )
     experiment = CatapultExperiment(config, None)
     model, saved = experiment.setup_experiment()
-    assert experiment.n_timesteps == entry["n_timesteps"] and saved["policy"] == "MlpPolicy"
+    assert experiment.n_timesteps == entry["n_timesteps"] and saved["policy"] == entry["policy"]
     assert model.lr_schedule(1.0) == entry["learning_rate"]
-    assert model.policy_kwargs["net_arch"] == [64, 64]
+    assert model.gamma == entry["gamma"]
+    assert model.policy_kwargs["net_arch"] == entry["policy_kwargs"]["net_arch"]
+    n_actions = model.action_space.shape[0]
     if algo == "td3":
         assert isinstance(model.action_noise, NormalActionNoise)
-        assert model.action_noise._sigma == pytest.approx([0.1, 0.1])
+        assert model.action_noise._sigma == pytest.approx([entry["noise_std"]] * n_actions)
     if algo in ("sac", "tqc"):
         assert model.target_entropy == entry["target_entropy"]
     if algo == "tqc":
         assert model.top_quantiles_to_drop_per_net == entry["top_quantiles_to_drop_per_net"]
         assert model.policy_kwargs["n_quantiles"] == 25
-    assert (tmp_path / ENV_ID / "config.yml").exists()  # rl-zoo3's record of the run
+    if algo == "ppo_lstm":
+        assert model.policy_kwargs["lstm_hidden_size"] == entry["policy_kwargs"]["lstm_hidden_size"]
+    assert (tmp_path / env_id / "config.yml").exists()  # rl-zoo3's record of the run
 
 
 def test_settings_are_read_as_yaml():

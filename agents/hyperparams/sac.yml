@@ -20,3 +20,20 @@ YCatapult-v0:
   target_entropy: -6.0
   policy_kwargs: {net_arch: [64, 64]}
   normalize: false
+# Up to 5 shots at one target, each observed (the history observation): gamma 0.9 weighs the
+# later shots' misses, which a hit spares. The entropy target is that of the one-shot env, per
+# action component (three with the yaw).
+YCatapultMultiShot-v0:
+  n_timesteps: !!float 1e4
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 30000
+  batch_size: 128
+  learning_starts: 500
+  train_freq: 1
+  gradient_steps: 2
+  gamma: 0.9
+  ent_coef: 'auto'
+  target_entropy: -9.0
+  policy_kwargs: {net_arch: [128, 128]}
+  normalize: false
