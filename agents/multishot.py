@@ -27,6 +27,9 @@ misses, as artillery adjusts fire:
   rank-one secant formula (in one dimension, the secant method): no simulation after the first
   shot's.
 
+:class:`HandoverSolver` chains two solvers: the first shots by one (a policy's guess, say), the
+rest by another that sees them all (the calibrating solver, say).
+
 A launch that fails (no landing) teaches nothing about the landing: the next shot goes halfway
 back from it to the last shot that landed (or, before any landing, aims the nominal model at the
 target's aim point moved halfway back to the target).
@@ -46,11 +49,13 @@ import numpy as np
 
 from agents.base import AimProblem, InverseSolver, Launcher
 from agents.classical import NewtonSolver
+from physics.validation import check_int_at_least
 
 __all__ = [
     "ADJUSTMENTS",
     "AdjustFireSolver",
     "EpisodeRecord",
+    "HandoverSolver",
     "MultiShotSolver",
     "Shot",
     "ShotHistory",
@@ -276,6 +281,42 @@ class AdjustFireSolver(MultiShotSolver):
 
     def _vector(self, action: Mapping[str, float]) -> np.ndarray:
         return np.array([action[k] for k in self.free])
+
+
+class HandoverSolver(MultiShotSolver):
+    """The first ``handover`` shots by ``first``, the later ones by ``then``, which sees every
+    shot of the episode (its own history starts with ``first``'s shots). Both are begun on the
+    episode's problem and target, and the simulations of both are counted.
+
+    Args:
+        first, then: the two solvers. handover: shots by ``first``, >= 1. name: in reports.
+    """
+
+    name = "handover"
+
+    def __init__(
+        self,
+        first: MultiShotSolver,
+        then: MultiShotSolver,
+        handover: int = 1,
+        name: str | None = None,
+    ) -> None:
+        super().__init__()
+        self.first, self.then = first, then
+        self.handover = check_int_at_least("handover", handover, 1)
+        self.name = name or f"{first.name}+{then.name}"
+
+    @property
+    def simulations(self) -> int:
+        return super().simulations + self.first.simulations + self.then.simulations
+
+    def _begin(self, target: np.ndarray) -> None:
+        for solver in (self.first, self.then):
+            solver.begin(self._problem(), target)
+
+    def _next_shot(self, history: ShotHistory) -> Mapping[str, float]:
+        solver = self.first if len(history.shots) < self.handover else self.then
+        return solver.next_shot(history)
 
 
 # ---------------------------------------------------------------------------------- episodes

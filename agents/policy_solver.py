@@ -3,7 +3,9 @@
 :class:`PolicySolver` is the :class:`~agents.base.InverseSolver` of a saved model: one
 deterministic prediction and the checking simulation per target.
 :meth:`PolicySolver.policy_guess` gives the policy's action as the starting point of another
-solver. :func:`score_policy` aims a saved policy at held-out targets;
+solver. :class:`MultiShotPolicySolver` plays a policy trained on the multi-shot env
+(``YCatapultMultiShot-v0``) shot by shot. :func:`load_policy` reads a model with its env and
+statistics. :func:`score_policy` aims a saved policy at held-out targets;
 ``python -m agents.policy_solver MODEL.zip ... [--targets N] [--seed S] [--refine exact|fd]``
 prints it as a markdown table.
 """
@@ -15,12 +17,14 @@ import math
 import re
 import sys
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from agents.base import AimProblem, Found, InverseSolver, Launcher
+from agents.multishot import MultiShotSolver, ShotHistory
 from physics.extras import requires_extra
 
 with requires_extra("rl"):
@@ -31,7 +35,16 @@ with requires_extra("rl"):
     from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-__all__ = ["ALGOS", "SHIPPED_POLICY", "PolicySolver", "eval_targets", "score_policy"]
+__all__ = [
+    "ALGOS",
+    "SHIPPED_POLICY",
+    "LoadedPolicy",
+    "MultiShotPolicySolver",
+    "PolicySolver",
+    "eval_targets",
+    "load_policy",
+    "score_policy",
+]
 
 ALGOS: dict[str, type[BaseAlgorithm]] = {
     "ppo": PPO,
@@ -86,6 +99,57 @@ _ZooArgsLoader.add_constructor(
 )
 
 
+@dataclass(frozen=True)
+class LoadedPolicy:
+    """A saved model with what it needs to act: the env of its card (observations and the
+    action map), its VecNormalize statistics if it has some, and its algorithm's key."""
+
+    model: BaseAlgorithm
+    env: gym.Env
+    vecnormalize: VecNormalize | None
+    algo: str
+
+
+def load_policy(
+    path: str | Path,
+    *,
+    algo: str | None = None,
+    env_id: str | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
+) -> LoadedPolicy:
+    """Load a model zip; ``algo``, ``env_id`` and ``env_kwargs`` default to those of its card
+    (:func:`find_card`). VecNormalize statistics are read from those of a checkpoint
+    (``rl_model_vecnormalize_N_steps.pkl`` beside ``rl_model_N_steps.zip``), from
+    ``NAME_vecnormalize.pkl`` beside it or from the run directory's ``ENV_ID/vecnormalize.pkl``
+    (where rl-zoo3 keeps them). ValueError if ``path`` is not a file or the algorithm is
+    unknown."""
+    import catapult_env  # noqa: F401  (registers the env ids)
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"no policy model {path}: give the path of a saved model (.zip)")
+    card = find_card(path)
+    algo = check_algo(algo or card.get("algo", ""))
+    env_id = env_id or card.get("env_id", "YCatapult-v0")
+    kwargs = dict(card.get("env_kwargs", {}) if env_kwargs is None else env_kwargs)
+    env = gym.make(env_id, **kwargs)
+    model = ALGOS[algo].load(path, device="cpu")
+    candidates = [
+        path.with_name(f"{path.stem}_vecnormalize.pkl"),
+        path.parent / env_id / "vecnormalize.pkl",
+    ]
+    checkpoint = re.fullmatch(r"(.+)_(\d+)_steps", path.stem)
+    if checkpoint is not None:  # a checkpoint's own statistics come first
+        prefix, steps = checkpoint.groups()
+        candidates.insert(0, path.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl"))
+    stats = next((p for p in candidates if p.exists()), None)
+    norm = None
+    if stats is not None:
+        norm = VecNormalize.load(str(stats), DummyVecEnv([lambda: gym.make(env_id, **kwargs)]))
+        norm.training = False
+    return LoadedPolicy(model, env, norm, algo)
+
+
 class PolicySolver(InverseSolver):
     """A trained policy as an inverse solver: the action for a target is the deterministic
     prediction for the env's observation of that target, mapped to physical units; the only
@@ -119,36 +183,10 @@ class PolicySolver(InverseSolver):
         env_id: str | None = None,
         env_kwargs: Mapping[str, Any] | None = None,
     ) -> PolicySolver:
-        """Load a model zip; ``algo``, ``env_id`` and ``env_kwargs`` default to those of its
-        card (:func:`find_card`). VecNormalize statistics are read from those of a checkpoint
-        (``rl_model_vecnormalize_N_steps.pkl`` beside ``rl_model_N_steps.zip``), from
-        ``NAME_vecnormalize.pkl`` beside it or from the run directory's
-        ``ENV_ID/vecnormalize.pkl`` (where rl-zoo3 keeps them)."""
-        import catapult_env  # noqa: F401  (registers the env ids)
-
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"no policy model {path}: give the path of a saved model (.zip)")
-        card = find_card(path)
-        algo = check_algo(algo or card.get("algo", ""))
-        env_id = env_id or card.get("env_id", "YCatapult-v0")
-        kwargs = dict(card.get("env_kwargs", {}) if env_kwargs is None else env_kwargs)
-        env = gym.make(env_id, **kwargs)
-        model = ALGOS[algo].load(path, device="cpu")
-        candidates = [
-            path.with_name(f"{path.stem}_vecnormalize.pkl"),
-            path.parent / env_id / "vecnormalize.pkl",
-        ]
-        checkpoint = re.fullmatch(r"(.+)_(\d+)_steps", path.stem)
-        if checkpoint is not None:  # a checkpoint's own statistics come first
-            prefix, steps = checkpoint.groups()
-            candidates.insert(0, path.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl"))
-        stats = next((p for p in candidates if p.exists()), None)
-        norm = None
-        if stats is not None:
-            norm = VecNormalize.load(str(stats), DummyVecEnv([lambda: gym.make(env_id, **kwargs)]))
-            norm.training = False
-        return cls(model, env, norm, name=f"policy_{algo}")
+        """Load a model zip (:func:`load_policy`). A policy trained on the multi-shot env
+        (``YCatapultMultiShot-v0``) solves as its first shot, with no shot fired before."""
+        loaded = load_policy(path, algo=algo, env_id=env_id, env_kwargs=env_kwargs)
+        return cls(loaded.model, loaded.env, loaded.vecnormalize, name=f"policy_{loaded.algo}")
 
     @classmethod
     def shipped(cls) -> PolicySolver:
@@ -181,15 +219,80 @@ class PolicySolver(InverseSolver):
         )
 
     def _check_problem(self, problem: AimProblem) -> None:
-        bounds = self.env.unwrapped.bounds  # type: ignore[attr-defined]
-        same = list(bounds) == list(problem.bounds) and all(
-            np.allclose(bounds[k], problem.bounds[k]) for k in bounds
+        check_same_bounds(self.env, problem)
+
+
+def check_same_bounds(env: gym.Env, problem: AimProblem) -> None:
+    """ValueError unless ``problem`` has the action bounds the policy's ``env`` trained on."""
+    bounds = env.unwrapped.bounds  # type: ignore[attr-defined]
+    same = list(bounds) == list(problem.bounds) and all(
+        np.allclose(bounds[k], problem.bounds[k]) for k in bounds
+    )
+    if not same:
+        raise ValueError(
+            f"the policy was trained on action bounds {bounds}, the problem "
+            f"has {dict(problem.bounds)}: build the problem from the same env"
         )
-        if not same:
+
+
+class MultiShotPolicySolver(MultiShotSolver):
+    """A policy trained on ``YCatapultMultiShot-v0`` as a multi-shot solver: each shot is the
+    deterministic prediction for the observation the env gives after the shots so far,
+    rebuilt from the target, the actions fired and their landings
+    (:meth:`~catapult_env.multishot.YCatapultMultiShotEnv.observation_of`); a recurrent policy
+    (RecurrentPPO) carries its LSTM state from shot to shot. It simulates nothing.
+
+    Args:
+        model: the trained model. env: the multi-shot env it trained on (its observation
+        scales and action map; never stepped). vecnormalize: its observation statistics, if
+        any. name: in reports.
+    """
+
+    name = "policy"
+
+    def __init__(
+        self,
+        model: BaseAlgorithm,
+        env: gym.Env,
+        vecnormalize: VecNormalize | None = None,
+        name: str | None = None,
+    ) -> None:
+        super().__init__()
+        if not hasattr(env.unwrapped, "observation_of"):
             raise ValueError(
-                f"the policy was trained on action bounds {bounds}, the problem "
-                f"has {dict(problem.bounds)}: build the problem from the same env"
+                f"a multi-shot policy needs the multi-shot env, got {env.unwrapped.spec}"
             )
+        self.model = model
+        self.env = env
+        self.vecnormalize = vecnormalize
+        if name is not None:
+            self.name = name
+        self._state: Any = None
+
+    @classmethod
+    def load(
+        cls, path: str | Path, *, algo: str | None = None, name: str | None = None
+    ) -> MultiShotPolicySolver:
+        """Load a model zip trained on the multi-shot env (:func:`load_policy`)."""
+        loaded = load_policy(path, algo=algo)
+        label = name or f"policy_{loaded.algo}"
+        return cls(loaded.model, loaded.env, loaded.vecnormalize, name=label)
+
+    def _begin(self, target: np.ndarray) -> None:
+        check_same_bounds(self.env, self._problem())
+        self._state = None
+
+    def _next_shot(self, history: ShotHistory) -> Mapping[str, float]:
+        base: Any = self.env.unwrapped
+        fired = [(base.normalised_action(**s.action), s.landing) for s in history.shots]
+        obs = base.observation_of(history.target, fired)
+        if self.vecnormalize is not None:
+            obs = self.vecnormalize.normalize_obs(obs)
+        first = np.array([not history.shots])
+        action, self._state = self.model.predict(
+            obs, state=self._state, episode_start=first, deterministic=True
+        )
+        return base.physical_action(np.clip(action, -1.0, 1.0))
 
 
 def score_policy(

@@ -12,7 +12,7 @@ option with its default).
                    [--set KEY=VALUE] [--pull M] [--angle DEG] [--yaw DEG] [--spec FILE.json]
                    --out FILE.csv [--workers N | --scheduler ADDR] [--no-progress]
     catapult sweep --resume FILE.csv [--workers N | --scheduler ADDR]
-    catapult train --algo ppo|sac|td3|tqc --out DIR [--timesteps N] [--seed S]
+    catapult train --algo ppo|sac|td3|tqc|ppo_lstm --out DIR [--timesteps N] [--seed S]
                    [--resume | -i MODEL.zip] [--env-id ID] [--env-kwargs KEY=VALUE ...]
                    [--conf-file FILE.yml] [--hyperparams KEY=VALUE ...] [--max-minutes M]
     catapult train-seeds --algos ALGO [ALGO ...] --seeds 0-4 --timesteps N --out DIR
@@ -565,6 +565,7 @@ def run_train_seeds(args: argparse.Namespace) -> int:
         algos=tuple(args.algos),
         seeds=parse_seeds(args.seeds),
         timesteps=args.timesteps,
+        env_id=args.env_id,
         env_kwargs=parse_yaml_pairs(args.env_kwargs, "--env-kwargs"),
         eval_freq=args.eval_freq,
         n_eval_targets=args.eval_targets,
@@ -591,14 +592,15 @@ def run_train_seeds(args: argparse.Namespace) -> int:
         summary = train_seeds(runs, Path(args.out), workers=args.workers, on_done=done)
     for algo, seed in summary.skipped:
         print(f"{algo} seed {seed}: finished and scored before, skipped")
-    print(f"held-out misses: {summary.misses}\nlearning curves: {summary.curves}")
+    print(f"held-out scores: {summary.misses}\nlearning curves: {summary.curves}")
     return 0
 
 
 ALGO_HELP = (
     "the stable-baselines3 algorithm: sac (off-policy, entropy-regularised; the shipped policy), "
     "td3 (off-policy, deterministic actor with target smoothing), tqc (sb3-contrib: SAC with "
-    "truncated quantile critics) or ppo (on-policy)"
+    "truncated quantile critics), ppo (on-policy) or ppo_lstm (sb3-contrib's RecurrentPPO, for "
+    "the multi-shot env)"
 )
 
 
@@ -612,7 +614,7 @@ def _add_train_parser(sub) -> None:
         formatter_class=HelpFormatter,
     )
     train.add_argument(
-        "--algo", required=True, choices=["ppo", "sac", "td3", "tqc"], help=ALGO_HELP
+        "--algo", required=True, choices=["ppo", "ppo_lstm", "sac", "td3", "tqc"], help=ALGO_HELP
     )
     train.add_argument(
         "-n",
@@ -773,7 +775,9 @@ def _add_evaluate_parser(sub) -> None:
         help=f"comma- or space-separated, of {', '.join(METHOD_NAMES)}; policies as "
         "KIND:MODEL.zip, e.g. sac:agents/policies/ycatapult_sac.zip (default: "
         f"{' '.join(DEFAULT_METHODS)}); with --task multishot, of "
-        f"{', '.join(multishot.METHOD_NAMES)} (default: {' '.join(multishot.DEFAULT_METHODS)})",
+        f"{', '.join(multishot.METHOD_NAMES)}, policy:MODEL.zip or hybrid:MODEL.zip (a "
+        "multi-shot policy, alone or its first shot then calibrate; default: "
+        f"{' '.join(multishot.DEFAULT_METHODS)})",
     )
     evaluate.add_argument(
         "--targets", "--episodes", type=int, default=200, help="held-out targets or episodes"
@@ -965,7 +969,16 @@ def _add_train_seeds_parser(sub) -> None:
         "evaluate (OUT/held_out.csv) and the learning curves gathered (OUT/learning_curves.csv).",
         formatter_class=HelpFormatter,
     )
-    seeds.add_argument("--algos", nargs="+", required=True, help="ppo, sac, td3, tqc")
+    seeds.add_argument(
+        "--algos", nargs="+", required=True, help="ppo, sac, td3, tqc, ppo_lstm (RecurrentPPO)"
+    )
+    seeds.add_argument(
+        "--env-id",
+        default="YCatapult-v0",
+        choices=("YCatapult-v0", "YCatapultMultiShot-v0"),
+        help="the env trained on; multi-shot runs are scored on the held-out episodes of "
+        "catapult evaluate --task multishot (OUT/held_out_episodes.jsonl)",
+    )
     seeds.add_argument("--seeds", default="0-4", help="seeds: 0-4, 0,2,5 or 0-2,7")
     seeds.add_argument("-n", "--timesteps", type=int, required=True, help="env steps of each run")
     seeds.add_argument("--out", required=True, help="folder of the runs and their tables")

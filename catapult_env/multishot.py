@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -214,8 +214,7 @@ class YCatapultMultiShotEnv(YCatapultEnv):
             low.astype(np.float32), high.astype(np.float32), dtype=np.float32
         )
         self.hidden: dict[str, float] = self.nominal_hidden
-        self._slots = np.zeros((self.max_shots, self.slot_size))
-        self._shots = 0
+        self._fired: list[tuple[np.ndarray, np.ndarray | None]] = []
         self._over = False
 
     # ------------------------------------------------------------------ hidden parameters
@@ -295,8 +294,7 @@ class YCatapultMultiShotEnv(YCatapultEnv):
             raise ValueError(f"options['hidden'] must be a dict by name of {HIDDEN}, got {given!r}")
         self.hidden = self._draw_hidden(given)
         self._scene = self.scene_class(self.scene_params_for(self.hidden))
-        self._slots[:] = 0.0
-        self._shots, self._over = 0, False
+        self._fired, self._over = [], False
         self._launch, self._miss = None, None
         if self.render_mode == "human":
             self.render()
@@ -309,17 +307,11 @@ class YCatapultMultiShotEnv(YCatapultEnv):
         if self._over:
             raise gym.error.ResetNeeded("the episode has ended (a hit or the last shot): reset()")
         _, reward, _, _, info = super().step(action)
-        landed = not info["failed"]
-        slot = self._slots[self._shots]
-        slot[0], slot[1] = 1.0, float(landed)
-        slot[SLOT_FLAGS : SLOT_FLAGS + len(self.bounds)] = info["action_clipped"]
-        if landed:
-            point = self._normalised_point(info["landing_point"][:2])
-            slot[-2:] = np.clip(point, -LANDING_LIMIT, LANDING_LIMIT)
-        self._shots += 1
-        info["shot"] = self._shots
+        landing = None if info["failed"] else np.asarray(info["landing_point"][:2], float)
+        self._fired.append((np.asarray(info["action_clipped"], float), landing))
+        info["shot"] = len(self._fired)
         terminated = bool(info["hit"])
-        truncated = not terminated and self._shots == self.max_shots
+        truncated = not terminated and len(self._fired) == self.max_shots
         self._over = terminated or truncated
         return self._observation(), reward, terminated, truncated, info
 
@@ -339,10 +331,30 @@ class YCatapultMultiShotEnv(YCatapultEnv):
             lateral = self.reachable.farthest * math.sin(self.reachable.bearing)
         return np.array([(point[0] - 0.5 * (lo + hi)) / half, point[1] / lateral])
 
+    def observation_of(self, target: Any, shots: Sequence[tuple[Any, Any | None]]) -> np.ndarray:
+        """The observation (the class docstring's table) of an episode at ``target`` (x or
+        (x, y), m) after ``shots``, each the action fired (in [-1, 1], as the action space)
+        and its landing (x, y) in m, None for a failed launch: what :meth:`step` returns,
+        rebuilt from observable quantities only, as a solver that saw the shots can.
+        ValueError for more than ``max_shots`` shots."""
+        if len(shots) > self.max_shots:
+            raise ValueError(f"at most max_shots = {self.max_shots} shots, got {len(shots)}")
+        point = np.atleast_1d(np.asarray(target, float))
+        slots = np.zeros((self.max_shots, self.slot_size))
+        for slot, (action, landing) in zip(slots, shots, strict=False):
+            slot[0], slot[1] = 1.0, float(landing is not None)
+            slot[SLOT_FLAGS : SLOT_FLAGS + len(self.bounds)] = np.clip(action, -1.0, 1.0)
+            if landing is not None:
+                scaled = self._normalised_point(np.asarray(landing, float)[:2])
+                slot[-2:] = np.clip(scaled, -LANDING_LIMIT, LANDING_LIMIT)
+        parts = [
+            self._normalised_target(np.pad(point, (0, 2 - point.size))),
+            [len(shots) / self.max_shots],
+        ]
+        return np.concatenate([*parts, slots.ravel()]).astype(np.float32)
+
     def _observation(self) -> np.ndarray:
-        target = self._normalised_target(self._target)
-        fired = [self._shots / self.max_shots]
-        return np.concatenate([target, fired, self._slots.ravel()]).astype(np.float32)
+        return self.observation_of(self._target, self._fired)
 
     def _params_info(self) -> dict[str, Any]:
         return {"hidden": dict(self.hidden)}

@@ -16,7 +16,9 @@ hit's miss, a failed launch counts as an infinite miss), the fraction hit by sho
 mean shots to a hit (over the episodes that hit), and the solver's simulations and wall time
 per episode.
 
-Methods are named by :data:`METHOD_NAMES` entries; :func:`register` adds a factory under a new
+Methods are named by :data:`METHOD_NAMES` entries, or ``policy:MODEL.zip`` and
+``hybrid:MODEL.zip`` for a trained multi-shot policy alone or followed by calibration
+(:func:`make_method`); :func:`register` adds a factory under a new
 name (it gets the unwrapped environment, e.g. to read its priors, ``env.hidden_bounds()``).
 Units: m, s.
 """
@@ -32,7 +34,7 @@ from typing import Any
 from agents import records
 from agents.base import AimProblem
 from agents.calibration import CalibratingSolver
-from agents.multishot import AdjustFireSolver, MultiShotSolver, run_episode
+from agents.multishot import AdjustFireSolver, HandoverSolver, MultiShotSolver, run_episode
 from agents.records import ResultsTable
 from physics.validation import check_int_at_least
 
@@ -66,6 +68,7 @@ _FACTORIES: dict[str, Factory] = {
 }
 METHOD_NAMES = tuple(_FACTORIES)
 DEFAULT_METHODS = ("adjust_aimpoint", "adjust_broyden", "calibrate")
+POLICY_KINDS = ("policy", "hybrid")  # KIND:MODEL.zip methods
 
 
 def register(name: str, factory: Factory) -> None:
@@ -75,12 +78,31 @@ def register(name: str, factory: Factory) -> None:
 
 
 def make_method(name: str, env: Any) -> MultiShotSolver:
-    """The solver of the method ``name`` for ``env`` (wrapped or not), named so in the table."""
-    if name not in _FACTORIES:
-        raise ValueError(f"unknown multi-shot method {name!r}; valid: {sorted(_FACTORIES)}")
-    solver = _FACTORIES[name](env.unwrapped)
+    """The solver of the method ``name`` for ``env`` (wrapped or not), named so in the table:
+    a :data:`METHOD_NAMES` entry, ``policy:MODEL.zip`` (a policy trained on the multi-shot env,
+    :class:`~agents.policy_solver.MultiShotPolicySolver`) or ``hybrid:MODEL.zip`` (that
+    policy's first shot, then the calibrating solver)."""
+    kind, _, path = name.partition(":")
+    if path and kind in POLICY_KINDS:
+        solver = _policy_method(kind, path, env.unwrapped)
+    elif name in _FACTORIES:
+        solver = _FACTORIES[name](env.unwrapped)
+    else:
+        raise ValueError(
+            f"unknown multi-shot method {name!r}; valid: {sorted(_FACTORIES)}, or "
+            f"{' or '.join(f'{k}:MODEL.zip' for k in POLICY_KINDS)}"
+        )
     solver.name = name
     return solver
+
+
+def _policy_method(kind: str, path: str, env: Any) -> MultiShotSolver:
+    from agents.policy_solver import MultiShotPolicySolver
+
+    policy = MultiShotPolicySolver.load(path)
+    if kind == "policy":
+        return policy
+    return HandoverSolver(policy, CalibratingSolver.from_env(env))
 
 
 # ---------------------------------------------------------------------------------- running

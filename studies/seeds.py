@@ -15,7 +15,10 @@ comparison's held-out targets (:func:`studies.aiming.held_out_targets`, the targ
 simulation per target. The misses go to ``OUT/held_out.csv`` (:data:`MISS_COLUMNS`, a
 :class:`~agents.records.ResultsTable` whose spec is the plan's budget, so runs of two budgets never
 mix); every run's learning curve to ``OUT/learning_curves.csv`` (:data:`CURVE_COLUMNS`). Both
-are small and are what :func:`report` reads, so the report is redrawn without the runs.
+are small and are what :func:`report` reads, so the report is redrawn without the runs. Runs on
+the multi-shot env (``env_id="YCatapultMultiShot-v0"``) are scored on held-out episodes
+instead, into ``OUT/held_out_episodes.jsonl`` (:mod:`studies.multishot_seeds`, which reports
+them).
 
 :func:`report` aggregates with ``rliable`` over seeds, lower misses being better: the
 interquartile mean and the median of the per-seed median miss with 95 % stratified-bootstrap
@@ -75,6 +78,7 @@ __all__ = [
 ]
 
 ENV_ID = "YCatapult-v0"
+MULTISHOT_ENV_ID = "YCatapultMultiShot-v0"
 MISSES = "held_out.csv"
 CURVES = "learning_curves.csv"
 MISS_COLUMNS = ("algo", "seed", "model", "index", "target_m", "miss_m", "simulations")
@@ -224,7 +228,11 @@ def seed_job(config: TrainConfig, n_held_out: int, score: bool) -> SeedOutcome:
         train(config)
     card = json.loads((config.out / "card.json").read_text())
     rows = []
-    if score:
+    if score and config.env_id == MULTISHOT_ENV_ID:
+        from studies.multishot_seeds import score_run
+
+        rows = score_run(config.out, config.algo, config.seed, n_held_out)
+    elif score:
         for model in MODELS:
             for index, (target, miss, simulations) in enumerate(
                 score_model(config.out / model_file(model, config.env_id), n_held_out)
@@ -301,23 +309,12 @@ def train_seeds(
     for algo, seed in jobs:
         if is_finished(run_dir(out, algo, seed), runs.env_id):
             _check_finished(runs, run_dir(out, algo, seed), algo, seed)
-    table = ResultsTable(
-        out / MISSES,
-        MISS_COLUMNS,
-        key=("algo", "seed", "model", "index"),
-        spec=runs.budget(),
-        what="held-out misses",
-    )
+    table = _held_out_table(runs, out)
     outcomes: list[SeedOutcome] = []
     with table:
         todo, skipped = [], []
         for algo, seed in jobs:
-            keys = [
-                {"algo": algo, "seed": seed, "model": m, "index": i}
-                for m in MODELS
-                for i in range(runs.n_held_out)
-            ]
-            if table.missing(keys):
+            if table.missing(_held_out_keys(runs, algo, seed)):
                 todo.append((runs.config(out, algo, seed), runs.n_held_out, True))
             else:
                 skipped.append((algo, seed))
@@ -332,7 +329,38 @@ def train_seeds(
                     if on_done is not None:
                         on_done(outcome)
     curves = write_curves(runs, out)
-    return SeedsSummary(outcomes, skipped, out / MISSES, curves)
+    return SeedsSummary(outcomes, skipped, table.path, curves)
+
+
+def _held_out_table(runs: SeedRuns, out: Path) -> ResultsTable:
+    """``OUT/held_out.csv`` (one row per target), or for the multi-shot env
+    ``OUT/held_out_episodes.jsonl`` (one per episode, :mod:`studies.multishot_seeds`)."""
+    if runs.env_id == MULTISHOT_ENV_ID:
+        from studies.multishot_seeds import EPISODES
+
+        key: tuple[str, ...] = ("method", "episode")
+        return ResultsTable(out / EPISODES, key=key, spec=runs.budget(), what="held-out episodes")
+    key = ("algo", "seed", "model", "index")
+    return ResultsTable(
+        out / MISSES, MISS_COLUMNS, key=key, spec=runs.budget(), what="held-out misses"
+    )
+
+
+def _held_out_keys(runs: SeedRuns, algo: str, seed: int) -> list[dict[str, Any]]:
+    """The keys of the held-out rows of one run."""
+    if runs.env_id == MULTISHOT_ENV_ID:
+        from studies.multishot_seeds import method_name
+
+        return [
+            {"method": method_name(algo, seed, m), "episode": i}
+            for m in MODELS
+            for i in range(runs.n_held_out)
+        ]
+    return [
+        {"algo": algo, "seed": seed, "model": m, "index": i}
+        for m in MODELS
+        for i in range(runs.n_held_out)
+    ]
 
 
 class _client:

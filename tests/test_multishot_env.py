@@ -298,3 +298,20 @@ def test_sac_trains_for_a_hundred_shots(one_torch_thread):
     model.learn(total_timesteps=100)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert action.shape == (3,) and np.all(np.abs(action) <= 1.0)
+
+
+# ---------------------------------------------------------------------------------- rebuilt
+def test_observation_of_rebuilds_every_step_observation_from_what_was_seen():
+    # A 30-degree yaw at a 40-degree pull fails (above): the rebuilt slot of a failed launch too.
+    env = make(max_yaw_deg=30.0, max_shots=3)
+    obs, info = env.reset(seed=3)
+    target, fired = info["target"], []
+    assert np.array_equal(env.observation_of(target, fired), obs)
+    failing = env.normalised_action(pull=0.1, angle=math.radians(40.0), yaw=math.radians(30.0))
+    for action in (np.array([0.3, -0.1, 0.2], np.float32), failing, np.zeros(3, np.float32)):
+        obs, _, _, _, info = env.step(action)
+        fired.append((action, info.get("landing_point")))
+        assert np.array_equal(env.observation_of(target, fired), obs)
+    assert fired[1][1] is None  # the failed launch, rebuilt with its flags
+    with pytest.raises(ValueError, match="at most max_shots = 3"):
+        env.observation_of(target, fired + fired[:1])
