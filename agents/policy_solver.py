@@ -37,6 +37,7 @@ with requires_extra("rl"):
 
 __all__ = [
     "ALGOS",
+    "SHIPPED_MULTISHOT_POLICY",
     "SHIPPED_POLICY",
     "LoadedPolicy",
     "MultiShotPolicySolver",
@@ -54,6 +55,7 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {
     "tqc": TQC,
 }
 SHIPPED_POLICY = Path(__file__).parent / "policies" / "ycatapult_sac.zip"
+SHIPPED_MULTISHOT_POLICY = Path(__file__).parent / "policies" / "ycatapult_multishot.zip"
 
 
 def check_algo(algo: str) -> str:
@@ -277,6 +279,11 @@ class MultiShotPolicySolver(MultiShotSolver):
         loaded = load_policy(path, algo=algo)
         label = name or f"policy_{loaded.algo}"
         return cls(loaded.model, loaded.env, loaded.vecnormalize, name=label)
+
+    @classmethod
+    def shipped(cls) -> MultiShotPolicySolver:
+        """The multi-shot policy shipped in ``agents/policies`` (its card beside it)."""
+        return cls.load(SHIPPED_MULTISHOT_POLICY, name="policy_multishot")
 
     def _begin(self, target: np.ndarray) -> None:
         check_same_bounds(self.env, self._problem())

@@ -16,7 +16,8 @@ per-seed median miss after shot ``k`` (an episode that hit earlier keeps its hit
 bands beside the classical solvers' (:func:`plot_shots`); performance profiles of the miss
 after shot ``k``; and the learning curves (:func:`studies.seeds.plot_curves`; their miss is
 that of each evaluation episode's last shot). :func:`choose_shipped` is the shipping rule
-(:data:`SHIPPING_RULE`). Units: m.
+(:data:`SHIPPING_RULE`), and :func:`ship` copies the model it picks to ``agents/policies``
+with its card. ``python -m studies.multishot_seeds report|ship ...`` runs both. Units: m.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ __all__ = [
     "plot_shots",
     "report",
     "score_run",
+    "ship",
 ]
 
 ENV_ID = multishot.ENV_ID
@@ -340,13 +342,65 @@ def report(
     return text
 
 
+# ---------------------------------------------------------------------------------- shipping
+def ship(
+    runs: Path, dest: Path, *, max_shots: int, hit_radius: float, command: str
+) -> dict[str, Any]:
+    """Copy the model :func:`choose_shipped` picks among the runs under ``runs`` (their
+    ``held_out_episodes.jsonl``) to ``dest`` (``NAME.zip``, recompressed: SB3 stores its
+    zips uncompressed) with its card ``NAME.json``: the run's card, the rule and what it chose,
+    the model's held-out figures by shot and ``command``, the study that produced the runs.
+    Returns the card."""
+    import zipfile
+
+    from agents.records import read_rows
+    from studies.seeds import run_dir
+
+    rows = read_rows(Path(runs) / EPISODES)
+    algo, seed, hit, miss = choose_shipped(rows, max_shots)
+    run = run_dir(Path(runs), algo, seed)
+    source = run / model_file("best", ENV_ID)
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(source) as inner, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as out:
+        for item in inner.infolist():
+            out.writestr(item.filename, inner.read(item.filename), compresslevel=9)
+    chosen = [r for r in rows if r["method"] == method_name(algo, seed, "best")]
+    by_shot, _ = multishot.summarise(multishot.shot_frame(chosen), max_shots)
+    card = json.loads((run / "card.json").read_text())
+    card["model"] = "best_model.zip of the run: its evaluation with the best mean reward"
+    card["selection"] = {
+        "rule": SHIPPING_RULE,
+        "chosen": f"{algo} seed {seed}, best_model.zip",
+        "study": command,
+    }
+    card["held_out"] = {
+        "episodes": len(chosen),
+        "seed": multishot.HELD_OUT_SEED,
+        "hit_radius_m": hit_radius,
+        "by_shot": [
+            {
+                "shot": int(r.shot),
+                "median_miss_m": round(float(r.median_miss), 4),
+                "p90_miss_m": round(float(r.p90_miss), 4),
+                "hit_by_shot": round(float(r.hit_by_shot), 4),
+            }
+            for r in by_shot.itertuples()
+        ],
+        "hit_by_shot_3": hit,
+        "median_miss_after_shot_3_m": round(miss, 4),
+    }
+    dest.with_suffix(".json").write_text(json.dumps(card, indent=2, default=str) + "\n")
+    return card
+
+
 def _main(argv: Sequence[str] | None = None) -> int:
     """``python -m studies.multishot_seeds report --episodes JSONL --curves CSV --out DIR
     [--classical shots.csv] [--max-shots K] [--hit-radius M] [--prefix P]``."""
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m studies.multishot_seeds")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="action", required=True)
     rep = sub.add_parser("report", help="the tables and figures from the runs' files")
     rep.add_argument("--episodes", type=Path, required=True, help=f"{EPISODES} of train-seeds")
     rep.add_argument("--curves", type=Path, required=True, help="learning_curves.csv")
@@ -354,10 +408,25 @@ def _main(argv: Sequence[str] | None = None) -> int:
     rep.add_argument(
         "--classical", type=Path, help="shots.csv of catapult evaluate --task multishot"
     )
-    rep.add_argument("--max-shots", type=int, default=5, help="the env's max_shots")
-    rep.add_argument("--hit-radius", type=float, default=0.1, help="the env's hit_radius (m)")
     rep.add_argument("--prefix", default="multishot_seeds", help="file name prefix")
+    shp = sub.add_parser("ship", help="copy the model the shipping rule picks, with its card")
+    shp.add_argument("--runs", type=Path, required=True, help="the --out of train-seeds")
+    shp.add_argument("--dest", type=Path, required=True, help="NAME.zip to write")
+    shp.add_argument("--command", required=True, help="the train-seeds command of the runs")
+    for parsed in (rep, shp):
+        parsed.add_argument("--max-shots", type=int, default=5, help="the env's max_shots")
+        parsed.add_argument("--hit-radius", type=float, default=0.1, help="the env's hit_radius")
     args = parser.parse_args(argv)
+    if args.action == "ship":
+        card = ship(
+            args.runs,
+            args.dest,
+            max_shots=args.max_shots,
+            hit_radius=args.hit_radius,
+            command=args.command,
+        )
+        print(json.dumps(card["selection"], indent=2))
+        return 0
     text = report(
         args.episodes,
         args.curves,

@@ -6,13 +6,15 @@ made-up episodes.
 
 from __future__ import annotations
 
+import zipfile
+
 import numpy as np
 import pytest
 from scipy import stats
 
 import catapult_env  # noqa: F401  (registers the env ids)
 from agents.multishot import run_episode
-from agents.policy_solver import MultiShotPolicySolver
+from agents.policy_solver import MultiShotPolicySolver, PolicySolver
 from agents.records import read_frame, read_rows
 from studies.multishot import HELD_OUT_SEED
 from studies.multishot_seeds import (
@@ -22,6 +24,7 @@ from studies.multishot_seeds import (
     method_name,
     per_seed,
     report,
+    ship,
 )
 from studies.seeds import SeedRuns, run_dir, train_seeds
 
@@ -67,6 +70,21 @@ def test_multishot_seeds_train_on_a_local_cluster_and_play_the_held_out_episodes
     again = run_episode(env, solver, seed=HELD_OUT_SEED + 2)
     assert [s["miss"] for s in row["shots"]] == pytest.approx([s.miss for s in again.shots])
     assert row["hidden"] == pytest.approx(again.hidden)
+
+    # Shipped by the rule: recompressed, with its card, loadable by both policy solvers.
+    card = ship(tmp_path, tmp_path / "ship" / "ms.zip", max_shots=3, hit_radius=0.1, command="c")
+    algo, seed = card["algo"], card["seed"]
+    assert card["selection"]["chosen"] == f"{algo} seed {seed}, best_model.zip"
+    assert [r["shot"] for r in card["held_out"]["by_shot"]] == [1, 2, 3]
+    with zipfile.ZipFile(tmp_path / "ship" / "ms.zip") as packed:
+        assert {i.compress_type for i in packed.infolist()} == {zipfile.ZIP_DEFLATED}
+    shipped = MultiShotPolicySolver.load(tmp_path / "ship" / "ms.zip")
+    replay = run_episode(env, shipped, seed=HELD_OUT_SEED + 1)
+    kept = next(
+        r for r in rows if r["method"] == method_name(algo, seed, "best") and r["episode"] == 1
+    )
+    assert [s.miss for s in replay.shots] == pytest.approx([s["miss"] for s in kept["shots"]])
+    assert PolicySolver.load(tmp_path / "ship" / "ms.zip").name == f"policy_{algo}"
 
     # Finished and scored: skipped, never retrained.
     stamps = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*.zip")}
