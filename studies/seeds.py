@@ -305,7 +305,7 @@ def train_seeds(
         raise ValueError("workers applies to the local cluster; the scheduler's sets its own")
     n_workers = check_int_at_least("workers", 1 if workers is None else workers, 1)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(algo, seed) for algo in runs.algos for seed in runs.seeds]
+    jobs = [(algo, seed) for seed in runs.seeds for algo in runs.algos]  # each seed of all first
     for algo, seed in jobs:
         if is_finished(run_dir(out, algo, seed), runs.env_id):
             _check_finished(runs, run_dir(out, algo, seed), algo, seed)
