@@ -78,25 +78,26 @@ def register(name: str, factory: Factory) -> None:
 
 
 def make_method(name: str, env: Any) -> MultiShotSolver:
-    """The solver of the method ``name`` for ``env`` (wrapped or not), named so in the table:
-    a :data:`METHOD_NAMES` entry, ``policy:MODEL.zip`` (a policy trained on the multi-shot env,
-    :class:`~agents.policy_solver.MultiShotPolicySolver`) or ``hybrid:MODEL.zip`` (that
-    policy's first shot, then the calibrating solver)."""
+    """The solver of the method ``name`` for ``env`` (wrapped or not): a :data:`METHOD_NAMES`
+    entry (so named in the table), ``policy:MODEL.zip`` (a policy trained on the multi-shot env,
+    :class:`~agents.policy_solver.MultiShotPolicySolver`, named ``policy_ALGO``) or
+    ``hybrid:MODEL.zip`` (that policy's first shot, then the calibrating solver:
+    ``policy_ALGO+calibrate``)."""
     kind, _, path = name.partition(":")
     if path and kind in POLICY_KINDS:
-        solver = _policy_method(kind, path, env.unwrapped)
-    elif name in _FACTORIES:
-        solver = _FACTORIES[name](env.unwrapped)
-    else:
+        return _policy_method(kind, path, env.unwrapped)
+    if name not in _FACTORIES:
         raise ValueError(
             f"unknown multi-shot method {name!r}; valid: {sorted(_FACTORIES)}, or "
             f"{' or '.join(f'{k}:MODEL.zip' for k in POLICY_KINDS)}"
         )
+    solver = _FACTORIES[name](env.unwrapped)
     solver.name = name
     return solver
 
 
 def _policy_method(kind: str, path: str, env: Any) -> MultiShotSolver:
+    """``policy_ALGO`` or ``policy_ALGO+calibrate`` (the names in the table)."""
     from agents.policy_solver import MultiShotPolicySolver
 
     policy = MultiShotPolicySolver.load(path)

@@ -20,6 +20,7 @@ from agents.base import AimProblem
 from agents.multishot import HandoverSolver, MultiShotSolver, ShotHistory, run_episode
 from agents.policy_solver import MultiShotPolicySolver, PolicySolver
 from agents.training import TrainConfig, train
+from studies.multishot import make_method
 
 ENV_ID = "YCatapultMultiShot-v0"
 COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
@@ -137,6 +138,11 @@ def test_a_short_training_loads_as_both_policy_solvers(algo, tmp_path):
     env = gym.make(ENV_ID, **{**kwargs, "fidelity": "full"})
     record = run_episode(env, solver, seed=7)
     assert 1 <= len(record.shots) <= 5 and all(s.simulations == 0 for s in record.shots)
+    hybrid = make_method(f"hybrid:{result.model_path}", env)
+    assert hybrid.name == f"policy_{algo}+calibrate"
+    assert make_method(f"policy:{result.model_path}", env).name == f"policy_{algo}"
+    with pytest.raises(ValueError, match="unknown multi-shot method"):
+        make_method(f"scripted:{result.model_path}", env)
     one_shot = PolicySolver.load(Path(result.model_path))  # its first shot, as a one-shot solver
     solution = one_shot.solve(AimProblem.from_env(env), record.target)
     assert solution.action == pytest.approx(record.shots[0].action, abs=1e-6)
