@@ -6,7 +6,7 @@
 # taught (the observation holds them too). gamma 0.9 weighs the later shots' misses, which a hit
 # spares; rollouts of 512 shots, about 150 episodes.
 YCatapultMultiShot-v0:
-  n_timesteps: !!float 1e4
+  n_timesteps: !!float 4e3
   policy: 'MlpLstmPolicy'
   n_steps: 512
   batch_size: 128

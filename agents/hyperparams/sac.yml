@@ -24,7 +24,7 @@ YCatapult-v0:
 # later shots' misses, which a hit spares. The entropy target is that of the one-shot env, per
 # action component (three with the yaw).
 YCatapultMultiShot-v0:
-  n_timesteps: !!float 1e4
+  n_timesteps: !!float 4e3
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
   buffer_size: 30000

@@ -24,7 +24,7 @@ YCatapult-v0:
 # Up to 5 shots at one target, each observed (the history observation): gamma 0.9 weighs the
 # later shots' misses, which a hit spares.
 YCatapultMultiShot-v0:
-  n_timesteps: !!float 1e4
+  n_timesteps: !!float 4e3
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
   buffer_size: 30000

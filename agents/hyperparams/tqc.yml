@@ -20,16 +20,17 @@ YCatapult-v0:
   top_quantiles_to_drop_per_net: 2
   policy_kwargs: {net_arch: [64, 64], n_critics: 2, n_quantiles: 25}
   normalize: false
-# The multi-shot env: SAC's settings for it (sac.yml), with the critics above.
+# The multi-shot env: SAC's settings for it (sac.yml), with the critics above, and one gradient
+# step per shot, not two: the quantile critics' update costs about four times SAC's.
 YCatapultMultiShot-v0:
-  n_timesteps: !!float 1e4
+  n_timesteps: !!float 4e3
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
   buffer_size: 30000
   batch_size: 128
   learning_starts: 500
   train_freq: 1
-  gradient_steps: 2
+  gradient_steps: 1
   gamma: 0.9
   ent_coef: 'auto'
   target_entropy: -9.0
