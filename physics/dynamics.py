@@ -161,9 +161,17 @@ class TimeStepper(ABC):
         factorised (for sensitivities)."""
         if self._last_solve is None:
             raise RuntimeError("last_jacobian needs a converged step")
-        system, y = self._last_solve
         if self._linearization is None:
             self._linearization = self.model.new_jacobian()
+        self.linearize(self._linearization)
+        return self._linearization
+
+    def linearize(self, jacobian: BandMatrix) -> None:
+        """Assemble the Jacobian of the last converged step at its solution into ``jacobian``
+        (not factorised): :attr:`last_jacobian` into a matrix of the caller's."""
+        if self._last_solve is None:
+            raise RuntimeError("linearize needs a converged step")
+        system, y = self._last_solve
         self.model.assemble(
             y,
             system.source,
@@ -171,9 +179,8 @@ class TimeStepper(ABC):
             y_tilde=system.y_tilde,
             dead_load=system.dead_load,
             end_moments=system.end_moments,
-            jacobian=self._linearization,
+            jacobian=jacobian,
         )
-        return self._linearization
 
     @abstractmethod
     def _system(self, state: RodState, dt: float) -> tuple[float, np.ndarray, np.ndarray]:

@@ -65,8 +65,9 @@ import copy
 from collections.abc import Callable
 
 import numpy as np
-from scipy.linalg.blas import dgbmv
+from numba import njit
 
+from physics.banded import LAPACK, SingularMatrixError, band_factor, band_solve
 from physics.dynamics import TimeStepper
 from physics.model import Model
 from physics.state import RodState
@@ -257,39 +258,45 @@ class StepSensitivity:
         self.model = model
         self.d_load = d_load
         self.d_mass, self.d_elastic = d_mass, d_elastic
-        self.dq, self.dv, self.da = dq, dv, da
+        self.dq, self.dv, self.da = (np.ascontiguousarray(d, dtype=float) for d in (dq, dv, da))
         self.last: tuple | None = None
         self._jac = model.new_jacobian()
         self._free_twist = ~model.fixed[model.edge_dofs]
+        self._geometry = (
+            model.node_dofs,
+            model.edge_nodes,
+            model.edge_dofs,
+            self._free_twist,
+            model.fixed,
+            model.mass,
+            model.planar,
+        )
 
     def __call__(self, stepper: TimeStepper, old: RodState, new: RodState, dt: float) -> None:
         model, name = self.model, stepper.name
         if name not in SUPPORTED_SCHEMES:
             raise ValueError(f"sensitivities support the schemes {SUPPORTED_SCHEMES}, got {name!r}")
         c, c_v, c_a = step_coefficients(name, dt, model.damping)
-        self._jac.ab[:] = stepper.last_jacobian.ab  # J at the converged y, not yet factorised
-        rhs = model.mass[:, None] * (c * self.dq + c_v * self.dv + c_a * self.da)
+        band = self._jac
+        stepper.linearize(band)  # J at the converged y, factorised in the kernel
+        extra = None
         if self.d_load is not None:
-            rhs += self.d_load(old.time + stepper.load_fraction * dt)
+            extra = self.d_load(old.time + stepper.load_fraction * dt)
         if self.d_mass is not None or self.d_elastic is not None:
-            rhs -= self._parameter_terms(name, old, new, c, c_v, c_a)
-        if not model.planar:
-            midpoint = name == "implicit_midpoint"
-            t_y = edge_tangents(model, 0.5 * (old.q + new.q)) if midpoint else new.tangents
-            dt_old = tangent_variation(model, old.q, self.dq)
-            psi = self.twist_vector(transport_holonomy(old.tangents, t_y, dt_old, 0.0))
-            rhs -= band_matmul(self._jac.ab, model.half_width, psi) - c * model.mass[:, None] * psi
-        rhs[model.fixed] = 0.0
-        dy = self._jac.solve(rhs)
-        dq_new, dv_new, da_new = _update(name, dt, self.dq, self.dv, self.da, dy)
-        for d in (dq_new, dv_new, da_new):
-            d[model.fixed] = 0.0
-        self.last = (old, new, self.dq, self.dv, dq_new.copy(), dv_new)
-        if not model.planar:
-            dt_new = tangent_variation(model, new.q, dq_new)
-            dq_new += self.twist_vector(
-                transport_holonomy(old.tangents, new.tangents, dt_old, dt_new)
-            )
+            terms = self._parameter_terms(name, old, new, c, c_v, c_a)
+            extra = -terms if extra is None else extra - terms
+        extra = _NO_COLUMNS if extra is None else np.ascontiguousarray(extra, dtype=float)
+        dq_new, dv_new, da_new, dq_raw = (np.empty_like(self.dq) for _ in range(4))
+        info = _step_kernel(
+            SUPPORTED_SCHEMES.index(name), dt, (c, c_v, c_a), self._geometry,
+            (old.q, new.q, old.tangents, new.tangents), LAPACK,
+            (band.ab, band.half_width, band.ipiv, band.ints), (self.dq, self.dv, self.da), extra,
+            (dq_new, dv_new, da_new, dq_raw),
+        )  # fmt: skip
+        band.factored = info == 0
+        if info != 0:
+            raise SingularMatrixError(f"banded LU failed (LAPACK info {info}): singular matrix")
+        self.last = (old, new, self.dq, self.dv, dq_raw, dv_new)
         self.dq, self.dv, self.da = dq_new, dv_new, da_new
 
     def _parameter_terms(self, name, old, new, c, c_v, c_a) -> np.ndarray:
@@ -308,14 +315,8 @@ class StepSensitivity:
     def twist_vector(self, angles: np.ndarray) -> np.ndarray:
         """Per-edge angles (n_edges, k) on the free twist DOFs of a DOF vector (n_dofs, k)."""
         out = np.zeros((self.model.n_dofs, angles.shape[1]))
-        free = self._free_twist
-        out[self.model.edge_dofs[free]] = angles[free]
+        _add_twist(self.model.edge_dofs, self._free_twist, np.ascontiguousarray(angles), out)
         return out
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (n, 3) arrays (np.cross is slow on small arrays)."""
-    return a[:, [1, 2, 0]] * b[:, [2, 0, 1]] - a[:, [2, 0, 1]] * b[:, [1, 2, 0]]
 
 
 def step_coefficients(scheme: str, dt: float, damping: float) -> tuple[float, float, float]:
@@ -328,37 +329,104 @@ def step_coefficients(scheme: str, dt: float, damping: float) -> tuple[float, fl
     return c_in + damping / h, c_in * h, 0.0
 
 
-def _update(name, dt, dq, dv, da, dy):
-    """The schemes' end-of-step formulas, linearised (see physics/dynamics.py)."""
-    if name == "implicit_euler":
-        dv1 = (dy - dq) / dt
-        return dy, dv1, (dv1 - dv) / dt
-    if name == "implicit_midpoint":
-        dv1 = 4.0 * (dy - dq) / dt - dv
-        return 2.0 * dy - dq, dv1, (dv1 - dv) / dt
-    da1 = 4.0 * (dy - dq - dt * dv) / dt**2 - da
-    return dy, dv + 0.5 * dt * (da + da1), da1
+_NO_COLUMNS = np.zeros((0, 0))  # no dead-load or parameter terms in a step's right-hand side
+
+
+@njit(cache=True)
+def _step_kernel(code, dt, coefficients, geometry, states, lapack, band, d_old, extra, d_new):
+    """:meth:`StepSensitivity.__call__` in compiled code, for the scheme ``code`` (its index
+    in :data:`SUPPORTED_SCHEMES`): the right-hand side of the step's linearisation (module
+    docstring, 2. and 3.: ``M (c dq + c_v dv + c_a da) + extra - (J - c M) psi`` with
+    ``extra`` the dead-load and parameter terms, or empty), its solution with ``J`` (the
+    ``band``, assembled at the step's solution; factorised here, in place), the scheme's
+    linearised update and the holonomy of the new state's transport.
+
+    ``states``: the step's start and end coordinates and tangents; ``d_old``: ``dq, dv, da``
+    at the start; ``d_new``: ``dq, dv, da`` at the end and ``dq`` before the holonomy, written
+    here (all (n_dofs, k)). Returns LAPACK's ``info`` of the factorisation (0: regular).
+    """
+    c, c_v, c_a = coefficients
+    node_dofs, edge_nodes, edge_dofs, free_twist, fixed, mass, planar = geometry
+    q0, q1, t0, t1 = states
+    dq, dv, da = d_old
+    dq1, dv1, da1, dq_raw = d_new
+    ab, half_width, ipiv, ints = band
+    n, k = dq.shape
+    rhs = np.empty((k, n)).T  # Fortran order, for LAPACK
+    for i in range(n):
+        for j in range(k):
+            rhs[i, j] = mass[i] * (c * dq[i, j] + c_v * dv[i, j] + c_a * da[i, j])
+    if extra.size:
+        for i in range(n):
+            for j in range(k):
+                rhs[i, j] += extra[i, j]
+    if not planar:
+        t_y = t1
+        if code == 1:  # the midpoint's frames are at the midpoint configuration
+            t_y = np.empty_like(t1)
+            _edge_tangents(node_dofs, edge_nodes, 0.5 * (q0 + q1), t_y)
+        dt0 = np.empty((edge_nodes.shape[0], 3, k))
+        _tangent_variation(node_dofs, edge_nodes, q0, dq, dt0)
+        angles = np.zeros((edge_nodes.shape[0], k))
+        _holonomy(t0, t_y, dt0, angles)
+        _subtract_twist_columns(ab, half_width, edge_dofs, free_twist, c * mass, angles, rhs)
+    for i in range(n):
+        if fixed[i]:
+            for j in range(k):
+                rhs[i, j] = 0.0
+    info = band_factor(lapack, ab, half_width, ipiv, ints)
+    if info != 0:
+        return info
+    band_solve(lapack, ab, half_width, ipiv, ints, rhs)
+    _update(code, dt, dq, dv, da, rhs, dq1, dv1, da1)
+    for i in range(n):
+        for j in range(k):
+            if fixed[i]:
+                dq1[i, j] = dv1[i, j] = da1[i, j] = 0.0
+            dq_raw[i, j] = dq1[i, j]
+    if not planar:
+        dt1 = np.empty((edge_nodes.shape[0], 3, k))
+        _tangent_variation(node_dofs, edge_nodes, q1, dq1, dt1)
+        angles = np.zeros((edge_nodes.shape[0], k))
+        _holonomy(t0, t1, dt0, angles)
+        _holonomy(t0, t1, dt1, angles)
+        _add_twist(edge_dofs, free_twist, angles, dq1)
+    return 0
+
+
+@njit(cache=True)
+def _update(code, dt, dq, dv, da, dy, dq1, dv1, da1):
+    """The schemes' end-of-step formulas, linearised (see physics/dynamics.py), into ``dq1,
+    dv1, da1`` (``code``: as :func:`_step_kernel`)."""
+    for i in range(dq.shape[0]):
+        for j in range(dq.shape[1]):
+            if code == 0:
+                dq1[i, j] = dy[i, j]
+                dv1[i, j] = (dy[i, j] - dq[i, j]) / dt
+                da1[i, j] = (dv1[i, j] - dv[i, j]) / dt
+            elif code == 1:
+                dv1[i, j] = 4.0 * (dy[i, j] - dq[i, j]) / dt - dv[i, j]
+                dq1[i, j] = 2.0 * dy[i, j] - dq[i, j]
+                da1[i, j] = (dv1[i, j] - dv[i, j]) / dt
+            else:
+                da1[i, j] = 4.0 * (dy[i, j] - dq[i, j] - dt * dv[i, j]) / dt**2 - da[i, j]
+                dq1[i, j] = dy[i, j]
+                dv1[i, j] = dv[i, j] + 0.5 * dt * (da[i, j] + da1[i, j])
 
 
 # ---------------------------------------------------------------------------------- geometry
 def edge_tangents(model: Model, q: np.ndarray) -> np.ndarray:
     """Unit tangents (n_edges, 3) of the edges at coordinates ``q``."""
-    x = q[model.node_dofs]
-    e = x[model.edge_nodes[:, 1]] - x[model.edge_nodes[:, 0]]
-    return e / np.linalg.norm(e, axis=1)[:, None]
+    out = np.empty((model.n_edges, 3))
+    _edge_tangents(model.node_dofs, model.edge_nodes, q, out)
+    return out
 
 
 def tangent_variation(model: Model, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     """First-order change (n_edges, 3, k) of the unit tangents at ``q`` along ``dq`` (n_dofs, k)."""
-    x = q[model.node_dofs]
-    a, b = model.edge_nodes[:, 0], model.edge_nodes[:, 1]
-    e = x[b] - x[a]
-    length = np.linalg.norm(e, axis=1)
-    t = e / length[:, None]
-    dx = dq[model.node_dofs]  # (n_nodes, 3, k)
-    de = dx[b] - dx[a]
-    along = np.sum(t[:, :, None] * de, axis=1)
-    return (de - t[:, :, None] * along[:, None, :]) / length[:, None, None]
+    out = np.empty((model.n_edges, 3, dq.shape[1]))
+    _tangent_variation(model.node_dofs, model.edge_nodes, q, np.ascontiguousarray(dq), out)
+    return out
 
 
 def transport_holonomy(t0: np.ndarray, t1: np.ndarray, dt0, dt1) -> np.ndarray:
@@ -366,17 +434,112 @@ def transport_holonomy(t0: np.ndarray, t1: np.ndarray, dt0, dt1) -> np.ndarray:
     t1 + dt1`` after a spatial transport ``t0 -> t0 + dt0``, relative to transporting ``t0 ->
     t1 -> t1 + dt1``: the solid angle of that quadrilateral, ``(dt0 + dt1) . (t1 x t0) / (1 +
     t0 . t1)`` to first order (``dt0``, ``dt1``: (n_edges, 3, k) or 0)."""
-    axis = _cross(t1, t0) / (1.0 + np.sum(t0 * t1, axis=1))[:, None]
-    return np.sum(axis[:, :, None] * (dt0 + dt1), axis=1)
+    shapes = [np.shape(d) for d in (dt0, dt1) if np.ndim(d) == 3]
+    out = np.zeros((len(t0), shapes[0][2] if shapes else 1))
+    t0, t1 = np.ascontiguousarray(t0, dtype=float), np.ascontiguousarray(t1, dtype=float)
+    for d in (dt0, dt1):
+        if np.ndim(d) == 3:
+            _holonomy(t0, t1, np.ascontiguousarray(d, dtype=float), out)
+    return out
 
 
 def band_matmul(ab: np.ndarray, half_width: int, x: np.ndarray) -> np.ndarray:
     """``A x`` for a band matrix ``A`` in the layout of :class:`~physics.banded.BandMatrix`
     (not factorised) and ``x`` of shape (n, k)."""
-    band = ab[half_width:]  # drop the LU fill rows: plain BLAS general-band storage
-    n = ab.shape[1]
-    cols = [dgbmv(n, n, half_width, half_width, 1.0, band, x[:, j]) for j in range(x.shape[1])]
-    return np.column_stack(cols)
+    out = np.zeros((ab.shape[1], x.shape[1]))
+    _band_matmul(ab, half_width, np.ascontiguousarray(x, dtype=float), out)
+    return out
+
+
+@njit(cache=True)
+def _edge_tangents(node_dofs, edge_nodes, q, out):
+    """Unit tangents of the edges at ``q`` into ``out`` (n_edges, 3)."""
+    for e in range(edge_nodes.shape[0]):
+        a, b = node_dofs[edge_nodes[e, 0]], node_dofs[edge_nodes[e, 1]]
+        length = 0.0
+        for i in range(3):
+            out[e, i] = q[b[i]] - q[a[i]]
+            length += out[e, i] * out[e, i]
+        length = np.sqrt(length)
+        for i in range(3):
+            out[e, i] /= length
+
+
+@njit(cache=True)
+def _tangent_variation(node_dofs, edge_nodes, q, dq, out):
+    """:func:`tangent_variation` into ``out`` (n_edges, 3, k)."""
+    t = np.empty(3)
+    for e in range(edge_nodes.shape[0]):
+        a, b = node_dofs[edge_nodes[e, 0]], node_dofs[edge_nodes[e, 1]]
+        length = 0.0
+        for i in range(3):
+            t[i] = q[b[i]] - q[a[i]]
+            length += t[i] * t[i]
+        length = np.sqrt(length)
+        for i in range(3):
+            t[i] /= length
+        for j in range(dq.shape[1]):
+            along = 0.0
+            for i in range(3):
+                de = dq[b[i], j] - dq[a[i], j]
+                out[e, i, j] = de
+                along += t[i] * de
+            for i in range(3):
+                out[e, i, j] = (out[e, i, j] - t[i] * along) / length
+
+
+@njit(cache=True)
+def _holonomy(t0, t1, d, out):
+    """Adds ``d . (t1 x t0) / (1 + t0 . t1)`` per edge and column to ``out`` (n_edges, k), for
+    a tangent change ``d`` (n_edges, 3, k) (:func:`transport_holonomy`)."""
+    for e in range(t0.shape[0]):
+        a0, a1, a2 = t0[e, 0], t0[e, 1], t0[e, 2]
+        b0, b1, b2 = t1[e, 0], t1[e, 1], t1[e, 2]
+        scale = 1.0 / (1.0 + a0 * b0 + a1 * b1 + a2 * b2)
+        x, y, z = (
+            (b1 * a2 - b2 * a1) * scale,
+            (b2 * a0 - b0 * a2) * scale,
+            (b0 * a1 - b1 * a0) * scale,
+        )
+        for j in range(d.shape[2]):
+            out[e, j] += x * d[e, 0, j] + y * d[e, 1, j] + z * d[e, 2, j]
+
+
+@njit(cache=True)
+def _add_twist(edge_dofs, free_twist, angles, out):
+    """Adds per-edge angles (n_edges, k) to the free twist DOFs of ``out`` (n_dofs, k)."""
+    for e in range(edge_dofs.shape[0]):
+        if free_twist[e]:
+            for j in range(angles.shape[1]):
+                out[edge_dofs[e], j] += angles[e, j]
+
+
+@njit(cache=True)
+def _subtract_twist_columns(ab, half_width, edge_dofs, free_twist, inertia, angles, out):
+    """Subtracts ``(A - diag(inertia)) psi`` from ``out`` (n, k), ``psi`` the per-edge
+    ``angles`` (n_edges, k) on the free twist DOFs (:meth:`StepSensitivity.twist_vector`): the
+    band ``ab``'s twist columns alone."""
+    n, offset = ab.shape[1], 2 * half_width
+    for e in range(edge_dofs.shape[0]):
+        if not free_twist[e]:
+            continue
+        col = edge_dofs[e]
+        for j in range(angles.shape[1]):
+            angle = angles[e, j]
+            for row in range(max(0, col - half_width), min(n, col + half_width + 1)):
+                out[row, j] -= ab[offset + row - col, col] * angle
+            out[col, j] += inertia[col] * angle
+
+
+@njit(cache=True)
+def _band_matmul(ab, half_width, x, out):
+    """Adds ``A x`` to ``out`` (n, k) for the band ``ab`` (:func:`band_matmul`)."""
+    n, offset = ab.shape[1], 2 * half_width
+    for col in range(n):
+        for row in range(max(0, col - half_width), min(n, col + half_width + 1)):
+            a = ab[offset + row - col, col]
+            for j in range(x.shape[1]):
+                out[row, j] += a * x[col, j]
 
 
 # ---------------------------------------------------------------------------------- inside a step
