@@ -17,6 +17,7 @@ import math
 import numpy as np
 import pytest
 
+from physics.banded import BandMatrix
 from physics.dynamics import accelerations, integrate, make_stepper
 from physics.flight import Drag, fly
 from physics.frames import parallel_transport
@@ -33,6 +34,7 @@ from physics.scenes.sensitivity import (
 from physics.scenes.ycatapult import PRESETS, YCatapult
 from physics.sensitivity import (
     StepSensitivity,
+    band_matmul,
     edge_tangents,
     hold_sensitivity,
     modulus_derivative,
@@ -408,3 +410,16 @@ def test_edge_tangents_match_the_model():
     model, _, held = YCatapult(PAPER).hold(*ACTION)
     t = edge_tangents(model, held.state.q)
     assert np.allclose(t, held.state.tangents, atol=1e-12)
+
+
+def test_band_matmul_is_the_dense_product():
+    """The band product (used for the elastic force changes) against the dense matrix, for a
+    random non-symmetric band."""
+    rng = np.random.default_rng(2)
+    n, half_width = 40, 5
+    band = BandMatrix(n, half_width)
+    for j in range(n):
+        for i in range(max(0, j - half_width), min(n, j + half_width + 1)):
+            band.ab[band.offset + i - j, j] = rng.normal()
+    x = rng.normal(size=(n, 3))
+    assert np.allclose(band_matmul(band.ab, half_width, x), band.to_dense() @ x, atol=1e-13)
