@@ -21,7 +21,7 @@ from physics.banded import BandMatrix
 from physics.dynamics import accelerations, integrate, make_stepper
 from physics.flight import Drag, fly
 from physics.frames import parallel_transport
-from physics.launch import LaunchError
+from physics.launch import LaunchError, NotDifferentiableError
 from physics.newton import NewtonOptions
 from physics.scenes.beam import BeamCatapult, BeamParams
 from physics.scenes.sensitivity import (
@@ -398,6 +398,18 @@ def test_failed_launch_raises():
     assert info.value.result.status == "no_release"
     with pytest.raises(LaunchError):
         launch_jacobian_fd(scene, *ACTION)
+
+
+def test_a_bird_that_separates_as_the_hand_lets_go_has_no_derivative():
+    # At this yawed, shallow pull of the paper preset the bird already separates in the hold:
+    # it leaves at t = 0 with no push and drops behind the base, wherever the pull puts it.
+    scene = YCatapult(PRESETS["paper"])
+    action = (0.15, math.radians(30.0), math.radians(-12.0))
+    launch = scene.launch(*action)
+    assert launch.status == "ok" and launch.release_time < 1e-12 and launch.range < 0.0
+    with pytest.raises(NotDifferentiableError, match="start of its step") as info:
+        launch_jacobian(scene, *action)
+    assert info.value.result.status == "ok"
 
 
 def test_adaptive_steps_rejected():

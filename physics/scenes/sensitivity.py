@@ -32,7 +32,10 @@ The stages:
    sensitivity (:func:`~physics.sensitivity.interpolated_sensitivity`; the scene differentiates
    its own contact force); the release state's sensitivity is ``S(t*) + (d state / dt) dt*/da``.
    Where a slack band's force is exactly zero at the step's end the event stops there and
-   ``dt*/da = 0`` (the computed map's derivative).
+   ``dt*/da = 0`` (the computed map's derivative). A separation located at its step's start
+   (the bird leaves the state the step starts from, e.g. the hold as the hand lets go: the
+   located time sits on its lower bound) has no derivative and raises
+   :class:`~physics.launch.NotDifferentiableError`.
 3. Flight. In vacuum the landing point is closed form; with drag the variational equations
    ``d/dt (dp, dv) = (dv, A dv)``, ``A = -k (|u| I + u u^T / |u|)`` at the velocity ``u``
    relative to the wind, are integrated beside the flight by the integrator and at the
@@ -102,6 +105,9 @@ __all__ = [
 # 1e-6 at 1e-6 (noise over the step); the paper Y's strongly curved map needs the smaller step:
 # 2e-3 at 1e-4, 2e-5 at 1e-5 (truncation, falling as step^2).
 FD_STEP = 1e-5
+# A separation located within this fraction of its step from the step's start (the event
+# location's own tolerance is 1e-12 of the step) is at the start: see release_sensitivity.
+AT_STEP_START = 1e-9
 
 # (release state, (dq, dv) along the action, (dq, dv) along time) -> the separation event's
 # derivatives along the action (k,) and along time (a float), N per unit.
@@ -322,8 +328,16 @@ def release_sensitivity(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sensitivities of the release time (k,) and of the release state's coordinates and rates
     (n_dofs, k each), from the event's step held by ``tracker``."""
+    old, new = tracker.last[:2]
+    if sep.time - old.time <= AT_STEP_START * (new.time - old.time):
+        # Located at the step's start: the bird already separates in the state the step starts
+        # from (e.g. the hold, at the instant the hand lets go), where the located time sits
+        # on its lower bound and the crossing formula below does not hold.
+        raise SolverError(
+            "the separation is located at the start of its step (the bird separates as the "
+            "step begins): the release time has no derivative at this action"
+        )
     dq, dv, rate_q, rate_v = interpolated_sensitivity(tracker, sep)
-    new = tracker.last[1]
     g_a, g_t = linearization.event_derivatives(sep, (dq, dv), (rate_q, rate_v))
     if g_t != 0.0:
         d_time = -g_a / g_t
