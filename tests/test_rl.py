@@ -133,7 +133,7 @@ def test_bad_configurations_are_refused(tmp_path):
 
 
 # ------------------------------------------------------------------------- train, load, aim
-@pytest.mark.parametrize("algo", sorted(ALGOS))
+@pytest.mark.parametrize("algo", sorted(a for a, env_id in YAML_ENTRIES if env_id == ENV_ID))
 def test_train_save_load_and_aim_end_to_end(algo, tmp_path):
     out = tmp_path / algo
     result = train(short_config(algo, out, 200))
