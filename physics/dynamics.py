@@ -428,24 +428,31 @@ def _interpolate(model, s0, s1, t, forces: bool) -> tuple[RodState, np.ndarray |
     """:func:`hermite_state`, with the elastic forces at it if ``forces`` (else None)."""
     h = s1.time - s0.time
     tau = (t - s0.time) / h
-    h00 = 2 * tau**3 - 3 * tau**2 + 1
-    h10 = tau**3 - 2 * tau**2 + tau
-    h01 = -2 * tau**3 + 3 * tau**2
-    h11 = tau**3 - tau**2
-    q = h00 * s0.q + h10 * h * s0.v + h01 * s1.q + h11 * h * s1.v
-    d00 = (6 * tau**2 - 6 * tau) / h
-    d10 = 3 * tau**2 - 4 * tau + 1
-    d01 = (-6 * tau**2 + 6 * tau) / h
-    d11 = 3 * tau**2 - 2 * tau
-    v = d00 * s0.q + d10 * s0.v + d01 * s1.q + d11 * s1.v
-    e00 = (12 * tau - 6) / h**2
-    e10 = (6 * tau - 4) / h
-    e01 = (-12 * tau + 6) / h**2
-    e11 = (6 * tau - 2) / h
-    a = e00 * s0.q + e10 * s0.v + e01 * s1.q + e11 * s1.v
+    weights = (
+        (2 * tau**3 - 3 * tau**2 + 1, (tau**3 - 2 * tau**2 + tau) * h),  # value
+        (-2 * tau**3 + 3 * tau**2, (tau**3 - tau**2) * h),
+        ((6 * tau**2 - 6 * tau) / h, 3 * tau**2 - 4 * tau + 1),  # first derivative
+        ((-6 * tau**2 + 6 * tau) / h, 3 * tau**2 - 2 * tau),
+        ((12 * tau - 6) / h**2, (6 * tau - 4) / h),  # second derivative
+        ((-12 * tau + 6) / h**2, (6 * tau - 2) / h),
+    )
+    q, v, a = np.empty_like(s0.q), np.empty_like(s0.q), np.empty_like(s0.q)
+    _hermite(s0.q, s0.v, s1.q, s1.v, weights, q, v, a)
     ev = model.frames_at(q, s0, forces=forces)
     state = RodState(t, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a)
     return state, (-ev.residual if forces else None)
+
+
+@njit(cache=True)
+def _hermite(q0, v0, q1, v1, weights, q, v, a):
+    """The cubic Hermite interpolant of a step from ``(q0, v0)`` to ``(q1, v1)``, its value
+    and its first and second derivatives (into ``q, v, a``), in one pass: ``weights`` are the
+    pairs of factors of ``(q0, v0)`` and of ``(q1, v1)`` of each of the three."""
+    (q00, q10), (q01, q11), (v00, v10), (v01, v11), (a00, a10), (a01, a11) = weights
+    for i in range(q0.shape[0]):
+        q[i] = q00 * q0[i] + q10 * v0[i] + q01 * q1[i] + q11 * v1[i]
+        v[i] = v00 * q0[i] + v10 * v0[i] + v01 * q1[i] + v11 * v1[i]
+        a[i] = a00 * q0[i] + a10 * v0[i] + a01 * q1[i] + a11 * v1[i]
 
 
 def integrate(
@@ -559,7 +566,7 @@ def integrate(
             break
         current = new
         if k % store_every == 0 or current.time >= t_end - 1e-9 * dt:
-            out.store(current)
+            out.store(current, copy=False)  # a step's new state owns its arrays
     out.finish(status, message, started)
     return out.result
 
@@ -606,6 +613,8 @@ def _locate_events(model, events, s0, s1, force1, g_prev, out) -> tuple[int, Rod
         g1 = event.value(s1, force1)
         g0 = g_prev[i]
         g_prev[i] = g1
+        if g0 != 0.0 and not _crosses(g0, g1, event.direction):
+            continue  # the common case: no crossing in this step
 
         def g(t, event=event):
             return event.value(*_interpolate(model, s0, s1, t, event.forces))
@@ -624,23 +633,24 @@ def _locate_events(model, events, s0, s1, force1, g_prev, out) -> tuple[int, Rod
     return None if first_terminal is None else first_terminal[1:]
 
 
+def _crosses(ga: float, gb: float, direction: float) -> bool:
+    """Whether ``g`` crosses zero from ``ga`` to ``gb`` in the event's ``direction``."""
+    rising, falling = ga < 0 <= gb, ga > 0 >= gb
+    return (rising and direction >= 0) or (falling and direction <= 0)
+
+
 def _bracket(g, t0, t1, g0, g1, direction, samples: int = 8):
     """An interval [a, b] holding a crossing of ``g`` in the event's direction, or None.
 
     A step that starts exactly on the surface (``g0 == 0``, e.g. just after a contact opened)
     is scanned at interior points, so a crossing after a brief excursion is not missed.
     """
-
-    def crosses(ga, gb):
-        rising, falling = ga < 0 <= gb, ga > 0 >= gb
-        return (rising and direction >= 0) or (falling and direction <= 0)
-
     if g0 != 0.0:
-        return (t0, t1, g1) if crosses(g0, g1) else None
+        return (t0, t1, g1) if _crosses(g0, g1, direction) else None
     ts = np.linspace(t0, t1, samples + 1)[1:]
     values = [g(t) for t in ts[:-1]] + [g1]
     for k in range(1, len(ts)):
-        if values[k - 1] != 0.0 and crosses(values[k - 1], values[k]):
+        if values[k - 1] != 0.0 and _crosses(values[k - 1], values[k], direction):
             return ts[k - 1], ts[k], values[k]
     return None
 
@@ -662,11 +672,15 @@ class _Recorder:
         self.result: DynamicsResult | None = None
 
     def add_work(self, work: tuple[int, int, int, int]) -> None:
-        self.work = [a + b for a, b in zip(self.work, work, strict=True)]
+        total = self.work
+        for i, count in enumerate(work):
+            total[i] += count
 
-    def store(self, state: RodState) -> None:
+    def store(self, state: RodState, copy: bool = True) -> None:
+        """Store ``state`` (a copy of it unless ``copy`` is False: a state no one else
+        changes)."""
         self.t.append(state.time)
-        self.states.append(state.copy())
+        self.states.append(state.copy() if copy else state)
         if self.energies:
             for kind, value in self.model.energies(state, self.loads).items():
                 self.energy.setdefault(kind, []).append(value)

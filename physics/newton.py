@@ -169,41 +169,31 @@ def newton_arguments(
 ) -> tuple:
     """The arguments of :func:`_newton` for :func:`newton_solve` (``y0`` copied into its
     first buffer): for compiled code that runs the solve itself (a time step)."""
+    geometry, (mass, fixed_dofs), scales, (x_tol, max_iter, max_backtracks), band, buffers = (
+        _fixed_arguments(model, jacobian, options)
+    )
     y_tilde = y0 if system.y_tilde is None else system.y_tilde
     base = model.gravity_vector if system.dead_load is None else system.dead_load
-    active = control is not None
-    pattern = control.pattern if active else _EMPTY
-    direction = control.direction if active else _EMPTY
-    multiplier = control.multiplier if active else 0.0
-    dead = base + multiplier * pattern if active else base.copy()
+    if control is not None:
+        pattern, direction, multiplier = control.pattern, control.direction, control.multiplier
+        dead = base + multiplier * pattern  # the kernel's to update with the multiplier
+        controls = (True, pattern, direction, control.target, base)
+    else:
+        dead, multiplier, controls = base, 0.0, (False, _EMPTY, _EMPTY, 0.0, base)
     moment_edges, moment_values = model._moment_arrays(system.end_moments)
     c = float(system.mass_coefficient)
-    kernel_system = (model.mass, c, y_tilde, dead, model.fixed_dofs, True, moment_edges,
-                     moment_values)  # fmt: skip
+    kernel_system = (mass, c, y_tilde, dead, fixed_dofs, True, moment_edges, moment_values)
     moments = 0.0
     if system.end_moments:
         moments = sum(m * m for m in system.end_moments.values()) / model.length_scale**2
-    scales = (
-        options.rtol,
-        model._free_dofs,
-        model._fixed_support,
-        model._support_sums,
-        model._position_dofs,
-        model._round_off_stiffness,
-        model._mass_norm,
-        moments,
-    )
-    controls = (active, pattern, direction, control.target if active else 0.0, base)
-    reuse = reuse and jacobian.factored
-    settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks, reuse)
-    band = (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints)
-    buffers = _workspace(model, jacobian)
+    settings = (x_tol, max_iter, max_backtracks, reuse and jacobian.factored)
     buffers[0][0] = y0
+    buffers[7].fill(0)  # the work counts start at 0
     return (
-        model.kernel_geometry(),
+        geometry,
         model.frames_of(system.source),
         kernel_system,
-        scales,
+        (*scales, moments),
         controls,
         multiplier,
         settings,
@@ -228,24 +218,30 @@ def newton_result(
         control.multiplier = multiplier
     jacobian.factored = factored
     buffers = arguments[-1]
-    work = buffers[7]
     return NewtonResult(
         buffers[0][cur].copy(),
         iterations,
         r_norm,
         code == 0,
         MESSAGES[code],
-        (int(work[0]), int(work[1]), int(work[2]), int(work[3])),
+        tuple(buffers[7].tolist()),
         model,
         system.source,
     )
 
 
-def _workspace(model: Model, jacobian: BandMatrix) -> tuple:
-    """The buffers of :func:`_newton` for this matrix and the model's fixed DOFs, kept on
-    ``jacobian`` between solves (a solve allocates nothing); the work counts start at 0."""
-    n, n_fixed = model.n_dofs, len(model.fixed_dofs)
+def _fixed_arguments(model: Model, jacobian: BandMatrix, options: NewtonOptions) -> tuple:
+    """The arguments of :func:`_newton` that stay the same from one solve to the next on this
+    model, matrix and options (geometry, mass and fixed DOFs, the tolerance's scales, settings,
+    band, buffers), kept on ``jacobian`` with the model, fixed DOFs and options they were built
+    for and built again when any of them is another one. The buffers are kept by their shape,
+    so a solve allocates nothing."""
     cache = jacobian.workspace
+    built_for = (model, model.fixed_dofs, options)
+    kept = cache.get("newton_arguments")
+    if kept is not None and all(a is b for a, b in zip(kept[0], built_for, strict=True)):
+        return kept[1]
+    n, n_fixed = model.n_dofs, len(model.fixed_dofs)
     key = ("newton", n, n_fixed, model.planar)
     if key not in cache:
         cache[key] = (
@@ -258,9 +254,27 @@ def _workspace(model: Model, jacobian: BandMatrix) -> tuple:
             np.empty(n),  # the bordered system's second solution
             np.zeros(4, dtype=np.int64),  # work counts
         )
-    buffers = cache[key]
-    buffers[7][:] = 0
-    return buffers
+    scales = (
+        options.rtol,
+        model._free_dofs,
+        model._fixed_support,
+        model._support_sums,
+        model._position_dofs,
+        model._round_off_stiffness,
+        model._mass_norm,
+    )
+    settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks)
+    band = (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints)
+    arguments = (
+        model.kernel_geometry(),
+        (model.mass, model.fixed_dofs),
+        scales,
+        settings,
+        band,
+        cache[key],
+    )
+    cache["newton_arguments"] = (built_for, arguments)
+    return arguments
 
 
 _EMPTY = np.zeros(0)

@@ -469,20 +469,22 @@ class BeamCatapult:
         prev = ends[tip]
         if hand is None:  # the beam alone: no hand force left to let go
             hand = Hand(Loads(), start=-math.inf)
-        (tip_x, tip_z), (prev_x, prev_z) = model.node_dofs[tip], model.node_dofs[prev]
+        (tip_x, tip_z), (prev_x, prev_z) = model.node_dofs[[tip, prev]].tolist()
         t0 = hand.start
         hand_force = model.dead_load_vector(hand.loads) - model.gravity_vector
         hand_x, hand_z = float(hand_force[tip_x]), float(hand_force[tip_z])
-        share = self.params.bird_mass / model.node_mass[tip]
+        share = self.params.bird_mass / float(model.node_mass[tip])
 
         def contact_force(state: RodState, elastic: np.ndarray) -> float:
             """Normal force of the tip on the bird (N), from the elastic forces at the state
             and the hand's, along the tip's forward normal (the last edge's tangent turned
             clockwise): positive while the beam pushes it."""
             held = self._hand_scale(state.time, t0)
-            fx, fz = elastic[tip_x] + held * hand_x, elastic[tip_z] + held * hand_z
+            fx = float(elastic[tip_x]) + held * hand_x  # Python floats: cheaper than NumPy's
+            fz = float(elastic[tip_z]) + held * hand_z
             q = state.q
-            ex, ez = q[tip_x] - q[prev_x], q[tip_z] - q[prev_z]
+            ex = float(q[tip_x]) - float(q[prev_x])
+            ez = float(q[tip_z]) - float(q[prev_z])
             length = math.sqrt(ex * ex + ez * ez)
             tx, tz = ex / length, ez / length
             return float((share * fx) * tz + (share * fz) * -tx)
