@@ -98,7 +98,7 @@ class TimeStepper(ABC):
         at the new state, computed with its frames in one pass (else None)."""
         c, y_tilde, y0 = self._system(state, dt)
         system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
-        result, (q, v, a, frames, residual) = self._solve(system, y0, dt, forces)
+        result, (q, v, a, frames, force) = self._solve(system, y0, dt, forces)
         if not result.converged:
             raise StepFailure(result)
         self._last_solve = (system, result.y)
@@ -107,7 +107,7 @@ class TimeStepper(ABC):
         # every step allocates its own arrays, so the state can own them
         tangents, directors, ref_twist, edge_angles = frames
         new = RodState(state.time + dt, q, v, tangents, directors, ref_twist, edge_angles, a)
-        return new, result, (-residual if forces else None)
+        return new, result, (force if forces else None)
 
     def _solve(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool):
         """The step's :meth:`_run`, from the last step's factors where they pay.
@@ -141,19 +141,20 @@ class TimeStepper(ABC):
     def _run(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool, reuse: bool):
         """One compiled step (:func:`_step_kernel`): the Newton result and the new ``q, v, a``
         (those of the last iterate if Newton failed), with ``forces`` also the frames and the
-        elastic residual ``grad E`` at ``q``."""
+        elastic forces ``-grad E`` at ``q``."""
         model, source = self.model, system.source
         arguments = newton_arguments(model, system, y0, self._jacobian, self.options, None, reuse)
+        n = model.n_dofs
         frames = model.new_frames()
-        residual = np.empty(model.n_dofs if forces else 0)
+        force = np.empty(n if forces else 0)
         a0 = source.a if source.a is not None else _NO_ACCELERATIONS
-        q, v, a = np.empty_like(source.q), np.empty_like(source.q), np.empty_like(source.q)
+        q, v, a = np.empty(n), np.empty(n), np.empty(n)
         returned = _step_kernel(
             self.code, dt, source.q, source.v, a0, model.fixed, arguments, forces,
-            model._no_load, residual, frames, q, v, a,
+            model._no_load, force, frames, q, v, a,
         )  # fmt: skip
         result = newton_result(model, system, self._jacobian, None, returned, arguments)
-        return result, (q, v, a, frames, residual)
+        return result, (q, v, a, frames, force)
 
     @property
     def last_jacobian(self) -> BandMatrix:
@@ -226,8 +227,8 @@ class Newmark(TimeStepper):
 
     def _system(self, state, dt):
         a0 = self._acceleration(state)
-        y_tilde, y0 = np.empty_like(state.q), np.empty_like(state.q)
         model = self.model
+        y_tilde, y0 = np.empty(model.n_dofs), np.empty(model.n_dofs)
         c = _newmark_system(state.q, state.v, a0, dt, model.damping, model.fixed, y_tilde, y0)
         return c, y_tilde, y0
 
@@ -242,17 +243,17 @@ _NO_ACCELERATIONS = np.zeros(0)
 
 def _backward_euler(state: RodState, h: float, model: Model):
     """``c, y_tilde, y0`` of a backward-Euler step of ``h`` (s) from ``state``, new arrays."""
-    y_tilde, y0 = np.empty_like(state.q), np.empty_like(state.q)
+    y_tilde, y0 = np.empty(model.n_dofs), np.empty(model.n_dofs)
     c = _backward_euler_system(state.q, state.v, h, model.damping, model.fixed, y_tilde, y0)
     return c, y_tilde, y0
 
 
 @njit(cache=True)
-def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, residual, frames, q, v, a):
+def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, force, frames, q, v, a):
     """A time step in compiled code: Newton's solve (:func:`physics.newton._newton` on its
     arguments ``newton``), the finish of the scheme ``code`` (:class:`ImplicitEuler` 0,
     :class:`ImplicitMidpoint` 1, :class:`Newmark` 2) and, with ``forces``, the elastic
-    residual ``grad E`` (no loads, no inertia, fixed DOFs kept) into ``residual`` and the
+    forces ``-grad E`` (no loads, no inertia, fixed DOFs kept) into ``force`` and the
     frames at the new state into ``frames``; the new state's coordinates, rates and
     accelerations into ``q, v, a``. Returns what ``_newton`` returned.
 
@@ -272,8 +273,10 @@ def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, residual,
         geometry, source, system, band, buffers = newton[:3] + newton[8:]
         off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
         elastic = (system[0], 0.0, q, no_load, system[4], off, system[6], system[7])
-        evaluate_kernel(geometry, source, elastic, q, off, band[0], band[1], band[2], residual,
+        evaluate_kernel(geometry, source, elastic, q, off, band[0], band[1], band[2], force,
                         frames, buffers[4][1], buffers[5][1])  # fmt: skip
+        for i in range(force.shape[0]):
+            force[i] = -force[i]
     return returned
 
 

@@ -169,9 +169,12 @@ def newton_arguments(
 ) -> tuple:
     """The arguments of :func:`_newton` for :func:`newton_solve` (``y0`` copied into its
     first buffer): for compiled code that runs the solve itself (a time step)."""
-    geometry, (mass, fixed_dofs), scales, (x_tol, max_iter, max_backtracks), band, buffers = (
-        _fixed_arguments(model, jacobian, options)
-    )
+    kept = jacobian.workspace.get("newton_arguments")
+    if kept is None or not (
+        kept[0] is model and kept[1] is model.fixed_dofs and kept[2] is options
+    ):
+        kept = _fixed_arguments(model, jacobian, options)
+    _, fixed_dofs, _, geometry, mass, scales, x_tol, max_iter, max_backtracks, band, buffers = kept
     y_tilde = y0 if system.y_tilde is None else system.y_tilde
     base = model.gravity_vector if system.dead_load is None else system.dead_load
     if control is not None:
@@ -180,23 +183,23 @@ def newton_arguments(
         controls = (True, pattern, direction, control.target, base)
     else:
         dead, multiplier, controls = base, 0.0, (False, _EMPTY, _EMPTY, 0.0, base)
-    moment_edges, moment_values = model._moment_arrays(system.end_moments)
-    c = float(system.mass_coefficient)
-    kernel_system = (mass, c, y_tilde, dead, fixed_dofs, True, moment_edges, moment_values)
+    end_moments = system.end_moments
     moments = 0.0
-    if system.end_moments:
-        moments = sum(m * m for m in system.end_moments.values()) / model.length_scale**2
-    settings = (x_tol, max_iter, max_backtracks, reuse and jacobian.factored)
+    if end_moments:
+        moments = sum(m * m for m in end_moments.values()) / model.length_scale**2
+    moment_edges, moment_values = model._moment_arrays(end_moments)
+    c = float(system.mass_coefficient)
     buffers[0][0] = y0
     buffers[7].fill(0)  # the work counts start at 0
+    source = system.source
     return (
         geometry,
-        model.frames_of(system.source),
-        kernel_system,
+        (source.tangents, source.directors, source.ref_twist, source.edge_angles),
+        (mass, c, y_tilde, dead, fixed_dofs, True, moment_edges, moment_values),
         (*scales, moments),
         controls,
         multiplier,
-        settings,
+        (x_tol, max_iter, max_backtracks, reuse and jacobian.factored),
         LAPACK,
         band,
         buffers,
@@ -232,15 +235,11 @@ def newton_result(
 
 def _fixed_arguments(model: Model, jacobian: BandMatrix, options: NewtonOptions) -> tuple:
     """The arguments of :func:`_newton` that stay the same from one solve to the next on this
-    model, matrix and options (geometry, mass and fixed DOFs, the tolerance's scales, settings,
-    band, buffers), kept on ``jacobian`` with the model, fixed DOFs and options they were built
-    for and built again when any of them is another one. The buffers are kept by their shape,
-    so a solve allocates nothing."""
+    model, matrix and options (geometry, mass, the tolerance's scales, settings, band,
+    buffers), after the model, fixed DOFs and options they are built for: kept on ``jacobian``
+    (:func:`newton_arguments` builds them again for another model, fixed DOFs or options). The
+    buffers are kept by their shape, so a solve allocates nothing."""
     cache = jacobian.workspace
-    built_for = (model, model.fixed_dofs, options)
-    kept = cache.get("newton_arguments")
-    if kept is not None and all(a is b for a, b in zip(kept[0], built_for, strict=True)):
-        return kept[1]
     n, n_fixed = model.n_dofs, len(model.fixed_dofs)
     key = ("newton", n, n_fixed, model.planar)
     if key not in cache:
@@ -263,18 +262,21 @@ def _fixed_arguments(model: Model, jacobian: BandMatrix, options: NewtonOptions)
         model._round_off_stiffness,
         model._mass_norm,
     )
-    settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks)
-    band = (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints)
-    arguments = (
+    kept = (
+        model,
+        model.fixed_dofs,
+        options,
         model.kernel_geometry(),
-        (model.mass, model.fixed_dofs),
+        model.mass,
         scales,
-        settings,
-        band,
+        options.xtol * model.length_scale,
+        options.max_iter,
+        options.max_backtracks,
+        (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints),
         cache[key],
     )
-    cache["newton_arguments"] = (built_for, arguments)
-    return arguments
+    cache["newton_arguments"] = kept
+    return kept
 
 
 _EMPTY = np.zeros(0)
