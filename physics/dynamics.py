@@ -508,6 +508,7 @@ def integrate(
     dead = model.dead_load_vector(loads)
     gravity_only = model.gravity_vector.copy()
     scaled = dead - gravity_only  # the loads that load_scale multiplies
+    scale: float | None = None  # the factor of load_scale that dead holds
     moments = loads.end_moments if loads is not None else {}
     current = state.copy()
     current.a = accelerations(model, current, dead, moments)
@@ -522,7 +523,8 @@ def integrate(
         try:
             if load_scale is not None:
                 factor = float(load_scale(current.time + stepper.load_fraction * step))
-                dead = gravity_only + factor * scaled
+                if factor != scale:  # else the last step's array serves: steps only read it
+                    dead, scale = gravity_only + factor * scaled, factor
             new, res, force = stepper.advance(current, step, dead, moments, forces)
         except StepFailure as failure:
             out.n_rejected += 1

@@ -27,7 +27,10 @@ from physics import (
     integrate,
     solve_static,
 )
+from physics.dynamics import hermite_state
 from physics.materials import SEED_STEEL
+from physics.model import STANDARD_GRAVITY
+from physics.newton import NewtonSystem, newton_solve
 
 EI_SOFT = SEED_STEEL.youngs_modulus * STRIP.I1  # N m^2, bending along m1 (the thickness)
 EI_STIFF = SEED_STEEL.youngs_modulus * STRIP.I2  # N m^2, bending along m2 (the width)
@@ -367,3 +370,48 @@ def test_free_rod_falls_as_g_t_squared_over_two(planar) -> None:
     exact = 0.5 * g * out.t[1:] ** 2
     np.testing.assert_allclose(drop, exact, rtol=1e-9, atol=0)
     np.testing.assert_allclose(com[:, :2] - com[0, :2], 0.0, rtol=0, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------
+# pieces of a step
+
+
+def test_hermite_state_reproduces_a_cubic_in_time() -> None:
+    """The interpolant of a step is exact for coordinates cubic in time: its value, rate and
+    acceleration match the cubic's at an interior time."""
+    model, _ = cantilever(6)
+    rest = model.rest_state()
+    rng = np.random.default_rng(3)
+    coefficients = 1e-3 * rng.standard_normal((4, model.n_dofs))  # q(t) = sum c_k t^k
+
+    def cubic(t: float, derivative: int) -> np.ndarray:
+        powers = [[1, t, t**2, t**3], [0, 1, 2 * t, 3 * t**2], [0, 0, 2, 6 * t]][derivative]
+        return rest.q * (derivative == 0) + np.asarray(powers) @ coefficients
+
+    def state_at(t: float):
+        state = rest.copy()
+        state.time, state.q, state.v = t, cubic(t, 0), cubic(t, 1)
+        return state
+
+    t0, t1, t = 0.2, 0.25, 0.2317
+    mid = hermite_state(model, state_at(t0), state_at(t1), t)
+    assert mid.time == t
+    for derivative, got in enumerate((mid.q, mid.v, mid.a)):
+        np.testing.assert_allclose(got, cubic(t, derivative), rtol=1e-9, atol=1e-12)
+
+
+def test_newton_arguments_follow_the_model_solved() -> None:
+    """One matrix serves solves of models with other constraints: each solve matches the same
+    solve on a fresh matrix (the arguments kept on the matrix are those of the model solved)."""
+    model, rod = cantilever(8, gravity=STANDARD_GRAVITY)
+    rest = model.rest_state()
+    held_state = rest.copy()
+    held = model.holding(held_state, rod.nodes[-1], [L, -0.01])
+    shared = model.new_jacobian()
+    for m, state in ((model, rest), (held, held_state), (model, rest)):
+        on_shared = newton_solve(m, NewtonSystem(state), state.q, shared)
+        on_fresh = newton_solve(m, NewtonSystem(state), state.q, m.new_jacobian())
+        assert on_shared.converged and on_fresh.converged
+        np.testing.assert_array_equal(on_shared.y, on_fresh.y)
+    tip_z = model.node_dofs[rod.nodes[-1]][-1]
+    assert on_shared.y[tip_z] < -1e-6  # the free tip sags under gravity: not the held solve's

@@ -780,9 +780,10 @@ class YCatapult:
         result.bird_kinetic_energy = bird_ke
         result.structure_kinetic_energy = frame_ke + string_ke
         result.efficiency = bird_ke / stored if stored > 0.0 else 0.0
+        held_rods = model.rod_energies(held)  # one pass for both parts
         result.energy = {
-            "frame_stored": elastic_energy(model, held, rig.frame),
-            "string_stored": elastic_energy(model, held, (rig.string,)),
+            "frame_stored": _rods_total(held_rods, rig.frame),
+            "string_stored": _rods_total(held_rods, (rig.string,)),
             "frame_kinetic": frame_ke,
             "string_kinetic": string_ke,
             "elastic_at_release": elastic_sep,
@@ -799,7 +800,12 @@ class YCatapult:
 def elastic_energy(model: Model, state: RodState, rods: tuple[Rod, ...]) -> float:
     """Elastic energy (J) stored in ``rods``, their half-edges' shares of the joints included
     (:meth:`physics.model.Model.rod_energies`)."""
-    return float(model.rod_energies(state)[[r.index for r in rods]].sum())
+    return _rods_total(model.rod_energies(state), rods)
+
+
+def _rods_total(rod_energies: np.ndarray, rods: tuple[Rod, ...]) -> float:
+    """The sum of ``rod_energies`` (J, one per rod of the network) over ``rods``."""
+    return float(rod_energies[[r.index for r in rods]].sum())
 
 
 def kinetic_energy(model: Model, state: RodState, rods: tuple[Rod, ...]) -> float:
