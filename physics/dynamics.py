@@ -98,7 +98,7 @@ class TimeStepper(ABC):
         at the new state, computed with its frames in one pass (else None)."""
         c, y_tilde, y0 = self._system(state, dt)
         system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
-        result, (q, v, a, frames, residual) = self._solve(system, y0, dt, forces)
+        result, (q, v, a, frames, force) = self._solve(system, y0, dt, forces)
         if not result.converged:
             raise StepFailure(result)
         self._last_solve = (system, result.y)
@@ -107,7 +107,7 @@ class TimeStepper(ABC):
         # every step allocates its own arrays, so the state can own them
         tangents, directors, ref_twist, edge_angles = frames
         new = RodState(state.time + dt, q, v, tangents, directors, ref_twist, edge_angles, a)
-        return new, result, (-residual if forces else None)
+        return new, result, (force if forces else None)
 
     def _solve(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool):
         """The step's :meth:`_run`, from the last step's factors where they pay.
@@ -141,19 +141,20 @@ class TimeStepper(ABC):
     def _run(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool, reuse: bool):
         """One compiled step (:func:`_step_kernel`): the Newton result and the new ``q, v, a``
         (those of the last iterate if Newton failed), with ``forces`` also the frames and the
-        elastic residual ``grad E`` at ``q``."""
+        elastic forces ``-grad E`` at ``q``."""
         model, source = self.model, system.source
         arguments = newton_arguments(model, system, y0, self._jacobian, self.options, None, reuse)
+        n = model.n_dofs
         frames = model.new_frames()
-        residual = np.empty(model.n_dofs if forces else 0)
+        force = np.empty(n if forces else 0)
         a0 = source.a if source.a is not None else _NO_ACCELERATIONS
-        q, v, a = np.empty_like(source.q), np.empty_like(source.q), np.empty_like(source.q)
+        q, v, a = np.empty(n), np.empty(n), np.empty(n)
         returned = _step_kernel(
             self.code, dt, source.q, source.v, a0, model.fixed, arguments, forces,
-            model._no_load, residual, frames, q, v, a,
+            model._no_load, force, frames, q, v, a,
         )  # fmt: skip
         result = newton_result(model, system, self._jacobian, None, returned, arguments)
-        return result, (q, v, a, frames, residual)
+        return result, (q, v, a, frames, force)
 
     @property
     def last_jacobian(self) -> BandMatrix:
@@ -226,8 +227,8 @@ class Newmark(TimeStepper):
 
     def _system(self, state, dt):
         a0 = self._acceleration(state)
-        y_tilde, y0 = np.empty_like(state.q), np.empty_like(state.q)
         model = self.model
+        y_tilde, y0 = np.empty(model.n_dofs), np.empty(model.n_dofs)
         c = _newmark_system(state.q, state.v, a0, dt, model.damping, model.fixed, y_tilde, y0)
         return c, y_tilde, y0
 
@@ -242,17 +243,17 @@ _NO_ACCELERATIONS = np.zeros(0)
 
 def _backward_euler(state: RodState, h: float, model: Model):
     """``c, y_tilde, y0`` of a backward-Euler step of ``h`` (s) from ``state``, new arrays."""
-    y_tilde, y0 = np.empty_like(state.q), np.empty_like(state.q)
+    y_tilde, y0 = np.empty(model.n_dofs), np.empty(model.n_dofs)
     c = _backward_euler_system(state.q, state.v, h, model.damping, model.fixed, y_tilde, y0)
     return c, y_tilde, y0
 
 
 @njit(cache=True)
-def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, residual, frames, q, v, a):
+def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, force, frames, q, v, a):
     """A time step in compiled code: Newton's solve (:func:`physics.newton._newton` on its
     arguments ``newton``), the finish of the scheme ``code`` (:class:`ImplicitEuler` 0,
     :class:`ImplicitMidpoint` 1, :class:`Newmark` 2) and, with ``forces``, the elastic
-    residual ``grad E`` (no loads, no inertia, fixed DOFs kept) into ``residual`` and the
+    forces ``-grad E`` (no loads, no inertia, fixed DOFs kept) into ``force`` and the
     frames at the new state into ``frames``; the new state's coordinates, rates and
     accelerations into ``q, v, a``. Returns what ``_newton`` returned.
 
@@ -272,8 +273,10 @@ def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, residual,
         geometry, source, system, band, buffers = newton[:3] + newton[8:]
         off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
         elastic = (system[0], 0.0, q, no_load, system[4], off, system[6], system[7])
-        evaluate_kernel(geometry, source, elastic, q, off, band[0], band[1], band[2], residual,
+        evaluate_kernel(geometry, source, elastic, q, off, band[0], band[1], band[2], force,
                         frames, buffers[4][1], buffers[5][1])  # fmt: skip
+        for i in range(force.shape[0]):
+            force[i] = -force[i]
     return returned
 
 
@@ -428,24 +431,31 @@ def _interpolate(model, s0, s1, t, forces: bool) -> tuple[RodState, np.ndarray |
     """:func:`hermite_state`, with the elastic forces at it if ``forces`` (else None)."""
     h = s1.time - s0.time
     tau = (t - s0.time) / h
-    h00 = 2 * tau**3 - 3 * tau**2 + 1
-    h10 = tau**3 - 2 * tau**2 + tau
-    h01 = -2 * tau**3 + 3 * tau**2
-    h11 = tau**3 - tau**2
-    q = h00 * s0.q + h10 * h * s0.v + h01 * s1.q + h11 * h * s1.v
-    d00 = (6 * tau**2 - 6 * tau) / h
-    d10 = 3 * tau**2 - 4 * tau + 1
-    d01 = (-6 * tau**2 + 6 * tau) / h
-    d11 = 3 * tau**2 - 2 * tau
-    v = d00 * s0.q + d10 * s0.v + d01 * s1.q + d11 * s1.v
-    e00 = (12 * tau - 6) / h**2
-    e10 = (6 * tau - 4) / h
-    e01 = (-12 * tau + 6) / h**2
-    e11 = (6 * tau - 2) / h
-    a = e00 * s0.q + e10 * s0.v + e01 * s1.q + e11 * s1.v
+    weights = (
+        (2 * tau**3 - 3 * tau**2 + 1, (tau**3 - 2 * tau**2 + tau) * h),  # value
+        (-2 * tau**3 + 3 * tau**2, (tau**3 - tau**2) * h),
+        ((6 * tau**2 - 6 * tau) / h, 3 * tau**2 - 4 * tau + 1),  # first derivative
+        ((-6 * tau**2 + 6 * tau) / h, 3 * tau**2 - 2 * tau),
+        ((12 * tau - 6) / h**2, (6 * tau - 4) / h),  # second derivative
+        ((-12 * tau + 6) / h**2, (6 * tau - 2) / h),
+    )
+    q, v, a = np.empty_like(s0.q), np.empty_like(s0.q), np.empty_like(s0.q)
+    _hermite(s0.q, s0.v, s1.q, s1.v, weights, q, v, a)
     ev = model.frames_at(q, s0, forces=forces)
     state = RodState(t, q, v, ev.tangents, ev.directors, ev.ref_twist, ev.edge_angles, a)
     return state, (-ev.residual if forces else None)
+
+
+@njit(cache=True)
+def _hermite(q0, v0, q1, v1, weights, q, v, a):
+    """The cubic Hermite interpolant of a step from ``(q0, v0)`` to ``(q1, v1)``, its value
+    and its first and second derivatives (into ``q, v, a``), in one pass: ``weights`` are the
+    pairs of factors of ``(q0, v0)`` and of ``(q1, v1)`` of each of the three."""
+    (q00, q10), (q01, q11), (v00, v10), (v01, v11), (a00, a10), (a01, a11) = weights
+    for i in range(q0.shape[0]):
+        q[i] = q00 * q0[i] + q10 * v0[i] + q01 * q1[i] + q11 * v1[i]
+        v[i] = v00 * q0[i] + v10 * v0[i] + v01 * q1[i] + v11 * v1[i]
+        a[i] = a00 * q0[i] + a10 * v0[i] + a01 * q1[i] + a11 * v1[i]
 
 
 def integrate(
@@ -498,6 +508,7 @@ def integrate(
     dead = model.dead_load_vector(loads)
     gravity_only = model.gravity_vector.copy()
     scaled = dead - gravity_only  # the loads that load_scale multiplies
+    scale: float | None = None  # the factor of load_scale that dead holds
     moments = loads.end_moments if loads is not None else {}
     current = state.copy()
     current.a = accelerations(model, current, dead, moments)
@@ -512,7 +523,8 @@ def integrate(
         try:
             if load_scale is not None:
                 factor = float(load_scale(current.time + stepper.load_fraction * step))
-                dead = gravity_only + factor * scaled
+                if factor != scale:  # else the last step's array serves: steps only read it
+                    dead, scale = gravity_only + factor * scaled, factor
             new, res, force = stepper.advance(current, step, dead, moments, forces)
         except StepFailure as failure:
             out.n_rejected += 1
@@ -559,7 +571,7 @@ def integrate(
             break
         current = new
         if k % store_every == 0 or current.time >= t_end - 1e-9 * dt:
-            out.store(current)
+            out.store(current, copy=False)  # a step's new state owns its arrays
     out.finish(status, message, started)
     return out.result
 
@@ -606,6 +618,8 @@ def _locate_events(model, events, s0, s1, force1, g_prev, out) -> tuple[int, Rod
         g1 = event.value(s1, force1)
         g0 = g_prev[i]
         g_prev[i] = g1
+        if g0 != 0.0 and not _crosses(g0, g1, event.direction):
+            continue  # the common case: no crossing in this step
 
         def g(t, event=event):
             return event.value(*_interpolate(model, s0, s1, t, event.forces))
@@ -624,23 +638,24 @@ def _locate_events(model, events, s0, s1, force1, g_prev, out) -> tuple[int, Rod
     return None if first_terminal is None else first_terminal[1:]
 
 
+def _crosses(ga: float, gb: float, direction: float) -> bool:
+    """Whether ``g`` crosses zero from ``ga`` to ``gb`` in the event's ``direction``."""
+    rising, falling = ga < 0 <= gb, ga > 0 >= gb
+    return (rising and direction >= 0) or (falling and direction <= 0)
+
+
 def _bracket(g, t0, t1, g0, g1, direction, samples: int = 8):
     """An interval [a, b] holding a crossing of ``g`` in the event's direction, or None.
 
     A step that starts exactly on the surface (``g0 == 0``, e.g. just after a contact opened)
     is scanned at interior points, so a crossing after a brief excursion is not missed.
     """
-
-    def crosses(ga, gb):
-        rising, falling = ga < 0 <= gb, ga > 0 >= gb
-        return (rising and direction >= 0) or (falling and direction <= 0)
-
     if g0 != 0.0:
-        return (t0, t1, g1) if crosses(g0, g1) else None
+        return (t0, t1, g1) if _crosses(g0, g1, direction) else None
     ts = np.linspace(t0, t1, samples + 1)[1:]
     values = [g(t) for t in ts[:-1]] + [g1]
     for k in range(1, len(ts)):
-        if values[k - 1] != 0.0 and crosses(values[k - 1], values[k]):
+        if values[k - 1] != 0.0 and _crosses(values[k - 1], values[k], direction):
             return ts[k - 1], ts[k], values[k]
     return None
 
@@ -662,11 +677,15 @@ class _Recorder:
         self.result: DynamicsResult | None = None
 
     def add_work(self, work: tuple[int, int, int, int]) -> None:
-        self.work = [a + b for a, b in zip(self.work, work, strict=True)]
+        total = self.work
+        for i, count in enumerate(work):
+            total[i] += count
 
-    def store(self, state: RodState) -> None:
+    def store(self, state: RodState, copy: bool = True) -> None:
+        """Store ``state`` (a copy of it unless ``copy`` is False: a state no one else
+        changes)."""
         self.t.append(state.time)
-        self.states.append(state.copy())
+        self.states.append(state.copy() if copy else state)
         if self.energies:
             for kind, value in self.model.energies(state, self.loads).items():
                 self.energy.setdefault(kind, []).append(value)

@@ -169,44 +169,37 @@ def newton_arguments(
 ) -> tuple:
     """The arguments of :func:`_newton` for :func:`newton_solve` (``y0`` copied into its
     first buffer): for compiled code that runs the solve itself (a time step)."""
+    kept = jacobian.workspace.get("newton_arguments")
+    if kept is None or not (
+        kept[0] is model and kept[1] is model.fixed_dofs and kept[2] is options
+    ):
+        kept = _fixed_arguments(model, jacobian, options)
+    _, fixed_dofs, _, geometry, mass, scales, x_tol, max_iter, max_backtracks, band, buffers = kept
     y_tilde = y0 if system.y_tilde is None else system.y_tilde
     base = model.gravity_vector if system.dead_load is None else system.dead_load
-    active = control is not None
-    pattern = control.pattern if active else _EMPTY
-    direction = control.direction if active else _EMPTY
-    multiplier = control.multiplier if active else 0.0
-    dead = base + multiplier * pattern if active else base.copy()
-    moment_edges, moment_values = model._moment_arrays(system.end_moments)
-    c = float(system.mass_coefficient)
-    kernel_system = (model.mass, c, y_tilde, dead, model.fixed_dofs, True, moment_edges,
-                     moment_values)  # fmt: skip
+    if control is not None:
+        pattern, direction, multiplier = control.pattern, control.direction, control.multiplier
+        dead = base + multiplier * pattern  # the kernel's to update with the multiplier
+        controls = (True, pattern, direction, control.target, base)
+    else:
+        dead, multiplier, controls = base, 0.0, (False, _EMPTY, _EMPTY, 0.0, base)
+    end_moments = system.end_moments
     moments = 0.0
-    if system.end_moments:
-        moments = sum(m * m for m in system.end_moments.values()) / model.length_scale**2
-    scales = (
-        options.rtol,
-        model._free_dofs,
-        model._fixed_support,
-        model._support_sums,
-        model._position_dofs,
-        model._round_off_stiffness,
-        model._mass_norm,
-        moments,
-    )
-    controls = (active, pattern, direction, control.target if active else 0.0, base)
-    reuse = reuse and jacobian.factored
-    settings = (options.xtol * model.length_scale, options.max_iter, options.max_backtracks, reuse)
-    band = (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints)
-    buffers = _workspace(model, jacobian)
+    if end_moments:
+        moments = sum(m * m for m in end_moments.values()) / model.length_scale**2
+    moment_edges, moment_values = model._moment_arrays(end_moments)
+    c = float(system.mass_coefficient)
     buffers[0][0] = y0
+    buffers[7].fill(0)  # the work counts start at 0
+    source = system.source
     return (
-        model.kernel_geometry(),
-        model.frames_of(system.source),
-        kernel_system,
-        scales,
+        geometry,
+        (source.tangents, source.directors, source.ref_twist, source.edge_angles),
+        (mass, c, y_tilde, dead, fixed_dofs, True, moment_edges, moment_values),
+        (*scales, moments),
         controls,
         multiplier,
-        settings,
+        (x_tol, max_iter, max_backtracks, reuse and jacobian.factored),
         LAPACK,
         band,
         buffers,
@@ -228,24 +221,26 @@ def newton_result(
         control.multiplier = multiplier
     jacobian.factored = factored
     buffers = arguments[-1]
-    work = buffers[7]
     return NewtonResult(
         buffers[0][cur].copy(),
         iterations,
         r_norm,
         code == 0,
         MESSAGES[code],
-        (int(work[0]), int(work[1]), int(work[2]), int(work[3])),
+        tuple(buffers[7].tolist()),
         model,
         system.source,
     )
 
 
-def _workspace(model: Model, jacobian: BandMatrix) -> tuple:
-    """The buffers of :func:`_newton` for this matrix and the model's fixed DOFs, kept on
-    ``jacobian`` between solves (a solve allocates nothing); the work counts start at 0."""
-    n, n_fixed = model.n_dofs, len(model.fixed_dofs)
+def _fixed_arguments(model: Model, jacobian: BandMatrix, options: NewtonOptions) -> tuple:
+    """The arguments of :func:`_newton` that stay the same from one solve to the next on this
+    model, matrix and options (geometry, mass, the tolerance's scales, settings, band,
+    buffers), after the model, fixed DOFs and options they are built for: kept on ``jacobian``
+    (:func:`newton_arguments` builds them again for another model, fixed DOFs or options). The
+    buffers are kept by their shape, so a solve allocates nothing."""
     cache = jacobian.workspace
+    n, n_fixed = model.n_dofs, len(model.fixed_dofs)
     key = ("newton", n, n_fixed, model.planar)
     if key not in cache:
         cache[key] = (
@@ -258,9 +253,30 @@ def _workspace(model: Model, jacobian: BandMatrix) -> tuple:
             np.empty(n),  # the bordered system's second solution
             np.zeros(4, dtype=np.int64),  # work counts
         )
-    buffers = cache[key]
-    buffers[7][:] = 0
-    return buffers
+    scales = (
+        options.rtol,
+        model._free_dofs,
+        model._fixed_support,
+        model._support_sums,
+        model._position_dofs,
+        model._round_off_stiffness,
+        model._mass_norm,
+    )
+    kept = (
+        model,
+        model.fixed_dofs,
+        options,
+        model.kernel_geometry(),
+        model.mass,
+        scales,
+        options.xtol * model.length_scale,
+        options.max_iter,
+        options.max_backtracks,
+        (jacobian.ab, jacobian.offset, jacobian.half_width, jacobian.ipiv, jacobian.ints),
+        cache[key],
+    )
+    cache["newton_arguments"] = kept
+    return kept
 
 
 _EMPTY = np.zeros(0)
