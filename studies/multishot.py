@@ -42,6 +42,7 @@ __all__ = [
     "DEFAULT_METHODS",
     "ENV_ID",
     "HELD_OUT_SEED",
+    "by_shot_table",
     "METHOD_NAMES",
     "make_method",
     "read_rows",
@@ -207,6 +208,29 @@ def summarise(shots: Any, max_shots: int) -> tuple[Any, Any]:
     that hit; NaN if none did), the mean simulations of the solver and its mean wall time per
     episode, and the launches' mean wall time per episode. Two DataFrames, in the order the
     methods first appear."""
+    order = list(dict.fromkeys(shots["method"]))
+    episodes = shots.groupby(["method", "episode"], sort=False).agg(
+        hit=("hit", "any"),
+        fired=("shot", "max"),
+        simulations=("simulations", "sum"),
+        solver_time=("solver_time", "sum"),
+        launch_time=("launch_time", "sum"),
+    )
+    episodes["shots_to_hit"] = episodes["fired"].where(episodes["hit"])
+    costs = episodes.groupby("method", sort=False).agg(
+        episodes=("hit", "size"),
+        hit=("hit", "mean"),
+        mean_shots_to_hit=("shots_to_hit", "mean"),
+        simulations=("simulations", "mean"),
+        solver_time=("solver_time", "mean"),
+        launch_time=("launch_time", "mean"),
+    )
+    return by_shot_table(shots, max_shots), costs.reindex(order).reset_index()
+
+
+def by_shot_table(shots: Any, max_shots: int) -> Any:
+    """:func:`summarise`'s first table, from rows with at least the columns ``method``,
+    ``episode``, ``shot``, ``miss`` (NaN for a failed launch) and ``hit``."""
     import pandas as pd
 
     max_shots = check_int_at_least("max_shots", max_shots, 1)
@@ -224,25 +248,7 @@ def summarise(shots: Any, max_shots: int) -> tuple[Any, Any]:
         per_shot.append(stats.assign(shot=k).reset_index())
     by_shot = pd.concat(per_shot, ignore_index=True)
     by_shot["method"] = pd.Categorical(by_shot["method"], order)
-    by_shot = by_shot.sort_values(["method", "shot"], kind="stable").reset_index(drop=True)
-
-    episodes = shots.groupby(["method", "episode"], sort=False).agg(
-        hit=("hit", "any"),
-        fired=("shot", "max"),
-        simulations=("simulations", "sum"),
-        solver_time=("solver_time", "sum"),
-        launch_time=("launch_time", "sum"),
-    )
-    episodes["shots_to_hit"] = episodes["fired"].where(episodes["hit"])
-    costs = episodes.groupby("method", sort=False).agg(
-        episodes=("hit", "size"),
-        hit=("hit", "mean"),
-        mean_shots_to_hit=("shots_to_hit", "mean"),
-        simulations=("simulations", "mean"),
-        solver_time=("solver_time", "mean"),
-        launch_time=("launch_time", "mean"),
-    )
-    return by_shot, costs.reindex(order).reset_index()
+    return by_shot.sort_values(["method", "shot"], kind="stable").reset_index(drop=True)
 
 
 def table(by_shot: Any, costs: Any, hit_radius: float) -> str:

@@ -54,6 +54,8 @@ __all__ = [
     "choose_shipped",
     "method_name",
     "per_seed",
+    "read_shots",
+    "seed_shots",
     "plot_shots",
     "report",
     "score_run",
@@ -62,6 +64,7 @@ __all__ = [
 
 ENV_ID = multishot.ENV_ID
 EPISODES = "held_out_episodes.jsonl"
+SHOT_COLUMNS = ("algo", "seed", "model", "method", "episode", "shot", "miss", "hit", "failed")
 REPORT_SHOT = 3  # the table's shot: the goal is a hit by the third shot
 BOOTSTRAP_REPS = 20_000
 SHIPPING_RULE = (
@@ -104,29 +107,66 @@ def score_run(run: Path, algo: str, seed: int, n_episodes: int) -> list[dict[str
 
 
 # ---------------------------------------------------------------------------------- aggregates
-def per_seed(rows: Sequence[Mapping[str, Any]], max_shots: int, model: str = "best") -> dict:
+def seed_shots(rows: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
+    """The held-out rows (:func:`score_run`'s) as one row per shot (:data:`SHOT_COLUMNS`:
+    algorithm, training seed, model, method, episode, shot number, miss in m (NaN for a failed
+    launch), hit, failed): what the report needs, small enough for the repository."""
+    import pandas as pd
+
+    return pd.DataFrame.from_records(
+        [
+            {
+                "algo": r["algo"],
+                "seed": int(r["train_seed"]),
+                "model": r["model"],
+                "method": r["method"],
+                "episode": int(r["episode"]),
+                "shot": int(shot["shot"]),
+                "miss": math.nan if shot["miss"] is None else float(shot["miss"]),
+                "hit": bool(shot["hit"]),
+                "failed": bool(shot["failed"]),
+            }
+            for r in rows
+            for shot in r["shots"]
+        ],
+        columns=list(SHOT_COLUMNS),
+    )
+
+
+def read_shots(path: Path) -> pd.DataFrame:
+    """The shots of a held-out episodes file (``.jsonl``) or of the CSV :func:`report` writes
+    from one (``.csv``, ``.csv.gz``)."""
+    import pandas as pd
+
+    from agents.records import read_rows
+
+    path = Path(path)
+    if path.suffix == ".jsonl":
+        return seed_shots(read_rows(path))
+    return pd.read_csv(path)
+
+
+def per_seed(shots: pd.DataFrame, max_shots: int, model: str = "best") -> dict:
     """Per algorithm, ``(seeds, hit, miss)``: the training seeds in increasing order and, of
     shape (seeds, max_shots), each seed's fraction of episodes hit by shot ``k`` and median
-    miss after shot ``k`` (m; a failed launch is an infinite miss), ``k = 1 .. max_shots``.
-    Only the seeds that played every episode any seed of the algorithm played."""
+    miss after shot ``k`` (m; a failed launch is an infinite miss), ``k = 1 .. max_shots``,
+    from :func:`seed_shots`' rows. Only the seeds that played as many episodes as the
+    algorithm's most."""
     max_shots = check_int_at_least("max_shots", max_shots, 1)
-    chosen = [r for r in rows if r["model"] == model]
-    if not chosen:
+    chosen = shots[shots["model"] == model]
+    if chosen.empty:
         return {}
-    by_shot, _ = multishot.summarise(multishot.shot_frame(chosen), max_shots)
-    counts: dict[str, int] = {}
-    for r in chosen:
-        counts[r["method"]] = counts.get(r["method"], 0) + 1
-    runs = {(r["algo"], int(r["train_seed"])): r["method"] for r in chosen}
+    by_shot = multishot.by_shot_table(chosen, max_shots)
+    episodes = chosen.groupby("method")["episode"].nunique()
     out = {}
-    for algo in dict.fromkeys(a for a, _ in runs):
-        seeds = sorted(s for a, s in runs if a == algo)
-        full = max(counts[runs[(algo, s)]] for s in seeds)
-        seeds = [s for s in seeds if counts[runs[(algo, s)]] == full]
+    for algo, group in chosen.groupby("algo", sort=False):
+        methods = group.groupby("seed")["method"].first().sort_index()
+        full = max(episodes[m] for m in methods)
+        seeds = [int(s) for s, m in methods.items() if episodes[m] == full]
         hit = np.empty((len(seeds), max_shots))
         miss = np.empty((len(seeds), max_shots))
-        for i, s in enumerate(seeds):
-            table = by_shot[by_shot["method"] == runs[(algo, s)]].sort_values("shot")
+        for i, seed in enumerate(seeds):
+            table = by_shot[by_shot["method"] == methods[seed]].sort_values("shot")
             hit[i] = table["hit_by_shot"].to_numpy(float)
             miss[i] = table["median_miss"].to_numpy(float)
         out[str(algo)] = (seeds, hit, miss)
@@ -144,7 +184,7 @@ def _iqm_and_median(scores: np.ndarray) -> np.ndarray:
 
 
 def aggregate(
-    rows: Sequence[Mapping[str, Any]],
+    shots: pd.DataFrame,
     max_shots: int,
     model: str = "best",
     reps: int = BOOTSTRAP_REPS,
@@ -154,7 +194,7 @@ def aggregate(
     stratified-bootstrap interval (``*_ci``, shape (2, max_shots);
     :func:`studies.seeds.interval_estimates`, seeded), and the per-seed values (``seeds``,
     ``hit``, ``miss``: :func:`per_seed`)."""
-    scores = per_seed(rows, max_shots, model)
+    scores = per_seed(shots, max_shots, model)
     stacked = {a: np.concatenate([h, m], axis=1)[:, None, :] for a, (_, h, m) in scores.items()}
     points, intervals = interval_estimates(stacked, _iqm_and_median, reps)
     out = {}
@@ -178,14 +218,14 @@ def aggregate(
 
 
 def choose_shipped(
-    rows: Sequence[Mapping[str, Any]], max_shots: int, model: str = "best"
+    shots: pd.DataFrame, max_shots: int, model: str = "best"
 ) -> tuple[str, int, float, float]:
     """(algorithm, seed, its hit fraction by shot 3, its median miss after shot 3 in m) by
     :data:`SHIPPING_RULE`."""
     from rliable import metrics
 
     k = REPORT_SHOT - 1
-    scores = per_seed(rows, max_shots, model)
+    scores = per_seed(shots, max_shots, model)
 
     def rank(algo: str) -> tuple[float, float]:
         _, hit, miss = scores[algo]
@@ -271,25 +311,13 @@ def plot_shots(
     return path
 
 
-def _profile_frame(rows: Sequence[Mapping[str, Any]], max_shots: int) -> pd.DataFrame:
+def _profile_frame(shots: pd.DataFrame) -> pd.DataFrame:
     """The miss after shot 3 of every (algo, seed, model, episode), in the columns of the
     one-shot held-out table, for :func:`studies.seeds.plot_profiles`."""
-    import pandas as pd
-
-    shots = multishot.shot_frame(rows)
     shots = shots.assign(miss=shots["miss"].fillna(math.inf))
-    upto = shots[shots["shot"] <= min(REPORT_SHOT, max_shots)]
-    last = upto.sort_values("shot").groupby(["method", "episode"]).last().reset_index()
-    tags = {r["method"]: (r["algo"], int(r["train_seed"]), r["model"]) for r in rows}
-    return pd.DataFrame(
-        {
-            "algo": [tags[m][0] for m in last["method"]],
-            "seed": [tags[m][1] for m in last["method"]],
-            "model": [tags[m][2] for m in last["method"]],
-            "index": last["episode"].astype(int),
-            "miss_m": last["miss"].astype(float),
-        }
-    )
+    upto = shots[shots["shot"] <= REPORT_SHOT].sort_values("shot")
+    last = upto.groupby(["algo", "seed", "model", "episode"], sort=False).last().reset_index()
+    return last.rename(columns={"episode": "index", "miss": "miss_m"})
 
 
 # ---------------------------------------------------------------------------------- report
@@ -305,29 +333,32 @@ def report(
     reps: tuple[int, int] = (BOOTSTRAP_REPS, CURVE_REPS),
 ) -> str:
     """From the tables of :func:`studies.seeds.train_seeds` on the multi-shot env (the
-    episodes file and ``learning_curves.csv``, as committed) and optionally the classical
-    solvers' ``shots.csv`` of the same episodes: the markdown tables of the best and final
-    models (also ``out/PREFIX_table.md``), the chosen seed, and the figures
-    ``PREFIX_shots.png``, ``PREFIX_profiles.png`` (miss after shot 3),
-    ``PREFIX_learning_steps.png`` and ``PREFIX_learning_time.png`` in ``out``. ``max_shots``
-    and ``hit_radius`` (m) are the env's of the runs."""
+    held-out episodes, or the shots CSV this writes from them, and ``learning_curves.csv``)
+    and optionally the classical solvers' ``shots.csv`` of the same episodes: the markdown
+    tables of the best and final models (also ``out/PREFIX_table.md``), the chosen seed, and
+    the figures ``PREFIX_shots.png``, ``PREFIX_profiles.png`` (miss after shot 3),
+    ``PREFIX_learning_steps.png`` and ``PREFIX_learning_time.png`` in ``out``; from an episodes
+    file, also ``out/PREFIX_shots.csv.gz`` (:func:`seed_shots`), which it redraws them from.
+    ``max_shots`` and ``hit_radius`` (m) are the env's of the runs."""
     import pandas as pd
 
-    from agents.records import read_frame, read_rows
+    from agents.records import read_frame
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = read_rows(episodes)
+    shots = read_shots(episodes)
+    if Path(episodes).suffix == ".jsonl":
+        shots.to_csv(out / f"{prefix}_shots.csv.gz", index=False, float_format="%.6g")
     curve_frame = read_frame(curves)
     steps = curve_frame.groupby("algo", sort=False)["timesteps"].max()
     budgets = {str(a): f"{int(n)} shots" for a, n in steps.items()}
     text = ""
     stats = {}
     for model in MODELS:
-        stats[model] = aggregate(rows, max_shots, model, reps=reps[0])
+        stats[model] = aggregate(shots, max_shots, model, reps=reps[0])
         text += f"\n{model_file(model, ENV_ID)} of each run:\n\n"
         text += markdown_table(stats[model], budgets)
-    algo, seed, hit, miss = choose_shipped(rows, max_shots)
+    algo, seed, hit, miss = choose_shipped(shots, max_shots)
     text += (
         f"\nChosen by the rule: {algo} seed {seed}, hit by shot 3 on {hit:.3f} of the "
         f"episodes, median miss after shot 3 {100 * miss:.1f} cm.\n"
@@ -335,9 +366,9 @@ def report(
     (out / f"{prefix}_table.md").write_text(text)
     by_shot = None
     if classical is not None:
-        by_shot, _ = multishot.summarise(pd.read_csv(classical), max_shots)
+        by_shot = multishot.by_shot_table(pd.read_csv(classical), max_shots)
     plot_shots(stats["best"], out / f"{prefix}_shots.png", by_shot, hit_radius)
-    plot_profiles(_profile_frame(rows, max_shots), out / f"{prefix}_profiles.png", reps=reps[1])
+    plot_profiles(_profile_frame(shots), out / f"{prefix}_profiles.png", reps=reps[1])
     plot_curves(curve_frame, out, prefix, reps=reps[1])
     return text
 
@@ -353,11 +384,10 @@ def ship(
     Returns the card."""
     import zipfile
 
-    from agents.records import read_rows
     from studies.seeds import run_dir
 
-    rows = read_rows(Path(runs) / EPISODES)
-    algo, seed, hit, miss = choose_shipped(rows, max_shots)
+    shots = read_shots(Path(runs) / EPISODES)
+    algo, seed, hit, miss = choose_shipped(shots, max_shots)
     run = run_dir(Path(runs), algo, seed)
     source = run / model_file("best", ENV_ID)
     dest = Path(dest)
@@ -365,8 +395,8 @@ def ship(
     with zipfile.ZipFile(source) as inner, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as out:
         for item in inner.infolist():
             out.writestr(item.filename, inner.read(item.filename), compresslevel=9)
-    chosen = [r for r in rows if r["method"] == method_name(algo, seed, "best")]
-    by_shot, _ = multishot.summarise(multishot.shot_frame(chosen), max_shots)
+    chosen = shots[shots["method"] == method_name(algo, seed, "best")]
+    by_shot = multishot.by_shot_table(chosen, max_shots)
     card = json.loads((run / "card.json").read_text())
     card["model"] = "best_model.zip of the run: its evaluation with the best mean reward"
     card["selection"] = {
@@ -375,7 +405,7 @@ def ship(
         "study": command,
     }
     card["held_out"] = {
-        "episodes": len(chosen),
+        "episodes": int(chosen["episode"].nunique()),
         "seed": multishot.HELD_OUT_SEED,
         "hit_radius_m": hit_radius,
         "by_shot": [
@@ -402,7 +432,12 @@ def _main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m studies.multishot_seeds")
     sub = parser.add_subparsers(dest="action", required=True)
     rep = sub.add_parser("report", help="the tables and figures from the runs' files")
-    rep.add_argument("--episodes", type=Path, required=True, help=f"{EPISODES} of train-seeds")
+    rep.add_argument(
+        "--episodes",
+        type=Path,
+        required=True,
+        help=f"{EPISODES} of train-seeds, or the PREFIX_shots.csv.gz a report wrote from it",
+    )
     rep.add_argument("--curves", type=Path, required=True, help="learning_curves.csv")
     rep.add_argument("--out", type=Path, required=True, help="folder of the tables and figures")
     rep.add_argument(

@@ -24,6 +24,7 @@ from studies.multishot_seeds import (
     method_name,
     per_seed,
     report,
+    seed_shots,
     ship,
 )
 from studies.seeds import SeedRuns, run_dir, train_seeds
@@ -139,7 +140,8 @@ HITS = {
 
 
 def test_aggregates_are_the_iqm_and_median_over_seeds_of_hits_and_misses_by_shot():
-    result = aggregate(_made_up(HITS), max_shots=4, reps=300)
+    shots = seed_shots(_made_up(HITS))
+    result = aggregate(shots, max_shots=4, reps=300)
     for algo, seeds in HITS.items():
         s = result[algo]
         for k in range(1, 5):
@@ -158,8 +160,8 @@ def test_aggregates_are_the_iqm_and_median_over_seeds_of_hits_and_misses_by_shot
     # The rule: SAC (more hits by shot 3). Its seeds sorted by hit fraction by shot 3, then by
     # median miss after it: seed 2 (1.0), seeds 0 and 1 (0.75, both 5 cm: in seed order), seeds
     # 3 and 4 (0.5); the median of the five is the third, seed 1.
-    assert choose_shipped(_made_up(HITS), max_shots=4) == ("sac", 1, 0.75, pytest.approx(0.05))
-    assert per_seed(_made_up(HITS), 4, model="final") == {}
+    assert choose_shipped(shots, max_shots=4) == ("sac", 1, 0.75, pytest.approx(0.05))
+    assert per_seed(shots, 4, model="final") == {}
 
 
 def test_report_writes_the_tables_and_figures(tmp_path):
@@ -190,9 +192,14 @@ def test_report_writes_the_tables_and_figures(tmp_path):
         ]
     )
     curves.to_csv(tmp_path / "curves.csv", index=False)
-    text = report(
-        path, tmp_path / "curves.csv", tmp_path / "out", max_shots=4, hit_radius=0.1, reps=(200, 50)
-    )
-    assert "| SAC | 200 shots | 5 |" in text and "Chosen by the rule: sac seed" in text
-    for name in ("table.md", "shots.png", "profiles.png", "learning_steps.png"):
-        assert (tmp_path / "out" / f"multishot_seeds_{name}").stat().st_size > 0
+    curves_csv, out = tmp_path / "curves.csv", tmp_path / "out"
+    text = report(path, curves_csv, out, max_shots=4, hit_radius=0.1, reps=(200, 50))
+    assert "| SAC | 200 shots | 5 |" in text and "Chosen by the rule: sac seed 1" in text
+    for name in ("table.md", "shots.png", "profiles.png", "learning_steps.png", "shots.csv.gz"):
+        assert (out / f"multishot_seeds_{name}").stat().st_size > 0
+    # Redrawn from the compact shots it wrote: the same tables.
+    again = report(
+        out / "multishot_seeds_shots.csv.gz", curves_csv, tmp_path / "again", max_shots=4,
+        hit_radius=0.1, reps=(200, 50),
+    )  # fmt: skip
+    assert again == text
