@@ -392,14 +392,18 @@ class _client:
 
 def write_curves(runs: SeedRuns, out: Path) -> Path:
     """Every run's ``learning_curve.csv`` rows in one table, ``out/learning_curves.csv``
-    (rewritten whole; runs not started yet have no rows)."""
+    (rewritten whole): the runs of ``runs`` and of any earlier plan trained into ``out``
+    (every ``ALGO/seed_S`` there), so that plans added to one folder keep each other's curves;
+    runs not started yet have no rows."""
     path = out / CURVES
+    found = {(p.parent.parent.name, p.parent.name) for p in out.glob("*/seed_*/learning_curve.csv")}
+    planned = {(algo, f"seed_{seed}") for algo in runs.algos for seed in runs.seeds}
     with ResultsTable(path, CURVE_COLUMNS, what="learning curves") as table:
         table.retain(lambda row: False)
-        for algo in runs.algos:
-            for seed in runs.seeds:
-                for row in read_curve(run_dir(out, algo, seed) / "learning_curve.csv"):
-                    table.append({"algo": algo, "seed": seed, **row})
+        for algo, name in sorted(found | planned):
+            seed = int(name.removeprefix("seed_"))
+            for row in read_curve(run_dir(out, algo, seed) / "learning_curve.csv"):
+                table.append({"algo": algo, "seed": seed, **row})
     return path
 
 

@@ -206,3 +206,17 @@ def test_cli_refuses_bad_plans_before_training(tmp_path, capsys):
             cli(["train-seeds", *argv, "--out", out])
         assert stop.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
+
+
+def test_curves_of_an_earlier_plan_in_the_same_folder_are_kept(tmp_path):
+    from agents.learning_curves import append_row, curve_row
+    from studies.seeds import write_curves
+
+    for algo, seed in (("sac", 0), ("sac", 1), ("tqc", 0)):
+        for step in (100, 200):
+            row = curve_row(step, 1.0 * step, [0.01 * step, 0.02], 0.1)
+            append_row(run_dir(tmp_path, algo, seed) / "learning_curve.csv", row)
+    later = SeedRuns(("tqc", "ppo"), (0,), timesteps=200)  # sac's runs are an earlier plan's
+    curves = read_frame(write_curves(later, tmp_path))
+    runs = sorted(set(zip(curves.algo, curves.seed, strict=True)))
+    assert runs == [("sac", 0), ("sac", 1), ("tqc", 0)] and len(curves) == 6
