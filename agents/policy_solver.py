@@ -202,10 +202,7 @@ class PolicySolver(InverseSolver):
         base: Any = self.env.unwrapped  # the catapult env under its wrappers
         if base.domain_randomization:
             obs[len(obs) - len(base.randomized) :] = 0.0
-        if self.vecnormalize is not None:
-            obs = self.vecnormalize.normalize_obs(obs)
-        action, _ = self.model.predict(obs, deterministic=True)
-        return base.physical_action(np.clip(action, -1.0, 1.0))
+        return _physical_prediction(self.model, base, self.vecnormalize, obs)[0]
 
     def _solve(self, problem: AimProblem, target: np.ndarray, launcher: Launcher) -> Found:
         self._check_problem(problem)
@@ -222,6 +219,23 @@ class PolicySolver(InverseSolver):
 
     def _check_problem(self, problem: AimProblem) -> None:
         check_same_bounds(self.env, problem)
+
+
+def _physical_prediction(
+    model: BaseAlgorithm,
+    base: Any,
+    vecnormalize: VecNormalize | None,
+    obs: Any,
+    state: Any = None,
+    episode_start: np.ndarray | None = None,
+) -> tuple[dict[str, float], Any]:
+    """The deterministic action for ``obs`` (normalised by ``vecnormalize`` if given), clipped
+    and mapped by the unwrapped env ``base`` to physical units (m, rad), and the policy's next
+    recurrent state (None for a feed-forward policy)."""
+    if vecnormalize is not None:
+        obs = vecnormalize.normalize_obs(obs)
+    action, state = model.predict(obs, state=state, episode_start=episode_start, deterministic=True)
+    return base.physical_action(np.clip(action, -1.0, 1.0)), state
 
 
 def check_same_bounds(env: gym.Env, problem: AimProblem) -> None:
@@ -293,13 +307,11 @@ class MultiShotPolicySolver(MultiShotSolver):
         base: Any = self.env.unwrapped
         fired = [(base.normalised_action(**s.action), s.landing) for s in history.shots]
         obs = base.observation_of(history.target, fired)
-        if self.vecnormalize is not None:
-            obs = self.vecnormalize.normalize_obs(obs)
         first = np.array([not history.shots])
-        action, self._state = self.model.predict(
-            obs, state=self._state, episode_start=first, deterministic=True
+        action, self._state = _physical_prediction(
+            self.model, base, self.vecnormalize, obs, self._state, first
         )
-        return base.physical_action(np.clip(action, -1.0, 1.0))
+        return action
 
 
 def score_policy(

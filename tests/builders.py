@@ -68,3 +68,28 @@ def y_network(n, fork_deg, stem=0.5, arm=0.3):
         normal = [math.cos(half), 0.0, -side * math.sin(half)]
         tips.append(net.add_rod(start=joint, end=end, m1_hint=normal, **common).nodes[-1])
     return Model(net, gravity=0.0), tips
+
+
+def made_up_curves(seeds_per_algo: dict[str, int], steps: tuple[int, ...]):
+    """Learning-curve rows (``studies.seeds.CURVE_COLUMNS``) of made-up runs: ``n`` seeds of
+    each algorithm, evaluated at ``steps``, the median miss 1 / step + 0.01 seed (m)."""
+    import pandas as pd
+
+    return pd.DataFrame(
+        [
+            {
+                "algo": algo,
+                "seed": seed,
+                "timesteps": step,
+                "wall_s": 10.0 * step / 100 + seed,
+                "median_miss": 1.0 / step + 0.01 * seed,
+                "p95_miss": 2.0 / step,
+                "mean_miss": 1.0 / step,
+                "hit_rate": 0.5,
+                "failures": 0,
+            }
+            for algo, n in seeds_per_algo.items()
+            for seed in range(n)
+            for step in steps
+        ]
+    )

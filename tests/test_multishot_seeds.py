@@ -10,6 +10,7 @@ import zipfile
 
 import numpy as np
 import pytest
+from builders import made_up_curves
 from scipy import stats
 
 import catapult_env  # noqa: F401  (registers the env ids)
@@ -167,30 +168,11 @@ def test_aggregates_are_the_iqm_and_median_over_seeds_of_hits_and_misses_by_shot
 def test_report_writes_the_tables_and_figures(tmp_path):
     import json
 
-    import pandas as pd
-
     rows = _made_up(HITS)
     rows += [{**r, "model": "final", "method": r["method"].replace("best", "final")} for r in rows]
     path = tmp_path / "episodes.jsonl"
     path.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    curves = pd.DataFrame(
-        [
-            {
-                "algo": algo,
-                "seed": seed,
-                "timesteps": step,
-                "wall_s": 10.0 * step / 100 + seed,
-                "median_miss": 1.0 / step + 0.01 * seed,
-                "p95_miss": 2.0 / step,
-                "mean_miss": 1.0 / step,
-                "hit_rate": 0.5,
-                "failures": 0,
-            }
-            for algo, seeds in HITS.items()
-            for seed in range(len(seeds))
-            for step in (100, 200)
-        ]
-    )
+    curves = made_up_curves({a: len(s) for a, s in HITS.items()}, (100, 200))
     curves.to_csv(tmp_path / "curves.csv", index=False)
     curves_csv, out = tmp_path / "curves.csv", tmp_path / "out"
     text = report(path, curves_csv, out, max_shots=4, hit_radius=0.1, reps=(200, 50))

@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+from builders import made_up_curves
 from scipy import stats
 
 import catapult_env  # noqa: F401  (registers the env ids)
@@ -166,24 +167,7 @@ def test_aggregates_are_the_interquartile_mean_and_median_over_seeds_with_interv
 def test_report_writes_the_table_and_figures_from_the_csv_files(tmp_path):
     frame = _made_up({"sac": [0.03, 0.01, 0.02], "td3": [0.04, 0.02, 0.06]})
     frame.to_csv(tmp_path / "misses.csv", index=False)
-    curves = pd.DataFrame(
-        [
-            {
-                "algo": algo,
-                "seed": seed,
-                "timesteps": step,
-                "wall_s": 10.0 * step / 100 + seed,
-                "median_miss": 1.0 / step + 0.01 * seed,
-                "p95_miss": 2.0 / step,
-                "mean_miss": 1.0 / step,
-                "hit_rate": 1.0,
-                "failures": 0,
-            }
-            for algo in ("sac", "td3")
-            for seed in range(3)
-            for step in (100, 200, 300)
-        ]
-    )
+    curves = made_up_curves({"sac": 3, "td3": 3}, (100, 200, 300))
     curves.to_csv(tmp_path / "curves.csv", index=False)
     text = report(
         tmp_path / "misses.csv", tmp_path / "curves.csv", tmp_path / "out", reps=(500, 100)
