@@ -21,7 +21,7 @@ YCatapult-v0:
   policy_kwargs: {net_arch: [64, 64], n_critics: 2, n_quantiles: 25}
   normalize: false
 # The multi-shot env: SAC's settings for it (sac.yml), with the critics above, and one gradient
-# step per shot, not two: the quantile critics' update costs about four times SAC's.
+# step per shot, not two: an update of the quantile critics (2 x 25 quantiles) is the costly part.
 YCatapultMultiShot-v0:
   n_timesteps: !!float 4e3
   policy: 'MlpPolicy'
