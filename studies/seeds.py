@@ -127,6 +127,10 @@ class SeedRuns:
 
         if not self.algos or not self.seeds:
             raise ValueError("algos and seeds must each name at least one")
+        if self.env_id not in (ENV_ID, MULTISHOT_ENV_ID):
+            raise ValueError(
+                f"env_id must be {ENV_ID!r} or {MULTISHOT_ENV_ID!r}, got {self.env_id!r}"
+            )
         object.__setattr__(self, "algos", tuple(check_algo(a) for a in self.algos))
         seeds = tuple(check_int_at_least("seed", s, 0) for s in self.seeds)
         if len(set(seeds)) < len(seeds) or len(set(self.algos)) < len(self.algos):

@@ -120,6 +120,8 @@ def test_plans_and_seed_lists_are_checked():
         SeedRuns(("sac",), (1, 1), timesteps=10)
     with pytest.raises(ValueError, match="timesteps"):
         SeedRuns(("sac",), (0,), timesteps=0)
+    with pytest.raises(ValueError, match="env_id must be"):
+        SeedRuns(("sac",), (0,), timesteps=10, env_id="CartPole-v1")
 
 
 def _made_up(per_seed: dict[str, list[float]], n_targets: int = 9) -> pd.DataFrame:
