@@ -1,13 +1,13 @@
 """A trained Stable-Baselines3 policy as an inverse solver.
 
-:class:`PolicySolver` is the :class:`~agents.base.InverseSolver` of a saved model: one
-deterministic prediction and the checking simulation per target.
-:meth:`PolicySolver.policy_guess` gives the policy's action as the starting point of another
-solver. :class:`MultiShotPolicySolver` plays a policy trained on the multi-shot env
-(``YCatapultMultiShot-v0``) shot by shot. :func:`load_policy` reads a model with its env and
-statistics. :func:`score_policy` aims a saved policy at held-out targets;
-``python -m agents.policy_solver MODEL.zip ... [--targets N] [--seed S] [--refine exact|fd]``
-prints it as a markdown table.
+:class:`PolicySolver` is the :class:`~agents.base.InverseSolver` of a saved model: one deterministic
+prediction and the checking simulation per target. :meth:`PolicySolver.policy_guess` gives the
+policy's action as the starting point of another solver. :class:`MultiShotPolicySolver` plays a
+policy trained on the multi-shot env (``YCatapultMultiShot-v0``) shot by shot, and
+:class:`ResidualPolicySolver` one trained to correct a classical solver's shots
+(``YCatapultMultiShotResidual-v0``). :func:`load_policy` reads a model with its env and statistics.
+:func:`score_policy` aims a saved policy at held-out targets; ``python -m agents.policy_solver
+MODEL.zip ... [--targets N] [--seed S] [--refine exact|fd]`` prints it as a markdown table.
 """
 
 from __future__ import annotations
@@ -35,6 +35,8 @@ with requires_extra("rl"):
     from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
+    from agents.residual import find_residual, make_base, propose
+
 __all__ = [
     "ALGOS",
     "SHIPPED_MULTISHOT_POLICY",
@@ -42,6 +44,7 @@ __all__ = [
     "LoadedPolicy",
     "MultiShotPolicySolver",
     "PolicySolver",
+    "ResidualPolicySolver",
     "eval_targets",
     "load_policy",
     "score_policy",
@@ -188,6 +191,11 @@ class PolicySolver(InverseSolver):
         """Load a model zip (:func:`load_policy`). A policy trained on the multi-shot env
         (``YCatapultMultiShot-v0``) solves as its first shot, with no shot fired before."""
         loaded = load_policy(path, algo=algo, env_id=env_id, env_kwargs=env_kwargs)
+        if find_residual(loaded.env) is not None:
+            raise ValueError(
+                f"{path} corrects a base solver's shots (YCatapultMultiShotResidual-v0): play "
+                "it with MultiShotPolicySolver.load, which runs its base"
+            )
         return cls(loaded.model, loaded.env, loaded.vecnormalize, name=f"policy_{loaded.algo}")
 
     @classmethod
@@ -229,13 +237,25 @@ def _physical_prediction(
     state: Any = None,
     episode_start: np.ndarray | None = None,
 ) -> tuple[dict[str, float], Any]:
+    """The deterministic action for ``obs`` (:func:`_prediction`) mapped by the unwrapped env
+    ``base`` to physical units (m, rad), and the policy's next recurrent state."""
+    action, state = _prediction(model, vecnormalize, obs, state, episode_start)
+    return base.physical_action(action), state
+
+
+def _prediction(
+    model: BaseAlgorithm,
+    vecnormalize: VecNormalize | None,
+    obs: Any,
+    state: Any = None,
+    episode_start: np.ndarray | None = None,
+) -> tuple[np.ndarray, Any]:
     """The deterministic action for ``obs`` (normalised by ``vecnormalize`` if given), clipped
-    and mapped by the unwrapped env ``base`` to physical units (m, rad), and the policy's next
-    recurrent state (None for a feed-forward policy)."""
+    to [-1, 1], and the policy's next recurrent state (None for a feed-forward policy)."""
     if vecnormalize is not None:
         obs = vecnormalize.normalize_obs(obs)
     action, state = model.predict(obs, state=state, episode_start=episode_start, deterministic=True)
-    return base.physical_action(np.clip(action, -1.0, 1.0)), state
+    return np.clip(action, -1.0, 1.0), state
 
 
 def check_same_bounds(env: gym.Env, problem: AimProblem) -> None:
@@ -289,10 +309,12 @@ class MultiShotPolicySolver(MultiShotSolver):
     def load(
         cls, path: str | Path, *, algo: str | None = None, name: str | None = None
     ) -> MultiShotPolicySolver:
-        """Load a model zip trained on the multi-shot env (:func:`load_policy`)."""
+        """Load a model zip trained on the multi-shot env (:func:`load_policy`); a
+        :class:`ResidualPolicySolver` for one trained on the residual env."""
         loaded = load_policy(path, algo=algo)
         label = name or f"policy_{loaded.algo}"
-        return cls(loaded.model, loaded.env, loaded.vecnormalize, name=label)
+        solver = ResidualPolicySolver if find_residual(loaded.env) is not None else cls
+        return solver(loaded.model, loaded.env, loaded.vecnormalize, name=label)
 
     @classmethod
     def shipped(cls) -> MultiShotPolicySolver:
@@ -312,6 +334,48 @@ class MultiShotPolicySolver(MultiShotSolver):
             self.model, base, self.vecnormalize, obs, self._state, first
         )
         return action
+
+
+class ResidualPolicySolver(MultiShotPolicySolver):
+    """A policy trained on ``YCatapultMultiShotResidual-v0``
+    (:class:`agents.residual.ResidualAimEnv`) as a multi-shot solver: each shot is its base
+    solver's proposal (a base of its own, aiming the episode's problem) corrected by the
+    deterministic residual the policy predicts for the residual env's observation. The base's
+    simulations are the solver's.
+
+    Args: as :class:`MultiShotPolicySolver`; ``env`` the residual env.
+    """
+
+    def __init__(
+        self,
+        model: BaseAlgorithm,
+        env: gym.Env,
+        vecnormalize: VecNormalize | None = None,
+        name: str | None = None,
+    ) -> None:
+        super().__init__(model, env, vecnormalize, name)
+        residual = find_residual(env)
+        if residual is None:
+            raise ValueError(f"a residual policy needs the residual env, got {env.spec}")
+        self.residual = residual
+        self.base = make_base(residual.base_name, residual.env)
+
+    @property
+    def simulations(self) -> int:
+        return super().simulations + self.base.simulations
+
+    def _begin(self, target: np.ndarray) -> None:
+        super()._begin(target)
+        self.base.begin(self._problem(), target)
+
+    def _next_shot(self, history: ShotHistory) -> Mapping[str, float]:
+        env: Any = self.env.unwrapped
+        proposal, _ = propose(self.base, history, env)
+        fired = [(env.normalised_action(**s.action), s.landing) for s in history.shots]
+        obs = self.residual.observation_of(history.target, fired, proposal)
+        first = np.array([not history.shots])
+        residual, self._state = _prediction(self.model, self.vecnormalize, obs, self._state, first)
+        return env.physical_action(self.residual.fired(proposal, residual))
 
 
 def score_policy(

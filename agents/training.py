@@ -264,7 +264,7 @@ class TrainConfig:
     max_wall_s: float | None = None
     conf_file: Path | None = None
     hyperparams: dict[str, Any] = field(default_factory=dict)
-    gym_packages: tuple[str, ...] = ("catapult_env",)
+    gym_packages: tuple[str, ...] = ("catapult_env", "agents.residual")
     progress_bar: bool = True
     verbose: int = 0
 

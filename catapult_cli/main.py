@@ -534,7 +534,7 @@ def run_train(args: argparse.Namespace) -> int:
         max_wall_s=None if args.max_minutes is None else 60.0 * args.max_minutes,
         conf_file=args.conf_file,
         hyperparams=parse_yaml_pairs(args.hyperparams, "--hyperparams"),
-        gym_packages=("catapult_env", *args.gym_packages),
+        gym_packages=("catapult_env", "agents.residual", *args.gym_packages),
         progress_bar=not args.no_progress,
     )
     try:
@@ -668,7 +668,8 @@ def _add_train_parser(sub) -> None:
         nargs="*",
         default=[],
         metavar="MODULE",
-        help="modules to import that register further env ids (catapult_env always is)",
+        help="modules to import that register further env ids (catapult_env and "
+        "agents.residual always are)",
     )
     train.add_argument("--eval-freq", type=int, default=1000, help="env steps between evals")
     train.add_argument(
@@ -975,8 +976,9 @@ def _add_train_seeds_parser(sub) -> None:
     seeds.add_argument(
         "--env-id",
         default="YCatapult-v0",
-        choices=("YCatapult-v0", "YCatapultMultiShot-v0"),
-        help="the env trained on; multi-shot runs are scored on the held-out episodes of "
+        choices=("YCatapult-v0", "YCatapultMultiShot-v0", "YCatapultMultiShotResidual-v0"),
+        help="the env trained on; multi-shot runs (and residual ones, which correct a "
+        "classical solver's shots) are scored on the held-out episodes of "
         "catapult evaluate --task multishot (OUT/held_out_episodes.jsonl)",
     )
     seeds.add_argument("--seeds", default="0-4", help="seeds: 0-4, 0,2,5 or 0-2,7")

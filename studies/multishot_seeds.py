@@ -1,13 +1,15 @@
 """Seeds of the multi-shot policies: their held-out episodes, and a report with intervals.
 
-The runs are those of :func:`studies.seeds.train_seeds` on ``YCatapultMultiShot-v0``
-(``catapult train-seeds --env-id YCatapultMultiShot-v0``). Each finished run's best and final
-models play the multi-shot comparison's held-out episodes (:mod:`studies.multishot`: reset
-seeds ``HELD_OUT_SEED + i``, so the targets, band moduli, bird masses and winds the classical
-solvers meet) through :class:`~agents.policy_solver.MultiShotPolicySolver`, on the full
-simulator with the run's priors whatever fidelity it trained on (:func:`score_run`). The rows
-are the comparison's (method ``ALGO/seed_S/MODEL``) plus ``algo``, ``train_seed`` and
-``model``, in ``OUT/held_out_episodes.jsonl``.
+The runs are those of :func:`studies.seeds.train_seeds` on ``YCatapultMultiShot-v0`` (``catapult
+train-seeds --env-id YCatapultMultiShot-v0``) or on its residual variant
+(``YCatapultMultiShotResidual-v0``, :mod:`agents.residual`, played with its base solver). Each
+finished run's best and final models play the multi-shot comparison's held-out episodes
+(:mod:`studies.multishot`: reset seeds ``HELD_OUT_SEED + i``, so the targets, band moduli, bird
+masses and winds the classical solvers meet) through
+:class:`~agents.policy_solver.MultiShotPolicySolver`, on the full simulator with the run's priors
+whatever fidelity it trained on (:func:`score_run`). The rows are the comparison's (method
+``ALGO/seed_S/MODEL``) plus ``algo``, ``train_seed`` and ``model``, in
+``OUT/held_out_episodes.jsonl``.
 
 :func:`report` aggregates over seeds with ``rliable``: per algorithm, the interquartile mean
 and the median over seeds of the per-seed fraction of episodes hit by shot ``k`` and of the
@@ -90,17 +92,20 @@ def score_run(run: Path, algo: str, seed: int, n_episodes: int) -> list[dict[str
 
     import catapult_env  # noqa: F401  (registers the env ids)
     from agents.policy_solver import MultiShotPolicySolver
+    from agents.residual import RESIDUAL_KWARGS
 
     card = json.loads((run / "card.json").read_text())
     kwargs = {k: v for k, v in card.get("env_kwargs", {}).items() if k not in SIMULATOR_KWARGS}
-    env = gym.make(card["env_id"], **kwargs)
+    # a residual policy plays the multi-shot env's episodes, its base inside the solver
+    episode_kwargs = {k: v for k, v in kwargs.items() if k not in RESIDUAL_KWARGS}
+    env = gym.make(ENV_ID, **episode_kwargs)
     solvers = [
         MultiShotPolicySolver.load(
             run / model_file(model, card["env_id"]), name=method_name(algo, seed, model)
         )
         for model in MODELS
     ]
-    spec = {"env_id": card["env_id"], "env_kwargs": kwargs}
+    spec = {"env_id": ENV_ID, "env_kwargs": episode_kwargs}
     rows = multishot.run(env, solvers, n_episodes, run / "held_out", spec=spec)
     tags = {s.name: model for s, model in zip(solvers, MODELS, strict=True)}
     return [{**r, "algo": algo, "train_seed": seed, "model": tags[r["method"]]} for r in rows]

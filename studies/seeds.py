@@ -16,7 +16,8 @@ simulation per target. The misses go to ``OUT/held_out.csv`` (:data:`MISS_COLUMN
 :class:`~agents.records.ResultsTable` whose spec is the plan's budget, so runs of two budgets never
 mix); every run's learning curve to ``OUT/learning_curves.csv`` (:data:`CURVE_COLUMNS`). Both
 are small and are what :func:`report` reads, so the report is redrawn without the runs. Runs on
-the multi-shot env (``env_id="YCatapultMultiShot-v0"``) are scored on held-out episodes
+the multi-shot env (``env_id="YCatapultMultiShot-v0"``, or its residual variant
+``"YCatapultMultiShotResidual-v0"``, :mod:`agents.residual`) are scored on held-out episodes
 instead, into ``OUT/held_out_episodes.jsonl`` (:mod:`studies.multishot_seeds`, which reports
 them).
 
@@ -60,6 +61,7 @@ __all__ = [
     "MISSES",
     "MISS_COLUMNS",
     "MODELS",
+    "MULTISHOT_ENV_IDS",
     "model_file",
     "SHIPPING_RULE",
     "SeedOutcome",
@@ -79,6 +81,8 @@ __all__ = [
 
 ENV_ID = "YCatapult-v0"
 MULTISHOT_ENV_ID = "YCatapultMultiShot-v0"
+RESIDUAL_ENV_ID = "YCatapultMultiShotResidual-v0"  # agents.residual's, registered on its import
+MULTISHOT_ENV_IDS = (MULTISHOT_ENV_ID, RESIDUAL_ENV_ID)  # scored on held-out episodes
 MISSES = "held_out.csv"
 CURVES = "learning_curves.csv"
 MISS_COLUMNS = ("algo", "seed", "model", "index", "target_m", "miss_m", "simulations")
@@ -104,8 +108,9 @@ class SeedRuns:
             ``agents/hyperparams/ALGO.yml``).
         seeds: training seeds (each seeds the algorithm and its env, :class:`TrainConfig`).
         timesteps: env steps of every run (each a simulation of the training fidelity).
-        env_id: the env trained on: ``"YCatapult-v0"`` (default) or
-            ``"YCatapultMultiShot-v0"`` (whose runs :mod:`studies.multishot_seeds` scores).
+        env_id: the env trained on: ``"YCatapult-v0"`` (default), ``"YCatapultMultiShot-v0"``
+            or ``"YCatapultMultiShotResidual-v0"`` (:data:`MULTISHOT_ENV_IDS`, whose runs
+            :mod:`studies.multishot_seeds` scores).
         env_kwargs: the training env's arguments (e.g. ``{"fidelity": "launch_map"}``); the
             held-out scores are always on the full simulator.
         eval_freq, n_eval_targets, save_freq: as in :class:`agents.training.TrainConfig`.
@@ -127,9 +132,9 @@ class SeedRuns:
 
         if not self.algos or not self.seeds:
             raise ValueError("algos and seeds must each name at least one")
-        if self.env_id not in (ENV_ID, MULTISHOT_ENV_ID):
+        if self.env_id not in (ENV_ID, *MULTISHOT_ENV_IDS):
             raise ValueError(
-                f"env_id must be {ENV_ID!r} or {MULTISHOT_ENV_ID!r}, got {self.env_id!r}"
+                f"env_id must be one of {[ENV_ID, *MULTISHOT_ENV_IDS]}, got {self.env_id!r}"
             )
         object.__setattr__(self, "algos", tuple(check_algo(a) for a in self.algos))
         seeds = tuple(check_int_at_least("seed", s, 0) for s in self.seeds)
@@ -232,7 +237,7 @@ def seed_job(config: TrainConfig, n_held_out: int, score: bool) -> SeedOutcome:
         train(config)
     card = json.loads((config.out / "card.json").read_text())
     rows = []
-    if score and config.env_id == MULTISHOT_ENV_ID:
+    if score and config.env_id in MULTISHOT_ENV_IDS:
         from studies.multishot_seeds import score_run
 
         rows = score_run(config.out, config.algo, config.seed, n_held_out)
@@ -339,7 +344,7 @@ def train_seeds(
 def _held_out_table(runs: SeedRuns, out: Path) -> ResultsTable:
     """``OUT/held_out.csv`` (one row per target), or for the multi-shot env
     ``OUT/held_out_episodes.jsonl`` (one per episode, :mod:`studies.multishot_seeds`)."""
-    if runs.env_id == MULTISHOT_ENV_ID:
+    if runs.env_id in MULTISHOT_ENV_IDS:
         from studies.multishot_seeds import EPISODES
 
         key: tuple[str, ...] = ("method", "episode")
@@ -352,7 +357,7 @@ def _held_out_table(runs: SeedRuns, out: Path) -> ResultsTable:
 
 def _held_out_keys(runs: SeedRuns, algo: str, seed: int) -> list[dict[str, Any]]:
     """The keys of the held-out rows of one run."""
-    if runs.env_id == MULTISHOT_ENV_ID:
+    if runs.env_id in MULTISHOT_ENV_IDS:
         from studies.multishot_seeds import method_name
 
         return [

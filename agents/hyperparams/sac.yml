@@ -23,7 +23,7 @@ YCatapult-v0:
 # Up to 5 shots at one target, each observed (the history observation): gamma 0.9 weighs the
 # later shots' misses, which a hit spares. The entropy target is that of the one-shot env, per
 # action component (three with the yaw).
-YCatapultMultiShot-v0:
+YCatapultMultiShot-v0: &multishot
   n_timesteps: !!float 4e3
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
@@ -37,3 +37,6 @@ YCatapultMultiShot-v0:
   target_entropy: -9.0
   policy_kwargs: {net_arch: [128, 128]}
   normalize: false
+# The residual variant (agents.residual): the same settings; the action is a correction of the
+# Broyden solver's shot.
+YCatapultMultiShotResidual-v0: *multishot

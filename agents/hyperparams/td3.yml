@@ -23,7 +23,7 @@ YCatapult-v0:
   normalize: false
 # Up to 5 shots at one target, each observed (the history observation): gamma 0.9 weighs the
 # later shots' misses, which a hit spares.
-YCatapultMultiShot-v0:
+YCatapultMultiShot-v0: &multishot
   n_timesteps: !!float 4e3
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
@@ -39,3 +39,6 @@ YCatapultMultiShot-v0:
   target_noise_clip: 0.1
   policy_kwargs: {net_arch: [128, 128]}
   normalize: false
+# The residual variant (agents.residual): the same settings; the action is a correction of the
+# Broyden solver's shot, so the random actions before learning_starts explore around its aim.
+YCatapultMultiShotResidual-v0: *multishot

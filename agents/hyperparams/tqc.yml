@@ -22,7 +22,7 @@ YCatapult-v0:
   normalize: false
 # The multi-shot env: SAC's settings for it (sac.yml), with the critics above, and one gradient
 # step per shot, not two: an update of the quantile critics (2 x 25 quantiles) is the costly part.
-YCatapultMultiShot-v0:
+YCatapultMultiShot-v0: &multishot
   n_timesteps: !!float 4e3
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
@@ -37,3 +37,6 @@ YCatapultMultiShot-v0:
   top_quantiles_to_drop_per_net: 2
   policy_kwargs: {net_arch: [128, 128], n_critics: 2, n_quantiles: 25}
   normalize: false
+# The residual variant (agents.residual): the same settings; the action is a correction of the
+# Broyden solver's shot.
+YCatapultMultiShotResidual-v0: *multishot
