@@ -40,7 +40,7 @@ with requires_extra("env"):
     import gymnasium as gym
     from gymnasium import spaces
 
-    from catapult_env.multishot import YCatapultMultiShotEnv
+    from catapult_env.multishot import LANDING_LIMIT, YCatapultMultiShotEnv
 
 __all__ = [
     "BASES",
@@ -55,6 +55,7 @@ __all__ = [
 RESIDUAL_ENV_ID = "YCatapultMultiShotResidual-v0"
 RESIDUAL_KWARGS = ("base", "residual_scale")  # the arguments the multi-shot env does not take
 MAX_RESIDUAL_SCALE = 2.0  # a residual of 1 moves a component across the whole range
+MISS_SCALE = 10.0  # hit radii: the observed misses are (landing - target) / (10 hit_radius)
 
 # The base solvers by name; each is built for the env (its priors, for the calibrating one).
 BASES: dict[str, Callable[[gym.Env], MultiShotSolver]] = {
@@ -114,9 +115,12 @@ class ResidualAimEnv(gym.Wrapper):
 
     ## Observation Space
 
-    The multi-shot env's observation (its docstring's table), followed by the base's proposal
-    for the next shot in normalised actions (``n`` entries in [-1, 1]); after the episode's
-    last shot those entries repeat the last proposal.
+    ``Box(float32)``: the multi-shot env's observation (its docstring's table), then each shot
+    slot's miss, ``(landing - target) / (10 hit_radius)`` in x and y (zeros for a slot not
+    fired or a launch that failed; clipped to +-10), then the base's proposal for the next shot
+    in normalised actions (``n`` entries in [-1, 1]; after the episode's last shot, the last
+    proposal). The misses are in the multi-shot observation already (the landings and the
+    target); given apart, on the scale of the hit, they are what a correction is made of.
 
     ## Info
 
@@ -151,9 +155,10 @@ class ResidualAimEnv(gym.Wrapper):
         self.problem = AimProblem.from_env(self.env)
         n = self.action_space.shape[0]
         inner = self.env.observation_space
+        misses = np.full(2 * self.env.unwrapped.max_shots, LANDING_LIMIT, np.float32)
         self.observation_space = spaces.Box(
-            np.concatenate([inner.low, -np.ones(n, np.float32)]),
-            np.concatenate([inner.high, np.ones(n, np.float32)]),
+            np.concatenate([inner.low, -misses, -np.ones(n, np.float32)]),
+            np.concatenate([inner.high, misses, np.ones(n, np.float32)]),
             dtype=np.float32,
         )
         self._shots: list[Shot] = []
@@ -168,19 +173,19 @@ class ResidualAimEnv(gym.Wrapper):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """The multi-shot env's reset (same ``seed`` and ``options``), then the base's first
         proposal."""
-        obs, info = self.env.reset(seed=seed, options=options)
+        _, info = self.env.reset(seed=seed, options=options)
         self._target = np.asarray(info["target"], float)[: 2 if self.problem.lateral else 1]
         self._shots = []
         self.base.begin(self.problem, self._target)
         self._propose()
-        return self.observation_with(obs, self._proposal), info
+        return self._observation(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Fire the base's proposal corrected by ``action`` (the residual)."""
         residual = check_finite_array("action", np.asarray(action, float), self.action_space.shape)
         residual = np.clip(residual, -1.0, 1.0)
         proposal, spent, message = self._proposal, self._spent, self._message
-        obs, reward, terminated, truncated, info = self.env.step(self.fired(proposal, residual))
+        _, reward, terminated, truncated, info = self.env.step(self.fired(proposal, residual))
         info["base_action"] = self.env.unwrapped.physical_action(proposal)
         info["residual"] = residual.astype(np.float32)
         info["solver_simulations"] = spent
@@ -192,7 +197,7 @@ class ResidualAimEnv(gym.Wrapper):
         self._shots.append(Shot(fired, point))
         if not (terminated or truncated):
             self._propose()
-        return self.observation_with(obs, self._proposal), reward, terminated, truncated, info
+        return self._observation(), reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ shared with solvers
     def fired(self, proposal: np.ndarray, residual: np.ndarray) -> np.ndarray:
@@ -200,17 +205,30 @@ class ResidualAimEnv(gym.Wrapper):
         shot = np.asarray(proposal, float) + self.residual_scale * np.asarray(residual, float)
         return np.clip(shot, -1.0, 1.0).astype(np.float32)
 
-    def observation_with(self, observation: np.ndarray, proposal: np.ndarray) -> np.ndarray:
-        """The observation: the multi-shot env's, then the normalised proposal."""
-        return np.concatenate([observation, np.clip(proposal, -1.0, 1.0)]).astype(np.float32)
-
     def observation_of(
         self, target: Any, shots: Sequence[tuple[Any, Any | None]], proposal: np.ndarray
     ) -> np.ndarray:
-        """The observation after ``shots`` (as
-        :meth:`~catapult_env.multishot.YCatapultMultiShotEnv.observation_of`) with the base's
-        normalised ``proposal`` for the next shot."""
-        return self.observation_with(self.env.unwrapped.observation_of(target, shots), proposal)
+        """The observation (the class docstring's) of an episode at ``target`` (x or (x, y),
+        m) after ``shots`` (each the normalised action fired and its landing (x, y) in m, None
+        for a failed launch, as
+        :meth:`~catapult_env.multishot.YCatapultMultiShotEnv.observation_of` takes them), with
+        the base's normalised ``proposal`` for the next shot: what :meth:`step` returns,
+        rebuilt from observable quantities only."""
+        inner = self.env.unwrapped
+        point = np.atleast_1d(np.asarray(target, float))
+        point = np.pad(point, (0, 2 - point.size))
+        misses = np.zeros((inner.max_shots, 2))
+        for row, (_, landing) in zip(misses, shots, strict=False):
+            if landing is not None:
+                miss = (np.asarray(landing, float)[:2] - point) / (MISS_SCALE * inner.hit_radius)
+                row[:] = np.clip(miss, -LANDING_LIMIT, LANDING_LIMIT)
+        parts = [inner.observation_of(target, shots), misses.ravel(), np.clip(proposal, -1, 1)]
+        return np.concatenate(parts).astype(np.float32)
+
+    def _observation(self) -> np.ndarray:
+        inner = self.env.unwrapped
+        fired = [(inner.normalised_action(**s.action), s.landing) for s in self._shots]
+        return self.observation_of(self._target, fired, self._proposal)
 
     def _propose(self) -> None:
         """The base's proposal for the next shot, and its cost."""

@@ -361,7 +361,8 @@ def report(
     stats = {}
     for model in MODELS:
         stats[model] = aggregate(shots, max_shots, model, reps=reps[0])
-        text += f"\n{model_file(model, ENV_ID)} of each run:\n\n"
+        label = model_file(model) if model == "best" else "The final model"
+        text += f"\n{label} of each run:\n\n"
         text += markdown_table(stats[model], budgets)
     algo, seed, hit, miss = choose_shipped(shots, max_shots)
     text += (

@@ -72,6 +72,7 @@ def short_config(algo: str, out: Path, timesteps: int, every: int = 100, **kwarg
 
 # ------------------------------------------------------------------------- hyperparameters
 MULTISHOT_ID = "YCatapultMultiShot-v0"
+RESIDUAL_ID = "YCatapultMultiShotResidual-v0"
 YAML_ENTRIES = [
     (path.stem, env_id)
     for path in sorted(HYPERPARAMS_DIR.glob("*.yml"))
@@ -81,7 +82,7 @@ YAML_ENTRIES = [
 
 def test_every_algorithm_has_its_hyperparameters():
     assert {algo for algo, _ in YAML_ENTRIES} == set(ALGOS)
-    assert {env_id for _, env_id in YAML_ENTRIES} == {ENV_ID, MULTISHOT_ID}
+    assert {env_id for _, env_id in YAML_ENTRIES} == {ENV_ID, MULTISHOT_ID, RESIDUAL_ID}
 
 
 @pytest.mark.parametrize(("algo", "env_id"), YAML_ENTRIES)
