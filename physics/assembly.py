@@ -231,10 +231,11 @@ def stretch_energies(x, edge_nodes, rest_length, axial, tension_only, neo_hookea
     d = x.shape[1]
     g = np.empty(2 * d)
     h = np.empty((2 * d, 2 * d))
+    no_hessian = d < 0  # run-time False: a literal would compile stretch_edge a second time
     for j in range(out.shape[0]):
         out[j] = stretch_edge(
             x, edge_nodes[j, 0], edge_nodes[j, 1], rest_length[j], axial[j], tension_only[j],
-            neo_hookean[j], g, h, False,
+            neo_hookean[j], g, h, no_hessian,
         )  # fmt: skip
 
 
@@ -267,48 +268,20 @@ def _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain, reaction
 
 
 @njit(cache=True)
-def assemble_planar(
-    y,
-    node_dofs,
-    edge_nodes,
-    src_tangents,
-    src_angles,
-    rest_length,
-    axial,
-    tension_only,
-    neo_hookean,
-    stretch_dofs,
-    st_nodes,
-    bend_k,
-    kappa_bar,
-    bend_dofs,
-    joint_ptr,
-    joint_h,
-    joint_h_ptr,
-    moment_edges,
-    moment_values,
-    mass,
-    c,
-    y_tilde,
-    dead,
-    fixed_dofs,
-    constrain,
-    want_jac,
-    ab,
-    offset,
-    half_width,
-    r,
-    tangents,
-    angles,
-    scalars,
-    reactions,
-):
+def assemble_planar(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
+                    scalars, reactions):  # fmt: skip
     """Planar model. Fills ``r``, the band ``ab``, tangents, unwrapped edge angles, ``scalars``
     (twist energy 0; the joints' energy counts as bending) and ``reactions``; returns the
     potential (J).
 
-    ``bend_k`` is EI / l per stencil (N m).
+    ``bend_k`` is EI / l per stencil (N m). The arguments are those of :func:`assembly_kernel`.
     """
+    (node_dofs, _, edge_nodes, rest_length, axial, tension_only, neo_hookean, stretch_dofs,
+     st_nodes, _, _, bend_k, _, kappa_bar, _, bend_dofs, joint_ptr, joint_h,
+     joint_h_ptr) = geometry  # fmt: skip
+    src_tangents, _, _, src_angles = source
+    mass, c, y_tilde, dead, fixed_dofs, constrain, moment_edges, moment_values = system
+    tangents, _, _, angles = out
     x = np.empty((node_dofs.shape[0], 2))
     for n in range(node_dofs.shape[0]):
         x[n, 0] = y[node_dofs[n, 0]]
@@ -451,53 +424,21 @@ def _transport_holonomy(
 
 
 @njit(cache=True)
-def assemble_3d(
-    y,
-    node_dofs,
-    edge_dofs,
-    edge_nodes,
-    src_tangents,
-    src_directors,
-    src_twist,
-    rest_length,
-    axial,
-    tension_only,
-    neo_hookean,
-    stretch_dofs,
-    st_nodes,
-    st_edges,
-    st_signs,
-    bend_k,
-    twist_k,
-    kappa_bar,
-    twist_bar,
-    bend_dofs,
-    joint_ptr,
-    joint_h,
-    joint_h_ptr,
-    mass,
-    c,
-    y_tilde,
-    dead,
-    fixed_dofs,
-    constrain,
-    want_jac,
-    ab,
-    offset,
-    half_width,
-    r,
-    tangents,
-    directors,
-    twist,
-    scalars,
-    reactions,
-):
+def assemble_3d(geometry, source, system, y, want_jac, ab, offset, half_width, r, out, scalars,
+                reactions):  # fmt: skip
     """3-D model. Fills ``r``, the band ``ab``, the transported frames, the reference twists,
     ``scalars`` (the joints' energy, which couples bending and twist, counts as bending) and
     ``reactions``; returns the potential (J).
 
-    ``bend_k`` (n, 2) is EI1 / l, EI2 / l and ``twist_k`` GJ / l per stencil (N m).
+    ``bend_k`` (n, 2) is EI1 / l, EI2 / l and ``twist_k`` GJ / l per stencil (N m). The
+    arguments are those of :func:`assembly_kernel`.
     """
+    (node_dofs, edge_dofs, edge_nodes, rest_length, axial, tension_only, neo_hookean,
+     stretch_dofs, st_nodes, st_edges, st_signs, bend_k, twist_k, kappa_bar, twist_bar, bend_dofs,
+     joint_ptr, joint_h, joint_h_ptr) = geometry  # fmt: skip
+    src_tangents, src_directors, src_twist, _ = source
+    mass, c, y_tilde, dead, fixed_dofs, constrain, _, _ = system
+    tangents, directors, twist, _ = out
     n_nodes = node_dofs.shape[0]
     x = np.empty((n_nodes, 3))
     for n in range(n_nodes):
@@ -601,57 +542,26 @@ def assemble_3d(
     return potential
 
 
-def evaluate_kernel(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
-                    scalars, reactions):  # fmt: skip
-    """Residual, Jacobian and frames of a model at ``y`` (compiled code only; returns the
-    potential, J): :func:`assemble_planar` or :func:`assemble_3d` by the model's kind.
+def assembly_kernel(geometry):
+    """The assembly kernel of a model's kind, :func:`assemble_planar` or :func:`assemble_3d`
+    (by the bending stiffnesses, one column per stencil in a planar model), in Python and in
+    compiled code (where the kernel is chosen as the caller compiles).
 
-    ``geometry`` holds the model's arrays (``physics.model.Model.kernel_geometry``; bending
-    stiffnesses per stencil are one column in a planar model, two in 3-D), ``source`` the frames
-    transported from and ``out`` those at ``y`` (tangents, directors, reference twists, edge
-    angles; the arrays a kind has no use for are empty), ``system`` the term of the Newton
-    system (mass, ``c``, ``y_tilde``, dead load, fixed DOFs, whether to constrain them, end-moment
-    edges and values).
+    ``assembly_kernel(geometry)(geometry, source, system, y, want_jac, ab, offset, half_width,
+    r, out, scalars, reactions)`` fills the residual ``r``, the band ``ab`` (with ``want_jac``),
+    the frames at ``y`` into ``out`` and ``scalars`` and ``reactions``, and returns the
+    potential (J). ``geometry`` holds the model's arrays
+    (``physics.model.Model.kernel_geometry``), ``source`` the frames transported from and
+    ``out`` those at ``y`` (tangents, directors, reference twists, edge angles; the arrays a
+    kind has no use for are empty), ``system`` the term of the Newton system (mass, ``c``,
+    ``y_tilde``, dead load, fixed DOFs, whether to constrain them, end-moment edges and values).
     """
-    raise NotImplementedError("evaluate_kernel is called from compiled code")
+    return assemble_planar if geometry[11].ndim == 1 else assemble_3d
 
 
-@overload(evaluate_kernel)
-def _evaluate_kernel(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
-                     scalars, reactions):  # fmt: skip
-    if geometry[11].ndim == 1:
-
-        def planar(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
-                   scalars, reactions):  # fmt: skip
-            mass, c, y_tilde, dead, fixed, constrain, m_edges, m_values = system
-            g = geometry
-            return assemble_planar(
-                y, g[0], g[2], source[0], source[3], g[3], g[4], g[5], g[6], g[7], g[8], g[11],
-                g[13], g[15], g[16], g[17], g[18], m_edges, m_values, mass, c, y_tilde, dead,
-                fixed, constrain, want_jac, ab, offset, half_width, r, out[0], out[3], scalars,
-                reactions,
-            )  # fmt: skip
-
-        return planar
-
-    def spatial(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
-                scalars, reactions):  # fmt: skip
-        mass, c, y_tilde, dead, fixed, constrain, _, _ = system
-        g = geometry
-        return assemble_3d(
-            y, g[0], g[1], g[2], source[0], source[1], source[2], g[3], g[4], g[5], g[6], g[7],
-            g[8], g[9], g[10], g[11], g[12], g[13], g[14], g[15], g[16], g[17], g[18], mass, c,
-            y_tilde, dead, fixed, constrain, want_jac, ab, offset, half_width, r, out[0], out[1],
-            out[2], scalars, reactions,
-        )  # fmt: skip
-
-    return spatial
-
-
-@njit(cache=True)
-def evaluate_once(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
-                  scalars, reactions):  # fmt: skip
-    """:func:`evaluate_kernel`, callable from Python."""
-    return evaluate_kernel(
-        geometry, source, system, y, want_jac, ab, offset, half_width, r, out, scalars, reactions
-    )
+@overload(assembly_kernel)
+def _assembly_kernel(geometry):
+    # The same choice on the types: the kernel is a constant the caller calls directly. (A
+    # compiled function in between would link and optimise the whole assembly once more.)
+    kernel = assembly_kernel(geometry)
+    return lambda geometry: kernel

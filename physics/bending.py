@@ -45,7 +45,7 @@ def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
     return 0.5 * k * dk * dk
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def planar_curvature_terms(xa, xb, xc, gk, hess, work, want_hess):
     """The curvature ``kappa = 2 tan(phi / 2)`` of a planar stencil, returned; fills ``gk`` (6)
     with its gradient and, if ``want_hess``, ``hess`` (6 x 6) with its Hessian.
@@ -130,40 +130,41 @@ def planar_curvature(x, st_nodes, out):
 # the hot loop); the second-derivative accumulators are one (7, 3, 3) array indexed directly.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _row(a, i):
     """Row ``i`` of an (n, 3) array as a 3-tuple."""
     return (a[i, 0], a[i, 1], a[i, 2])
 
 
-@njit(cache=True, inline="always")
-def _outer_add(m, blk, c, a, b):
-    """m[blk] += c a b^T."""
+@njit(cache=True)
+def _outer_add(m, c, a, b):
+    """m += c a b^T (m 3 x 3)."""
     for i in range(3):
         for j in range(3):
-            m[blk, i, j] += c * a[i] * b[j]
+            m[i, j] += c * a[i] * b[j]
 
 
-@njit(cache=True, inline="always")
-def _crossmat_add(m, blk, c, v):
-    """m[blk] += c [v]_x (the matrix of v x .)."""
-    m[blk, 0, 1] -= c * v[2]
-    m[blk, 0, 2] += c * v[1]
-    m[blk, 1, 0] += c * v[2]
-    m[blk, 1, 2] -= c * v[0]
-    m[blk, 2, 0] -= c * v[1]
-    m[blk, 2, 1] += c * v[0]
+@njit(cache=True)
+def _crossmat_add(m, c, v):
+    """m += c [v]_x (the matrix of v x .; m 3 x 3)."""
+    m[0, 1] -= c * v[2]
+    m[0, 2] += c * v[1]
+    m[1, 0] += c * v[2]
+    m[1, 2] -= c * v[0]
+    m[2, 0] -= c * v[1]
+    m[2, 1] += c * v[0]
 
 
-@njit(cache=True, inline="always")
-def _eye_add(m, blk, c):
+@njit(cache=True)
+def _eye_add(m, c):
+    """m += c I (m 3 x 3)."""
     for i in range(3):
-        m[blk, i, i] += c
+        m[i, i] += c
 
 
 @njit(cache=True)
@@ -185,11 +186,11 @@ def _assemble_edge_blocks(acc, out):
 
 
 @njit(cache=True)
-def _edge_theta_column(acc, blk, out, col):
-    """Node-space column for a mixed (edge vector, theta) second derivative, from the
-    (edge e, edge f) vectors in ``acc[blk, 0]`` and ``acc[blk, 1]``."""
+def _edge_theta_column(vectors, out, col):
+    """Node-space column (and row) ``col`` for a mixed (edge vector, theta) second derivative,
+    from the (edge e, edge f) vectors ``vectors[0]`` and ``vectors[1]``."""
     for i in range(3):
-        de, df = acc[blk, 0, i], acc[blk, 1, i]
+        de, df = vectors[0, i], vectors[1, i]
         out[i, col] = -de
         out[3 + i, col] = de - df
         out[6 + i, col] = df
@@ -223,18 +224,18 @@ def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, c, grad, acc, wa
     if not want_hess:
         return
     ne2, nf2, nef = ne * ne, nf * nf, ne * nf
-    _outer_add(acc, 0, c * 2.0 * kappa / ne2, tt, tt)
-    _outer_add(acc, 0, -c / ne2, a, tt)
-    _outer_add(acc, 0, -c / ne2, tt, a)
-    _eye_add(acc, 0, -c * kappa / (chi * ne2))
-    _outer_add(acc, 0, c * kappa / (chi * ne2), te, te)
-    _outer_add(acc, 0, c * 0.5 / ne2, kb, sde)
-    _outer_add(acc, 3, c * 2.0 * kappa / nf2, tt, tt)
-    _outer_add(acc, 3, c / nf2, b, tt)
-    _outer_add(acc, 3, c / nf2, tt, b)
-    _eye_add(acc, 3, -c * kappa / (chi * nf2))
-    _outer_add(acc, 3, c * kappa / (chi * nf2), tf, tf)
-    _outer_add(acc, 3, c * 0.5 / nf2, kb, sdf)
+    _outer_add(acc[0], c * 2.0 * kappa / ne2, tt, tt)
+    _outer_add(acc[0], -c / ne2, a, tt)
+    _outer_add(acc[0], -c / ne2, tt, a)
+    _eye_add(acc[0], -c * kappa / (chi * ne2))
+    _outer_add(acc[0], c * kappa / (chi * ne2), te, te)
+    _outer_add(acc[0], c * 0.5 / ne2, kb, sde)
+    _outer_add(acc[3], c * 2.0 * kappa / nf2, tt, tt)
+    _outer_add(acc[3], c / nf2, b, tt)
+    _outer_add(acc[3], c / nf2, tt, b)
+    _eye_add(acc[3], -c * kappa / (chi * nf2))
+    _outer_add(acc[3], c * kappa / (chi * nf2), tf, tf)
+    _outer_add(acc[3], c * 0.5 / nf2, kb, sdf)
     # the cross block (1) and its transpose (2)
     cc = c / nef
     ck = -c * kappa / (chi * nef)
@@ -246,8 +247,8 @@ def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, c, grad, acc, wa
             acc[2, j, i] += v
         acc[1, i, i] += ck
         acc[2, i, i] += ck
-    _crossmat_add(acc, 1, -cc, dt_)  # [v]_x^T = -[v]_x
-    _crossmat_add(acc, 2, cc, dt_)
+    _crossmat_add(acc[1], -cc, dt_)  # [v]_x^T = -[v]_x
+    _crossmat_add(acc[2], cc, dt_)
     acc[4, 0, 0] += -0.5 * c * dot3(kb, sde)
     acc[4, 1, 1] += -0.5 * c * dot3(kb, sdf)
     for col in range(2):
@@ -273,16 +274,16 @@ def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc, want_hess):
     if not want_hess:
         return
     ce, cf, cef = -0.5 * c / (ne * ne), 0.5 * c / (nf * nf), 0.5 * c / (ne * nf)
-    _outer_add(acc, 0, ce, kb, te)
-    _outer_add(acc, 0, ce, kb, tt)
-    _crossmat_add(acc, 0, 2.0 * ce / chi, tf)
-    _crossmat_add(acc, 3, 2.0 * cf / chi, te)
-    _outer_add(acc, 3, -cf, kb, tf)
-    _outer_add(acc, 3, -cf, kb, tt)
-    _crossmat_add(acc, 1, 2.0 * cef / chi, te)
-    _outer_add(acc, 1, -cef, kb, tt)
-    _crossmat_add(acc, 2, -2.0 * cef / chi, tf)
-    _outer_add(acc, 2, -cef, kb, tt)
+    _outer_add(acc[0], ce, kb, te)
+    _outer_add(acc[0], ce, kb, tt)
+    _crossmat_add(acc[0], 2.0 * ce / chi, tf)
+    _crossmat_add(acc[3], 2.0 * cf / chi, te)
+    _outer_add(acc[3], -cf, kb, tf)
+    _outer_add(acc[3], -cf, kb, tt)
+    _crossmat_add(acc[1], 2.0 * cef / chi, te)
+    _outer_add(acc[1], -cef, kb, tt)
+    _crossmat_add(acc[2], -2.0 * cef / chi, tf)
+    _outer_add(acc[2], -cef, kb, tt)
 
 
 @njit(cache=True)
@@ -295,11 +296,11 @@ def _second_derivatives(acc, hess):
             hess[j, i] = 0.0
     hess[9, 9] = acc[4, 0, 0]
     hess[10, 10] = acc[4, 1, 1]
-    _edge_theta_column(acc, 5, hess, 9)
-    _edge_theta_column(acc, 6, hess, 10)
+    for col in range(9, 11):  # theta_e's vectors in acc[5], theta_f's in acc[6]
+        _edge_theta_column(acc[col - 4], hess, col)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _geometry(xa, xb, xc):
     """Unit tangents ``te``, ``tf``, curvature binormal ``kb``, ``tt = (te + tf) / chi`` and
     ``|e|, |f|, chi = 1 + te . tf`` of a stencil (points as 3-tuples)."""
@@ -316,7 +317,7 @@ def _geometry(xa, xb, xc):
     return te, tf, kb, tt, ne, nf, chi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _curvatures(kb, m1e, m2e, m1f, m2f, sa, sb):
     """Material curvatures ``(kappa1, kappa2)`` from the curvature binormal."""
     kappa1 = 0.5 * (sa * dot3(kb, m2e) + sb * dot3(kb, m2f))

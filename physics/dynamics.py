@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 from scipy.optimize import brentq
 
-from physics.assembly import evaluate_kernel
+from physics.assembly import assembly_kernel
 from physics.banded import BandMatrix
 from physics.errors import ConvergenceError
 from physics.model import Model
@@ -252,10 +252,10 @@ def _backward_euler(state: RodState, h: float, model: Model):
 def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, force, frames, q, v, a):
     """A time step in compiled code: Newton's solve (:func:`physics.newton._newton` on its
     arguments ``newton``), the finish of the scheme ``code`` (:class:`ImplicitEuler` 0,
-    :class:`ImplicitMidpoint` 1, :class:`Newmark` 2) and, with ``forces``, the elastic
-    forces ``-grad E`` (no loads, no inertia, fixed DOFs kept) into ``force`` and the
-    frames at the new state into ``frames``; the new state's coordinates, rates and
-    accelerations into ``q, v, a``. Returns what ``_newton`` returned.
+    :class:`ImplicitMidpoint` 1, :class:`Newmark` 2; none for -1, a static solve) and, with
+    ``forces``, the elastic forces ``-grad E`` (no loads, no inertia, fixed DOFs kept) into
+    ``force`` and the frames at the new state into ``frames``; the new state's coordinates,
+    rates and accelerations into ``q, v, a``. Returns what ``_newton`` returned.
 
     Compiled code called from Python here returns no arrays: boxing one runs Python code, where
     a signal handler's exception (a time limit) would be lost inside the call.
@@ -267,17 +267,26 @@ def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, force, fr
         _euler_finish(y, q0, v0, dt, fixed, q, v, a)
     elif code == 1:
         _midpoint_finish(y, q0, v0, dt, fixed, q, v, a)
-    else:
+    elif code == 2:
         _newmark_finish(y, q0, v0, a0, dt, fixed, q, v, a)
     if forces and returned[0] == 0:
         geometry, source, system, band, buffers = newton[:3] + newton[8:]
         off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
         elastic = (system[0], 0.0, q, no_load, system[4], off, system[6], system[7])
-        evaluate_kernel(geometry, source, elastic, q, off, band[0], band[1], band[2], force,
-                        frames, buffers[4][1], buffers[5][1])  # fmt: skip
+        assembly_kernel(geometry)(geometry, source, elastic, q, off, band[0], band[1], band[2],
+                                  force, frames, buffers[4][1], buffers[5][1])  # fmt: skip
         for i in range(force.shape[0]):
             force[i] = -force[i]
     return returned
+
+
+def static_solve(model: Model, arguments: tuple) -> tuple:
+    """:func:`_step_kernel` without a scheme: Newton's solve alone on ``arguments`` (of
+    :func:`~physics.newton.newton_arguments`), for :func:`~physics.newton.newton_solve`; what
+    ``_newton`` returned. One compiled call for both: each compiles the assembly again."""
+    none = _NO_ACCELERATIONS
+    return _step_kernel(-1, 0.0, none, none, none, model.fixed, arguments, False, none, none,
+                        model.new_frames(), none, none, none)  # fmt: skip
 
 
 # The schemes' arithmetic, one compiled pass over the DOFs each (``fixed``: the model's mask).

@@ -430,10 +430,12 @@ def _dense_root(block, h, i, offset, lo, hi):
 def _landing(block, h, ground):
     """``x`` in (0, 1] of the step's downward crossing of the ground. A step from the ground
     (only the first, of a rising release) crosses it after its apex: the search starts there."""
+    # the components (z 2, v_z 5) as run-time integers: literals would compile _dense_root
+    # once for each
     lo = 0.0
     if block[2] <= ground:
-        lo = _dense_root(block, h, 5, 0.0, 0.0, 1.0)  # the apex: v_z falls through 0
-    return _dense_root(block, h, 2, ground, lo, 1.0)
+        lo = _dense_root(block, h, np.int64(5), 0.0, 0.0, 1.0)  # the apex: v_z falls through 0
+    return _dense_root(block, h, np.int64(2), ground, lo, 1.0)
 
 
 @njit(cache=True)

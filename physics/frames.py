@@ -20,12 +20,12 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def dot3(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def cross3(a, b):
     out = np.empty(3)
     out[0] = a[1] * b[2] - a[2] * b[1]

@@ -32,7 +32,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, reverse_cuthill_mckee
 
 from physics import bending, frames
-from physics.assembly import evaluate_once, stretch_energies
+from physics.assembly import assembly_kernel, stretch_energies
 from physics.banded import BandMatrix
 from physics.joints import build_joint_springs
 from physics.network import RodNetwork
@@ -603,8 +603,9 @@ class Model:
         r = np.empty(self.n_dofs)
         scalars = np.empty(4)
         reactions = np.empty(len(self._fixed_dofs))
-        potential = evaluate_once(
-            self.kernel_geometry(),
+        geometry = self.kernel_geometry()
+        potential = assembly_kernel(geometry)(
+            geometry,
             self.frames_of(source),
             system,
             y,
@@ -623,7 +624,7 @@ class Model:
         return Evaluation(r, potential, jacobian, *out, scalars[:3], inertia, reactions)
 
     def kernel_geometry(self) -> tuple:
-        """The model's arrays in the order of :func:`physics.assembly.evaluate_kernel`."""
+        """The model's arrays in the order of :func:`physics.assembly.assembly_kernel`."""
         return (
             self.node_dofs,
             self.edge_dofs,

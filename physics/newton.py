@@ -13,7 +13,7 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-from physics.assembly import evaluate_kernel
+from physics.assembly import assembly_kernel
 from physics.banded import LAPACK, BandMatrix, band_factor, band_solve
 from physics.model import Evaluation, Model
 from physics.state import RodState
@@ -154,8 +154,12 @@ def newton_solve(
     With a ``control`` the pulling force is an unknown too (a bordered system); its
     ``multiplier`` is updated in place.
     """
+    from physics.dynamics import static_solve  # the time step's compiled call (dynamics
+    # imports this module)
+
     arguments = newton_arguments(model, system, y0, jacobian, options, control, reuse)
-    return newton_result(model, system, jacobian, control, _newton(*arguments), arguments)
+    returned = static_solve(model, arguments)
+    return newton_result(model, system, jacobian, control, returned, arguments)
 
 
 def newton_arguments(
@@ -295,7 +299,9 @@ MESSAGES = (
 )
 
 
-@njit(cache=True)
+# Inlined into its one caller, the time step's compiled call (which static solves make too):
+# every compiled function that reaches the assembly links and optimises all of it again.
+@njit(cache=True, inline="always")
 def _newton(geometry, source, system, scales, controls, multiplier, settings, lapack, band,
             buffers):  # fmt: skip
     """The iteration of :func:`newton_solve` on double buffers (``k`` and ``1 - k``: the
@@ -372,7 +378,7 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
     return 6, max_iter, r_norm, multiplier, k, potential, True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # as _newton
 def _evaluate(geometry, source, system, controls, multiplier, band, buffers, k, want_jac):
     """Evaluate buffer ``k``'s iterate (with the pulling force of the current multiplier);
     returns ``(potential, multiplier)``."""
@@ -384,8 +390,9 @@ def _evaluate(geometry, source, system, controls, multiplier, band, buffers, k, 
     ab, offset, half_width = band[0], band[1], band[2]
     ys, rs, frames, scalars, reactions = buffers[0], buffers[1], buffers[3], buffers[4], buffers[5]
     buffers[7][1 if want_jac else 0] += 1
-    potential = evaluate_kernel(geometry, source, system, ys[k], want_jac, ab, offset,
-                                half_width, rs[k], frames[k], scalars[k], reactions[k])  # fmt: skip
+    kernel = assembly_kernel(geometry)
+    potential = kernel(geometry, source, system, ys[k], want_jac, ab, offset, half_width, rs[k],
+                       frames[k], scalars[k], reactions[k])  # fmt: skip
     return potential, multiplier
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def stretch_edge(x, a, b, rest_length, axial_stiffness, tension_only, neo_hookean, grad, hess,
                  want_hess):  # fmt: skip
     """Energy (J) of the edge from node ``a`` to node ``b`` of positions ``x`` (n, d); fills
