@@ -28,10 +28,11 @@ from physics.bending import (
     planar_curvature_terms,
 )
 from physics.frames import material_frames, reference_twist, transport_frames
+from physics.jit import compiled_only
 from physics.stretching import stretch_edge
 
 
-@njit(cache=True)
+@compiled_only
 def _scatter(r, ab, offset, want_jac, dofs, g, h):
     m = dofs.shape[0]
     for p in range(m):
@@ -43,7 +44,7 @@ def _scatter(r, ab, offset, want_jac, dofs, g, h):
                 ab[offset + i - j, j] += h[p, q]
 
 
-@njit(cache=True)
+@compiled_only
 def _scatter_block(ab, offset, rows, cols, h):
     """Add ``h`` to the Jacobian at the DOFs ``rows`` x ``cols``."""
     for p in range(rows.shape[0]):
@@ -53,7 +54,7 @@ def _scatter_block(ab, offset, rows, cols, h):
             ab[offset + i - j, j] += h[p, q]
 
 
-@njit(cache=True)
+@compiled_only
 def _joints_planar(
     x, st_nodes, kappa_bar, bend_dofs, joint_ptr, joint_h, joint_h_ptr, r, ab, offset, want_jac
 ):
@@ -93,7 +94,7 @@ def _joints_planar(
     return energy
 
 
-@njit(cache=True)
+@compiled_only
 def _joints_3d(
     x,
     theta,
@@ -188,7 +189,7 @@ def _joints_3d(
     return energy
 
 
-@njit(cache=True)
+@compiled_only
 def _stretch_all(
     x,
     edge_nodes,
@@ -239,7 +240,7 @@ def stretch_energies(x, edge_nodes, rest_length, axial, tension_only, neo_hookea
         )  # fmt: skip
 
 
-@njit(cache=True)
+@compiled_only
 def _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac, scalars):
     """Add ``c M (y - y_tilde) - f_dead``; return its part of the potential."""
     potential = 0.0
@@ -256,7 +257,7 @@ def _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac, scala
     return potential
 
 
-@njit(cache=True)
+@compiled_only
 def _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain, reactions):
     for k in range(fixed_dofs.shape[0]):
         reactions[k] = r[fixed_dofs[k]]
@@ -350,7 +351,7 @@ def assemble_planar(geometry, source, system, y, want_jac, ab, offset, half_widt
     return potential
 
 
-@njit(cache=True)
+@compiled_only
 def _end_moments(
     x, edge_nodes, node_dofs, angles, moment_edges, moment_values, r, ab, offset, want_jac
 ):
@@ -383,7 +384,7 @@ def _end_moments(
     return potential
 
 
-@njit(cache=True)
+@compiled_only
 def _transport_holonomy(
     x, edge_nodes, edge_dofs, node_dofs, src_tangents, tangents, ab, offset, half_width
 ):

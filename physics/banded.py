@@ -13,6 +13,8 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import get_cython_function_address, intrinsic
 
+from physics.jit import compiled_only
+
 #: The addresses of (dgbtrf, dgbtrs): banded LU factorisation with partial pivoting, and its
 #: back substitution, as SciPy links them (``scipy.linalg.cython_lapack``). Compiled code takes
 #: them as arguments (integers, cheap to pass; numba's cache cannot keep an address held in a
@@ -82,7 +84,7 @@ class SingularMatrixError(ArithmeticError):
     """The Newton matrix is singular (an unconstrained rigid motion or a mechanism)."""
 
 
-@njit(cache=True)
+@compiled_only
 def impose_fixed(ab, offset, half_width, fixed_dofs, rhs):
     """Replace the rows and columns of fixed DOFs by identity rows; zero their residual."""
     n = ab.shape[1]

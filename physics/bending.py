@@ -26,9 +26,10 @@ import numpy as np
 from numba import njit
 
 from physics.frames import dot3
+from physics.jit import compiled_only
 
 
-@njit(cache=True)
+@compiled_only
 def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
     """Planar bending of one stencil: energy (J); fills gradient (6) and Hessian (6 x 6).
 
@@ -130,18 +131,18 @@ def planar_curvature(x, st_nodes, out):
 # the hot loop); the second-derivative accumulators are one (7, 3, 3) array indexed directly.
 
 
-@njit(cache=True)
+@compiled_only
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True)
+@compiled_only
 def _row(a, i):
     """Row ``i`` of an (n, 3) array as a 3-tuple."""
     return (a[i, 0], a[i, 1], a[i, 2])
 
 
-@njit(cache=True)
+@compiled_only
 def _outer_add(m, c, a, b):
     """m += c a b^T (m 3 x 3)."""
     for i in range(3):
@@ -149,7 +150,7 @@ def _outer_add(m, c, a, b):
             m[i, j] += c * a[i] * b[j]
 
 
-@njit(cache=True)
+@compiled_only
 def _crossmat_add(m, c, v):
     """m += c [v]_x (the matrix of v x .; m 3 x 3)."""
     m[0, 1] -= c * v[2]
@@ -160,14 +161,14 @@ def _crossmat_add(m, c, v):
     m[2, 1] += c * v[0]
 
 
-@njit(cache=True)
+@compiled_only
 def _eye_add(m, c):
     """m += c I (m 3 x 3)."""
     for i in range(3):
         m[i, i] += c
 
 
-@njit(cache=True)
+@compiled_only
 def _assemble_edge_blocks(acc, out):
     """Node-space 9 x 9 Hessian from its edge-space blocks ``acc[0:4]`` = ee, ef, fe, ff
     (e = x1 - x0, f = x2 - x1)."""
@@ -185,7 +186,7 @@ def _assemble_edge_blocks(acc, out):
             out[6 + i, 6 + j] = ff
 
 
-@njit(cache=True)
+@compiled_only
 def _edge_theta_column(vectors, out, col):
     """Node-space column (and row) ``col`` for a mixed (edge vector, theta) second derivative,
     from the (edge e, edge f) vectors ``vectors[0]`` and ``vectors[1]``."""
@@ -199,7 +200,7 @@ def _edge_theta_column(vectors, out, col):
         out[col, 6 + i] = out[6 + i, col]
 
 
-@njit(cache=True)
+@compiled_only
 def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, c, grad, acc, want_hess):
     """One material curvature ``kappa = kb . (sde + sdf) / 2``: gradient and second derivatives.
 
@@ -261,7 +262,7 @@ def _kappa_terms(te, tf, ne, nf, chi, kb, tt, sde, sdf, qe, qf, c, grad, acc, wa
             acc[5 + col, 1, i] += c * (kq * tt[i] + cross_f[i] / chi) / nf
 
 
-@njit(cache=True)
+@compiled_only
 def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc, want_hess):
     """Gradient of the twist; adds (if ``want_hess``) ``c`` times its Jacobian to the
     edge-block accumulators."""
@@ -286,7 +287,7 @@ def _twist_terms(te, tf, ne, nf, chi, kb, tt, c, grad, acc, want_hess):
     _outer_add(acc[2], -cef, kb, tt)
 
 
-@njit(cache=True)
+@compiled_only
 def _second_derivatives(acc, hess):
     """The stencil's weighted second-derivative matrix (11 x 11) from its accumulators."""
     _assemble_edge_blocks(acc, hess)
@@ -300,7 +301,7 @@ def _second_derivatives(acc, hess):
         _edge_theta_column(acc[col - 4], hess, col)
 
 
-@njit(cache=True)
+@compiled_only
 def _geometry(xa, xb, xc):
     """Unit tangents ``te``, ``tf``, curvature binormal ``kb``, ``tt = (te + tf) / chi`` and
     ``|e|, |f|, chi = 1 + te . tf`` of a stencil (points as 3-tuples)."""
@@ -317,7 +318,7 @@ def _geometry(xa, xb, xc):
     return te, tf, kb, tt, ne, nf, chi
 
 
-@njit(cache=True)
+@compiled_only
 def _curvatures(kb, m1e, m2e, m1f, m2f, sa, sb):
     """Material curvatures ``(kappa1, kappa2)`` from the curvature binormal."""
     kappa1 = 0.5 * (sa * dot3(kb, m2e) + sb * dot3(kb, m2f))
@@ -325,7 +326,7 @@ def _curvatures(kb, m1e, m2e, m1f, m2f, sa, sb):
     return kappa1, kappa2
 
 
-@njit(cache=True)
+@compiled_only
 def _derivatives(geometry, m1e, m2e, m1f, m2f, sa, sb, c1, c2, ct, g1, g2, gt, hess, acc,
                  want_hess):  # fmt: skip
     """Gradients ``g1, g2, gt`` (11 each) of kappa1, kappa2 and the twist and, if
@@ -355,7 +356,7 @@ def _derivatives(geometry, m1e, m2e, m1f, m2f, sa, sb, c1, c2, ct, g1, g2, gt, h
                     hess[r, col] *= sg
 
 
-@njit(cache=True)
+@compiled_only
 def bend_twist_stencil(
     xa, xb, xc, m1e, m2e, m1f, m2f, sa, sb, tau, k1, k2, kt, kbar1, kbar2, tbar, grad, hess,
     g1, g2, gt, acc, want_hess=True,
@@ -384,7 +385,7 @@ def bend_twist_stencil(
     return 0.5 * (k1 * d1 * d1 + k2 * d2 * d2), 0.5 * kt * dtau * dtau
 
 
-@njit(cache=True)
+@compiled_only
 def bend_twist_measures(xa, xb, xc, m1e, m2e, m1f, m2f, sa, sb):
     """The material curvatures ``(kappa1, kappa2)`` of one 3-D stencil (3-tuple arguments)."""
     return _curvatures(_geometry(xa, xb, xc)[2], m1e, m2e, m1f, m2f, sa, sb)

@@ -34,6 +34,7 @@ from scipy.optimize import brentq
 from physics.assembly import assembly_kernel
 from physics.banded import BandMatrix
 from physics.errors import ConvergenceError
+from physics.jit import compiled_only
 from physics.model import Model
 from physics.newton import (
     DEFAULT_NEWTON,
@@ -303,7 +304,7 @@ def _backward_euler_system(q, v, h, gamma, fixed, y_tilde, y0):
     return c
 
 
-@njit(cache=True)
+@compiled_only
 def _euler_finish(y, q0, v0, dt, fixed, q, v, a):
     """``q1 = y``, ``v1 = (q1 - q0) / dt`` (zero on fixed DOFs), ``a1 = (v1 - v0) / dt``."""
     for i in range(y.shape[0]):
@@ -312,7 +313,7 @@ def _euler_finish(y, q0, v0, dt, fixed, q, v, a):
         a[i] = (v[i] - v0[i]) / dt
 
 
-@njit(cache=True)
+@compiled_only
 def _midpoint_finish(y, q0, v0, dt, fixed, q, v, a):
     """``q1 = 2 y - q0``, ``v1 = 2 (y - q0) / (dt / 2) - v0`` (q0 and zero on fixed DOFs),
     ``a1 = (v1 - v0) / dt``."""
@@ -337,7 +338,7 @@ def _newmark_system(q, v, a0, dt, gamma, fixed, y_tilde, y0):
     return c
 
 
-@njit(cache=True)
+@compiled_only
 def _newmark_finish(y, q0, v0, a0, dt, fixed, q, v, a):
     """``q1 = y``, ``a1 = 4 (q1 - q0 - dt v0) / dt^2 - a0``, ``v1 = v0 + dt (a0 + a1) / 2``
     (both zero on fixed DOFs)."""

@@ -20,6 +20,7 @@ from numba import njit
 from scipy.integrate import RK45
 
 from physics.errors import SolverError
+from physics.jit import compiled_only
 from physics.model import STANDARD_GRAVITY
 from physics.validation import (
     check_finite,
@@ -311,7 +312,7 @@ def _flow(y, k, g, wind, d_par, out):
         out[6 + 5 * m + j] = -k * (speed * duz + uz * along) - dk * speed * uz
 
 
-@njit(cache=True)
+@compiled_only
 def _initial_step(y0, f0, k, g, wind, d_par, t_bound, rtol, atol, work):
     """scipy's ``select_initial_step`` (Hairer, Norsett and Wanner, II.4) for an order-4
     error estimate; ``work`` is scratch."""
@@ -359,7 +360,7 @@ def _rk_step(y, h, k, g, wind, d_par, stages, y_new, work):
     _flow(y_new, k, g, wind, d_par, stages[n_stages])
 
 
-@njit(cache=True)
+@compiled_only
 def _error_norm(y, y_new, h, stages, rtol, atol):
     """RMS norm of the step's error estimate ``h sum_j E_j k_j`` over the scale ``atol + rtol
     max(|y|, |y_new|)``."""
@@ -373,7 +374,7 @@ def _error_norm(y, y_new, h, stages, rtol, atol):
     return math.sqrt(total / y.size)
 
 
-@njit(cache=True)
+@compiled_only
 def _dense_block(y, stages, block):
     """The step's dense output from ``y``: ``block = [y, q_0, q_1, q_2, q_3]`` (5 n) with
     ``q_c = stages^T P[:, c]``."""
@@ -387,7 +388,7 @@ def _dense_block(y, stages, block):
             block[(c + 1) * n + i] = total
 
 
-@njit(cache=True)
+@compiled_only
 def _dense(block, h, x, out):
     """The quartic dense output ``y + h sum_c q_c x^(c+1)`` of ``block`` at ``x`` in [0, 1]
     (the step's start to its end)."""
@@ -397,7 +398,7 @@ def _dense(block, h, x, out):
         out[i] = block[i] + h * x * (q0 + x * (q1 + x * (q2 + x * q3)))
 
 
-@njit(cache=True)
+@compiled_only
 def _dense_root(block, h, i, offset, lo, hi):
     """``x`` in [lo, hi] where component ``i`` of the dense output equals ``offset``, given
     that it is above at ``lo`` and not above at ``hi``: Newton's method on the polynomial,
@@ -426,7 +427,7 @@ def _dense_root(block, h, i, offset, lo, hi):
     return x
 
 
-@njit(cache=True)
+@compiled_only
 def _landing(block, h, ground):
     """``x`` in (0, 1] of the step's downward crossing of the ground. A step from the ground
     (only the first, of a rising release) crosses it after its apex: the search starts there."""
@@ -501,7 +502,7 @@ def _integrate(y0, k, g, wind, d_par, ground, t_max, rtol, atol, samples):
     return _LANDED, t, y_new, times, states, steps
 
 
-@njit(cache=True)
+@compiled_only
 def _grown(a):
     """``a`` with twice as many rows, the new ones unset."""
     grown = np.empty((2 * a.shape[0], a.shape[1]))
@@ -511,7 +512,7 @@ def _grown(a):
     return grown
 
 
-@njit(cache=True)
+@compiled_only
 def _samples(spans, blocks, steps, t_end, y_end, samples):
     """``samples`` times evenly from 0 to ``t_end`` (s) and the states there, on the dense
     output of the ``steps`` recorded steps, ending at ``y_end``."""

@@ -19,13 +19,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from physics.jit import compiled_only
 
-@njit(cache=True)
+
+@compiled_only
 def dot3(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True)
+@compiled_only
 def cross3(a, b):
     out = np.empty(3)
     out[0] = a[1] * b[2] - a[2] * b[1]

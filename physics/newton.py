@@ -15,6 +15,7 @@ from numba import njit
 
 from physics.assembly import assembly_kernel
 from physics.banded import LAPACK, BandMatrix, band_factor, band_solve
+from physics.jit import compiled_only
 from physics.model import Evaluation, Model
 from physics.state import RodState
 
@@ -396,7 +397,7 @@ def _evaluate(geometry, source, system, controls, multiplier, band, buffers, k, 
     return potential, multiplier
 
 
-@njit(cache=True)
+@compiled_only
 def _correction(controls, lapack, band, buffers, k, factorise):
     """The Newton correction at buffer ``k``'s iterate into its ``dys`` row, with the matrix
     assembled in the band (factorised now) or with the band's factors (the simplified
@@ -427,7 +428,7 @@ def _correction(controls, lapack, band, buffers, k, factorise):
     return True, d_lam
 
 
-@njit(cache=True)
+@compiled_only
 def _tolerance(scales, system, buffers, k):
     """``(residual tolerance, round-off level)`` (N) at buffer ``k``'s iterate.
 
@@ -468,7 +469,7 @@ def _tolerance(scales, system, buffers, k):
     return max(rtol * np.sqrt(total), floor), floor
 
 
-@njit(cache=True)
+@compiled_only
 def _chord_pays(dy_max: float, prev_dy: float, x_tol: float) -> bool:
     """Whether chord steps (the same factors) should go on after a correction of ``dy_max``
     that followed one of ``prev_dy``: while they contract at least tenfold and, at that rate,
@@ -493,12 +494,12 @@ def _converged(r_norm, dy_max, prev_dy, x_tol, r_tol, round_off) -> bool:
     return dy_max <= x_tol or (r_norm <= round_off and 2.0 * dy_max > prev_dy)
 
 
-@njit(cache=True)
+@compiled_only
 def _norm(v) -> float:
     return np.sqrt(v @ v)
 
 
-@njit(cache=True)
+@compiled_only
 def _max_abs(v) -> float:
     """``max |v_i|`` (0 for an empty ``v``; NaN if any is)."""
     out = 0.0

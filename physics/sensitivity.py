@@ -69,6 +69,7 @@ from numba import njit
 
 from physics.banded import LAPACK, SingularMatrixError, band_factor, band_solve
 from physics.dynamics import TimeStepper
+from physics.jit import compiled_only
 from physics.model import Model
 from physics.state import RodState
 
@@ -394,7 +395,7 @@ def _step_kernel(code, dt, coefficients, geometry, states, lapack, band, d_old, 
     return 0
 
 
-@njit(cache=True)
+@compiled_only
 def _update(code, dt, dq, dv, da, dy, dq1, dv1, da1):
     """The schemes' end-of-step formulas, linearised (see physics/dynamics.py), into ``dq1,
     dv1, da1`` (``code``: as :func:`_step_kernel`)."""
@@ -514,7 +515,7 @@ def _add_twist(edge_dofs, free_twist, angles, out):
                 out[edge_dofs[e], j] += angles[e, j]
 
 
-@njit(cache=True)
+@compiled_only
 def _subtract_twist_columns(ab, half_width, edge_dofs, free_twist, inertia, angles, out):
     """Subtracts ``(A - diag(inertia)) psi`` from ``out`` (n, k), ``psi`` the per-edge
     ``angles`` (n_edges, k) on the free twist DOFs (:meth:`StepSensitivity.twist_vector`): the
