@@ -240,6 +240,7 @@ class Newmark(TimeStepper):
 
 
 _NO_ACCELERATIONS = np.zeros(0)
+_NO_FRAMES = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))  # as Model.new_frames
 
 
 def _backward_euler(state: RodState, h: float, model: Model):
@@ -284,10 +285,11 @@ def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, force, fr
 def static_solve(model: Model, arguments: tuple) -> tuple:
     """:func:`_step_kernel` without a scheme: Newton's solve alone on ``arguments`` (of
     :func:`~physics.newton.newton_arguments`), for :func:`~physics.newton.newton_solve`; what
-    ``_newton`` returned. One compiled call for both: each compiles the assembly again."""
+    ``_newton`` returned. Static solves and time steps share the one compiled call: each
+    compiled function that Python calls links and optimises the whole assembly again."""
     none = _NO_ACCELERATIONS
     return _step_kernel(-1, 0.0, none, none, none, model.fixed, arguments, False, none, none,
-                        model.new_frames(), none, none, none)  # fmt: skip
+                        _NO_FRAMES, none, none, none)  # fmt: skip
 
 
 # The schemes' arithmetic, one compiled pass over the DOFs each (``fixed``: the model's mask).

@@ -1,8 +1,9 @@
 """Newton-Raphson with full, watched steps, for statics and implicit time steps.
 
-The iteration runs compiled (:func:`_newton`, numba), with the model's assembly kernel and
-LAPACK's banded LU called from inside, so no Python runs per iteration; :func:`newton_solve` is
-its front.
+The iteration runs compiled (:func:`_newton`, numba, inside the time step's compiled call
+:func:`physics.dynamics._step_kernel`, which static solves make without a scheme), with the
+model's assembly kernel and LAPACK's banded LU called from inside, so no Python runs per
+iteration; :func:`newton_solve` is its front.
 """
 
 from __future__ import annotations
@@ -155,8 +156,9 @@ def newton_solve(
     With a ``control`` the pulling force is an unknown too (a bordered system); its
     ``multiplier`` is updated in place.
     """
-    from physics.dynamics import static_solve  # the time step's compiled call (dynamics
-    # imports this module)
+    # the compiled solve is the time step's compiled call without a scheme (imported here:
+    # physics.dynamics imports this module)
+    from physics.dynamics import static_solve
 
     arguments = newton_arguments(model, system, y0, jacobian, options, control, reuse)
     returned = static_solve(model, arguments)
@@ -300,8 +302,8 @@ MESSAGES = (
 )
 
 
-# Inlined into its one caller, the time step's compiled call (which static solves make too):
-# every compiled function that reaches the assembly links and optimises all of it again.
+# Inlined into its one caller, physics.dynamics._step_kernel, which static solves call too: a
+# compiled function of its own would link and optimise the whole assembly once more.
 @njit(cache=True, inline="always")
 def _newton(geometry, source, system, scales, controls, multiplier, settings, lapack, band,
             buffers):  # fmt: skip
