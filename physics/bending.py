@@ -46,7 +46,7 @@ def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
     return 0.5 * k * dk * dk
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # in the planar stencils' hot loops (planar scenes only)
 def planar_curvature_terms(xa, xb, xc, gk, hess, work, want_hess):
     """The curvature ``kappa = 2 tan(phi / 2)`` of a planar stencil, returned; fills ``gk`` (6)
     with its gradient and, if ``want_hess``, ``hess`` (6 x 6) with its Hessian.
