@@ -232,11 +232,10 @@ def stretch_energies(x, edge_nodes, rest_length, axial, tension_only, neo_hookea
     d = x.shape[1]
     g = np.empty(2 * d)
     h = np.empty((2 * d, 2 * d))
-    no_hessian = d < 0  # run-time False: a literal would compile stretch_edge a second time
     for j in range(out.shape[0]):
         out[j] = stretch_edge(
             x, edge_nodes[j, 0], edge_nodes[j, 1], rest_length[j], axial[j], tension_only[j],
-            neo_hookean[j], g, h, no_hessian,
+            neo_hookean[j], g, h, False,
         )  # fmt: skip
 
 

@@ -18,11 +18,10 @@ push. With ``f = dE/d|e|`` and ``k = d2E/d|e|^2`` the gradient is ``f t`` and th
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-from physics.jit import compiled_only
 
-
-@compiled_only
+@njit(cache=True, inline="always")  # in the assembly's hot loop over edges
 def stretch_edge(x, a, b, rest_length, axial_stiffness, tension_only, neo_hookean, grad, hess,
                  want_hess):  # fmt: skip
     """Energy (J) of the edge from node ``a`` to node ``b`` of positions ``x`` (n, d); fills
