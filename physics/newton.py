@@ -1,8 +1,9 @@
 """Newton-Raphson with full, watched steps, for statics and implicit time steps.
 
-The iteration runs compiled (:func:`_newton`, numba), with the model's assembly kernel and
-LAPACK's banded LU called from inside, so no Python runs per iteration; :func:`newton_solve` is
-its front.
+The iteration runs compiled (:func:`_newton`, numba, inside the time step's compiled call
+:func:`physics.dynamics._step_kernel`, which static solves make without a scheme), with the
+model's assembly kernel and LAPACK's banded LU called from inside, so no Python runs per
+iteration; :func:`newton_solve` is its front.
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-from physics.assembly import evaluate_kernel
+from physics.assembly import assembly_kernel
 from physics.banded import LAPACK, BandMatrix, band_factor, band_solve
+from physics.jit import compiled_only
 from physics.model import Evaluation, Model
 from physics.state import RodState
 
@@ -154,8 +156,13 @@ def newton_solve(
     With a ``control`` the pulling force is an unknown too (a bordered system); its
     ``multiplier`` is updated in place.
     """
+    # the compiled solve is the time step's compiled call without a scheme (imported here:
+    # physics.dynamics imports this module)
+    from physics.dynamics import static_solve
+
     arguments = newton_arguments(model, system, y0, jacobian, options, control, reuse)
-    return newton_result(model, system, jacobian, control, _newton(*arguments), arguments)
+    returned = static_solve(model, arguments)
+    return newton_result(model, system, jacobian, control, returned, arguments)
 
 
 def newton_arguments(
@@ -295,7 +302,9 @@ MESSAGES = (
 )
 
 
-@njit(cache=True)
+# Inlined into its one caller, physics.dynamics._step_kernel, which static solves call too: a
+# compiled function of its own would link and optimise the whole assembly once more.
+@njit(cache=True, inline="always")
 def _newton(geometry, source, system, scales, controls, multiplier, settings, lapack, band,
             buffers):  # fmt: skip
     """The iteration of :func:`newton_solve` on double buffers (``k`` and ``1 - k``: the
@@ -372,7 +381,7 @@ def _newton(geometry, source, system, scales, controls, multiplier, settings, la
     return 6, max_iter, r_norm, multiplier, k, potential, True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # as _newton
 def _evaluate(geometry, source, system, controls, multiplier, band, buffers, k, want_jac):
     """Evaluate buffer ``k``'s iterate (with the pulling force of the current multiplier);
     returns ``(potential, multiplier)``."""
@@ -384,12 +393,13 @@ def _evaluate(geometry, source, system, controls, multiplier, band, buffers, k, 
     ab, offset, half_width = band[0], band[1], band[2]
     ys, rs, frames, scalars, reactions = buffers[0], buffers[1], buffers[3], buffers[4], buffers[5]
     buffers[7][1 if want_jac else 0] += 1
-    potential = evaluate_kernel(geometry, source, system, ys[k], want_jac, ab, offset,
-                                half_width, rs[k], frames[k], scalars[k], reactions[k])  # fmt: skip
+    kernel = assembly_kernel(geometry)
+    potential = kernel(geometry, source, system, ys[k], want_jac, ab, offset, half_width, rs[k],
+                       frames[k], scalars[k], reactions[k])  # fmt: skip
     return potential, multiplier
 
 
-@njit(cache=True)
+@compiled_only
 def _correction(controls, lapack, band, buffers, k, factorise):
     """The Newton correction at buffer ``k``'s iterate into its ``dys`` row, with the matrix
     assembled in the band (factorised now) or with the band's factors (the simplified
@@ -420,7 +430,7 @@ def _correction(controls, lapack, band, buffers, k, factorise):
     return True, d_lam
 
 
-@njit(cache=True)
+@compiled_only
 def _tolerance(scales, system, buffers, k):
     """``(residual tolerance, round-off level)`` (N) at buffer ``k``'s iterate.
 
@@ -461,7 +471,7 @@ def _tolerance(scales, system, buffers, k):
     return max(rtol * np.sqrt(total), floor), floor
 
 
-@njit(cache=True)
+@compiled_only
 def _chord_pays(dy_max: float, prev_dy: float, x_tol: float) -> bool:
     """Whether chord steps (the same factors) should go on after a correction of ``dy_max``
     that followed one of ``prev_dy``: while they contract at least tenfold and, at that rate,
@@ -486,12 +496,12 @@ def _converged(r_norm, dy_max, prev_dy, x_tol, r_tol, round_off) -> bool:
     return dy_max <= x_tol or (r_norm <= round_off and 2.0 * dy_max > prev_dy)
 
 
-@njit(cache=True)
+@compiled_only
 def _norm(v) -> float:
     return np.sqrt(v @ v)
 
 
-@njit(cache=True)
+@compiled_only
 def _max_abs(v) -> float:
     """``max |v_i|`` (0 for an empty ``v``; NaN if any is)."""
     out = 0.0
