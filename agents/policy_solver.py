@@ -41,6 +41,7 @@ __all__ = [
     "ALGOS",
     "SHIPPED_MULTISHOT_POLICY",
     "SHIPPED_POLICY",
+    "SHIPPED_RESIDUAL_POLICY",
     "LoadedPolicy",
     "MultiShotPolicySolver",
     "PolicySolver",
@@ -59,6 +60,7 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {
 }
 SHIPPED_POLICY = Path(__file__).parent / "policies" / "ycatapult_sac.zip"
 SHIPPED_MULTISHOT_POLICY = Path(__file__).parent / "policies" / "ycatapult_multishot.zip"
+SHIPPED_RESIDUAL_POLICY = Path(__file__).parent / "policies" / "ycatapult_residual.zip"
 
 
 def check_algo(algo: str) -> str:
@@ -359,6 +361,14 @@ class ResidualPolicySolver(MultiShotPolicySolver):
             raise ValueError(f"a residual policy needs the residual env, got {env.spec}")
         self.residual = residual
         self.base = make_base(residual.base_name, residual.env)
+
+    @classmethod
+    def shipped(cls) -> ResidualPolicySolver:
+        """The residual policy shipped in ``agents/policies`` (its card beside it)."""
+        solver = cls.load(SHIPPED_RESIDUAL_POLICY, name="policy_residual")
+        if not isinstance(solver, ResidualPolicySolver):
+            raise ValueError(f"{SHIPPED_RESIDUAL_POLICY} was not trained on the residual env")
+        return solver
 
     @property
     def simulations(self) -> int:

@@ -132,8 +132,10 @@ class ResidualAimEnv(gym.Wrapper):
     ## Arguments
 
     * ``base``: a key of :data:`BASES`, default ``"broyden"``.
-    * ``residual_scale``: in (0, 2], default 0.1 (a residual of 1 moves the pull by 0.1 of its
-      half-range).
+    * ``residual_scale``: in (0, 2], default 0.03 (a residual of 1 moves each component by 0.03
+      of its half-range, about 4 mm of pull with the default ``pull_range``: enough to mend the
+      Broyden step after one landing, too little for a poorly learnt residual to spoil the
+      shots the base already has right).
     * everything else: the multi-shot env's arguments (``max_shots``, ``hit_radius``, priors,
       ``fidelity``, ...). The base aims a model of the same fidelity.
     """
@@ -143,7 +145,7 @@ class ResidualAimEnv(gym.Wrapper):
         render_mode: str | None = None,
         *,
         base: str = "broyden",
-        residual_scale: float = 0.1,
+        residual_scale: float = 0.03,
         **kwargs: Any,
     ) -> None:
         super().__init__(YCatapultMultiShotEnv(render_mode, **kwargs))

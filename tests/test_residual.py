@@ -131,7 +131,7 @@ class Failing(MultiShotSolver):
 
 
 def test_a_base_that_finds_nothing_proposes_the_last_shot_and_says_why():
-    env = make()
+    env = make(residual_scale=0.1)
     env.base = Failing()
     obs, _ = env.reset(seed=1)
     assert np.array_equal(obs[-3:], np.zeros(3))  # the box's centre before any shot
