@@ -311,11 +311,12 @@ class MultiShotPolicySolver(MultiShotSolver):
     def load(
         cls, path: str | Path, *, algo: str | None = None, name: str | None = None
     ) -> MultiShotPolicySolver:
-        """Load a model zip trained on the multi-shot env (:func:`load_policy`); a
-        :class:`ResidualPolicySolver` for one trained on the residual env."""
+        """Load a model zip trained on the multi-shot env (:func:`load_policy`), named
+        ``policy_ALGO`` unless ``name`` is given; a :class:`ResidualPolicySolver`
+        (``residual_ALGO``) for one trained on the residual env."""
         loaded = load_policy(path, algo=algo)
-        label = name or f"policy_{loaded.algo}"
         solver = ResidualPolicySolver if find_residual(loaded.env) is not None else cls
+        label = name or f"{solver.name}_{loaded.algo}"
         return solver(loaded.model, loaded.env, loaded.vecnormalize, name=label)
 
     @classmethod
@@ -347,6 +348,8 @@ class ResidualPolicySolver(MultiShotPolicySolver):
 
     Args: as :class:`MultiShotPolicySolver`; ``env`` the residual env.
     """
+
+    name = "residual"
 
     def __init__(
         self,

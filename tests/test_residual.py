@@ -192,6 +192,7 @@ def test_a_short_training_plays_and_scores_as_a_residual_solver(tmp_path):
     assert result.timesteps == 64 and result.last_eval is not None
     solver = MultiShotPolicySolver.load(Path(result.model_path))
     assert isinstance(solver, ResidualPolicySolver) and solver.residual.residual_scale == 0.2
+    assert solver.name == "residual_td3"
     with pytest.raises(ValueError, match="MultiShotPolicySolver.load"):
         PolicySolver.load(Path(result.model_path))
     # Scoring plays the multi-shot env's episodes on the full simulator, the base in the solver.
