@@ -47,6 +47,7 @@ __all__ = [
     "RESIDUAL_ENV_ID",
     "RESIDUAL_KWARGS",
     "ResidualAimEnv",
+    "check_base",
     "find_residual",
     "make_base",
     "propose",
@@ -65,12 +66,17 @@ BASES: dict[str, Callable[[gym.Env], MultiShotSolver]] = {
 }
 
 
-def make_base(name: str, env: gym.Env) -> MultiShotSolver:
-    """The base solver ``name`` (a key of :data:`BASES`) for the multi-shot env ``env``;
-    ValueError naming the keys for another name."""
+def check_base(name: str) -> str:
+    """``name`` if it is a key of :data:`BASES`, else a ValueError naming them."""
     if name not in BASES:
         raise ValueError(f"base must be one of {sorted(BASES)}, got {name!r}")
-    return BASES[name](env)
+    return name
+
+
+def make_base(name: str, env: gym.Env) -> MultiShotSolver:
+    """The base solver ``name`` (a key of :data:`BASES`, else ValueError) for the multi-shot
+    env ``env``."""
+    return BASES[check_base(name)](env)
 
 
 def propose(
@@ -148,16 +154,18 @@ class ResidualAimEnv(gym.Wrapper):
         residual_scale: float = 0.03,
         **kwargs: Any,
     ) -> None:
-        super().__init__(YCatapultMultiShotEnv(render_mode, **kwargs))
-        self.residual_scale = check_range(
+        scale = check_range(
             "residual_scale", residual_scale, 0.0, MAX_RESIDUAL_SCALE, lo_inclusive=False
         )
+        check_base(base)  # both before the multi-shot env estimates its reach
+        super().__init__(YCatapultMultiShotEnv(render_mode, **kwargs))
+        self.residual_scale = scale
         self.base_name = base
         self.base = make_base(base, self.env)
         self.problem = AimProblem.from_env(self.env)
         n = self.action_space.shape[0]
-        inner = self.env.observation_space
-        misses = np.full(2 * self.env.unwrapped.max_shots, LANDING_LIMIT, np.float32)
+        inner: Any = self.env.observation_space
+        misses = np.full(2 * self.multishot.max_shots, LANDING_LIMIT, np.float32)
         self.observation_space = spaces.Box(
             np.concatenate([inner.low, -misses, -np.ones(n, np.float32)]),
             np.concatenate([inner.high, misses, np.ones(n, np.float32)]),
@@ -168,6 +176,11 @@ class ResidualAimEnv(gym.Wrapper):
         self._proposal = np.zeros(n, np.float32)
         self._spent = 0
         self._message: str | None = None
+
+    @property
+    def multishot(self) -> Any:
+        """The multi-shot env under this wrapper (:class:`YCatapultMultiShotEnv`)."""
+        return self.env.unwrapped
 
     # ------------------------------------------------------------------ the Gymnasium API
     def reset(
@@ -188,7 +201,7 @@ class ResidualAimEnv(gym.Wrapper):
         residual = np.clip(residual, -1.0, 1.0)
         proposal, spent, message = self._proposal, self._spent, self._message
         _, reward, terminated, truncated, info = self.env.step(self.fired(proposal, residual))
-        info["base_action"] = self.env.unwrapped.physical_action(proposal)
+        info["base_action"] = self.multishot.physical_action(proposal)
         info["residual"] = residual.astype(np.float32)
         info["solver_simulations"] = spent
         if message is not None:
@@ -199,7 +212,7 @@ class ResidualAimEnv(gym.Wrapper):
         self._shots.append(Shot(fired, point))
         if not (terminated or truncated):
             self._propose()
-        return self._observation(), reward, terminated, truncated, info
+        return self._observation(), float(reward), terminated, truncated, info
 
     # ------------------------------------------------------------------ shared with solvers
     def fired(self, proposal: np.ndarray, residual: np.ndarray) -> np.ndarray:
@@ -216,7 +229,7 @@ class ResidualAimEnv(gym.Wrapper):
         :meth:`~catapult_env.multishot.YCatapultMultiShotEnv.observation_of` takes them), with
         the base's normalised ``proposal`` for the next shot: what :meth:`step` returns,
         rebuilt from observable quantities only."""
-        inner = self.env.unwrapped
+        inner = self.multishot
         point = np.atleast_1d(np.asarray(target, float))
         point = np.pad(point, (0, 2 - point.size))
         misses = np.zeros((inner.max_shots, 2))
@@ -228,7 +241,7 @@ class ResidualAimEnv(gym.Wrapper):
         return np.concatenate(parts).astype(np.float32)
 
     def _observation(self) -> np.ndarray:
-        inner = self.env.unwrapped
+        inner = self.multishot
         fired = [(inner.normalised_action(**s.action), s.landing) for s in self._shots]
         return self.observation_of(self._target, fired, self._proposal)
 
@@ -236,7 +249,7 @@ class ResidualAimEnv(gym.Wrapper):
         """The base's proposal for the next shot, and its cost."""
         spent = self.base.simulations
         history = ShotHistory(self._target, tuple(self._shots))
-        self._proposal, self._message = propose(self.base, history, self.env.unwrapped)
+        self._proposal, self._message = propose(self.base, history, self.multishot)
         self._spent = self.base.simulations - spent
 
 

@@ -1,7 +1,8 @@
 """Policies on the multi-shot env: :class:`agents.policy_solver.MultiShotPolicySolver` shows the
 policy exactly the observations the env would (rebuilt from the shots it saw) and carries a
 recurrent policy's state, :class:`agents.multishot.HandoverSolver` chains two solvers, and a
-short rl-zoo3 training of SAC and RecurrentPPO whose models load as both policy solvers.
+short rl-zoo3 training of SAC and RecurrentPPO whose models load as both policy solvers, and
+the shipped multi-shot policies replay their recorded held-out episodes.
 
 The Y catapult runs the realistic preset on coarse meshes with the reach given
 (tests/test_multishot_env.py).
@@ -18,7 +19,13 @@ import pytest
 import catapult_env  # noqa: F401  (registers the ids)
 from agents.base import AimProblem
 from agents.multishot import HandoverSolver, MultiShotSolver, ShotHistory, run_episode
-from agents.policy_solver import MultiShotPolicySolver, PolicySolver
+from agents.policy_solver import (
+    SHIPPED_MULTISHOT_POLICY,
+    SHIPPED_RESIDUAL_POLICY,
+    MultiShotPolicySolver,
+    PolicySolver,
+    ResidualPolicySolver,
+)
 from agents.training import TrainConfig, train
 from studies.multishot import make_method
 
@@ -146,3 +153,43 @@ def test_a_short_training_loads_as_both_policy_solvers(algo, tmp_path):
     one_shot = PolicySolver.load(Path(result.model_path))  # its first shot, as a one-shot solver
     solution = one_shot.solve(AimProblem.from_env(env), record.target)
     assert solution.action == pytest.approx(record.shots[0].action, abs=1e-6)
+
+
+FIGURES = Path(__file__).parents[1] / "docs" / "figures"
+
+
+@pytest.mark.parametrize(
+    ("load", "path", "recorded", "method"),
+    [
+        (
+            MultiShotPolicySolver.shipped,
+            SHIPPED_MULTISHOT_POLICY,
+            "multishot_policy_shots.csv",
+            "policy_td3",
+        ),
+        (
+            ResidualPolicySolver.shipped,
+            SHIPPED_RESIDUAL_POLICY,
+            "residual_policy_shots.csv",
+            "residual_td3",
+        ),
+    ],
+)
+def test_a_shipped_multishot_policy_replays_its_recorded_held_out_episode(
+    load, path, recorded, method
+):
+    """Its card's env and the evaluation in docs/figures come back from the file alone."""
+    import pandas as pd
+
+    assert path.stat().st_size < 1_000_000 and path.with_suffix(".json").is_file()
+    solver = load()
+    shots = pd.read_csv(FIGURES / recorded)
+    rows = shots[(shots["method"] == method) & (shots["episode"] == 0)].sort_values("shot")
+    env = gym.make(ENV_ID)  # the held-out episodes' env: the full simulator, default priors
+    record = run_episode(env, solver, seed=int(rows["seed"].iloc[0]))
+    assert len(record.shots) == len(rows)
+    for shot, row in zip(record.shots, rows.itertuples(), strict=True):
+        assert shot.action["pull"] == pytest.approx(row.action_pull, abs=1e-6)
+        assert shot.action["yaw"] == pytest.approx(row.action_yaw, abs=1e-6)
+        assert shot.landing[0] == pytest.approx(row.landing_x, abs=1e-5)
+        assert shot.simulations == row.simulations
