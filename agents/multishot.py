@@ -60,7 +60,9 @@ __all__ = [
     "Shot",
     "ShotHistory",
     "ShotRecord",
+    "history_observation",
     "run_episode",
+    "shot_of",
 ]
 
 ADJUSTMENTS = ("aimpoint", "broyden")
@@ -80,6 +82,14 @@ class Shot:
     landing: tuple[float, float] | None
 
 
+def shot_of(info: Mapping[str, Any]) -> Shot:
+    """The shot a multi-shot env's step ``info`` reports: the physical action fired and where it
+    landed (None for a failed launch)."""
+    landing = info.get("landing_point")
+    point = None if landing is None else (float(landing[0]), float(landing[1]))
+    return Shot({k: float(v) for k, v in info["physical_action"].items()}, point)
+
+
 @dataclass(frozen=True)
 class ShotHistory:
     """What a multi-shot solver sees before a shot.
@@ -96,6 +106,13 @@ class ShotHistory:
     def landed(self) -> tuple[Shot, ...]:
         """The shots that landed, in order."""
         return tuple(s for s in self.shots if s.landing is not None)
+
+
+def history_observation(env: Any, history: ShotHistory) -> np.ndarray:
+    """The observation the multi-shot env ``env`` (unwrapped) gives after ``history``:
+    ``env.observation_of`` of the target and each shot's normalised action and landing."""
+    fired = [(env.normalised_action(**s.action), s.landing) for s in history.shots]
+    return env.observation_of(history.target, fired)
 
 
 class MultiShotSolver(ABC):
@@ -391,15 +408,13 @@ def run_episode(
         started = time.perf_counter()
         _, reward, terminated, truncated, info = env.step(unwrapped.normalised_action(**action))
         launched = time.perf_counter() - started
-        landing = info.get("landing_point")
-        point = None if landing is None else (float(landing[0]), float(landing[1]))
-        fired = {k: float(v) for k, v in info["physical_action"].items()}
-        shots.append(Shot(fired, point))
+        shot = shot_of(info)
+        shots.append(shot)
         record.shots.append(
             ShotRecord(
                 shot=int(info["shot"]),
-                action=fired,
-                landing=point,
+                action=shot.action,
+                landing=shot.landing,
                 miss=info.get("miss_distance"),
                 hit=bool(info["hit"]),
                 failed=bool(info["failed"]),

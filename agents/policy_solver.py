@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import AimProblem, Found, InverseSolver, Launcher
-from agents.multishot import MultiShotSolver, ShotHistory
+from agents.multishot import MultiShotSolver, ShotHistory, history_observation
 from physics.extras import requires_extra
 
 with requires_extra("rl"):
@@ -330,8 +330,7 @@ class MultiShotPolicySolver(MultiShotSolver):
 
     def _next_shot(self, history: ShotHistory) -> Mapping[str, float]:
         base: Any = self.env.unwrapped
-        fired = [(base.normalised_action(**s.action), s.landing) for s in history.shots]
-        obs = base.observation_of(history.target, fired)
+        obs = history_observation(base, history)
         first = np.array([not history.shots])
         action, self._state = _physical_prediction(
             self.model, base, self.vecnormalize, obs, self._state, first
@@ -384,8 +383,7 @@ class ResidualPolicySolver(MultiShotPolicySolver):
     def _next_shot(self, history: ShotHistory) -> Mapping[str, float]:
         env: Any = self.env.unwrapped
         proposal, _ = propose(self.base, history, env)
-        fired = [(env.normalised_action(**s.action), s.landing) for s in history.shots]
-        obs = self.residual.observation_of(history.target, fired, proposal)
+        obs = self.residual.observation_of(history, proposal)
         first = np.array([not history.shots])
         residual, self._state = _prediction(self.model, self.vecnormalize, obs, self._state, first)
         return env.physical_action(self.residual.fired(proposal, residual))

@@ -25,14 +25,21 @@ Units: as ``YCatapultMultiShot-v0`` (m, rad).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from agents.base import AimProblem
 from agents.calibration import CalibratingSolver
-from agents.multishot import AdjustFireSolver, MultiShotSolver, Shot, ShotHistory
+from agents.multishot import (
+    AdjustFireSolver,
+    MultiShotSolver,
+    Shot,
+    ShotHistory,
+    history_observation,
+    shot_of,
+)
 from physics.extras import requires_extra
 from physics.validation import check_finite_array, check_range
 
@@ -193,7 +200,7 @@ class ResidualAimEnv(gym.Wrapper):
         self._shots = []
         self.base.begin(self.problem, self._target)
         self._propose()
-        return self._observation(), info
+        return self.observation_of(self._history(), self._proposal), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Fire the base's proposal corrected by ``action`` (the residual)."""
@@ -206,13 +213,11 @@ class ResidualAimEnv(gym.Wrapper):
         info["solver_simulations"] = spent
         if message is not None:
             info["base_message"] = message
-        landing = info.get("landing_point")
-        point = None if landing is None else (float(landing[0]), float(landing[1]))
-        fired = {k: float(v) for k, v in info["physical_action"].items()}
-        self._shots.append(Shot(fired, point))
+        self._shots.append(shot_of(info))
         if not (terminated or truncated):
             self._propose()
-        return self._observation(), float(reward), terminated, truncated, info
+        obs = self.observation_of(self._history(), self._proposal)
+        return obs, float(reward), terminated, truncated, info
 
     # ------------------------------------------------------------------ shared with solvers
     def fired(self, proposal: np.ndarray, residual: np.ndarray) -> np.ndarray:
@@ -220,36 +225,28 @@ class ResidualAimEnv(gym.Wrapper):
         shot = np.asarray(proposal, float) + self.residual_scale * np.asarray(residual, float)
         return np.clip(shot, -1.0, 1.0).astype(np.float32)
 
-    def observation_of(
-        self, target: Any, shots: Sequence[tuple[Any, Any | None]], proposal: np.ndarray
-    ) -> np.ndarray:
-        """The observation (the class docstring's) of an episode at ``target`` (x or (x, y),
-        m) after ``shots`` (each the normalised action fired and its landing (x, y) in m, None
-        for a failed launch, as
-        :meth:`~catapult_env.multishot.YCatapultMultiShotEnv.observation_of` takes them), with
-        the base's normalised ``proposal`` for the next shot: what :meth:`step` returns,
-        rebuilt from observable quantities only."""
+    def observation_of(self, history: ShotHistory, proposal: np.ndarray) -> np.ndarray:
+        """The observation (the class docstring's) after the shots of ``history`` (physical
+        actions and landings, m), with the base's normalised ``proposal`` for the next shot:
+        what :meth:`step` returns, rebuilt from observable quantities only."""
         inner = self.multishot
-        point = np.atleast_1d(np.asarray(target, float))
-        point = np.pad(point, (0, 2 - point.size))
+        point = np.pad(history.target, (0, 2 - history.target.size))
         misses = np.zeros((inner.max_shots, 2))
-        for row, (_, landing) in zip(misses, shots, strict=False):
-            if landing is not None:
-                miss = (np.asarray(landing, float)[:2] - point) / (MISS_SCALE * inner.hit_radius)
+        for row, shot in zip(misses, history.shots, strict=False):
+            if shot.landing is not None:
+                miss = (np.asarray(shot.landing) - point) / (MISS_SCALE * inner.hit_radius)
                 row[:] = np.clip(miss, -LANDING_LIMIT, LANDING_LIMIT)
-        parts = [inner.observation_of(target, shots), misses.ravel(), np.clip(proposal, -1, 1)]
+        observed = history_observation(inner, history)
+        parts = [observed, misses.ravel(), np.clip(proposal, -1.0, 1.0)]
         return np.concatenate(parts).astype(np.float32)
 
-    def _observation(self) -> np.ndarray:
-        inner = self.multishot
-        fired = [(inner.normalised_action(**s.action), s.landing) for s in self._shots]
-        return self.observation_of(self._target, fired, self._proposal)
+    def _history(self) -> ShotHistory:
+        return ShotHistory(self._target, tuple(self._shots))
 
     def _propose(self) -> None:
         """The base's proposal for the next shot, and its cost."""
         spent = self.base.simulations
-        history = ShotHistory(self._target, tuple(self._shots))
-        self._proposal, self._message = propose(self.base, history, self.multishot)
+        self._proposal, self._message = propose(self.base, self._history(), self.multishot)
         self._spent = self.base.simulations - spent
 
 

@@ -1,4 +1,5 @@
-"""Test structures shared by several test modules (geometry only; no reference results)."""
+"""Test structures shared by several test modules (geometry, made-up curves, short training
+configurations; no reference results)."""
 
 from __future__ import annotations
 
@@ -92,4 +93,23 @@ def made_up_curves(seeds_per_algo: dict[str, int], steps: tuple[int, ...]):
             for seed in range(n)
             for step in steps
         ]
+    )
+
+
+def short_training(algo, out, env_id, env_kwargs, hyperparams):
+    """A 64-step training run (:class:`agents.training.TrainConfig`) that evaluates and saves
+    once, on 2 evaluation episodes: a smoke run of the multi-shot envs."""
+    from agents.training import TrainConfig
+
+    return TrainConfig(
+        algo=algo,
+        out=out,
+        timesteps=64,
+        env_id=env_id,
+        env_kwargs=env_kwargs,
+        eval_freq=64,
+        n_eval_targets=2,
+        save_freq=64,
+        hyperparams=hyperparams,
+        progress_bar=False,
     )

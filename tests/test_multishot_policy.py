@@ -2,7 +2,7 @@
 policy exactly the observations the env would (rebuilt from the shots it saw) and carries a
 recurrent policy's state, :class:`agents.multishot.HandoverSolver` chains two solvers, and a
 short rl-zoo3 training of SAC and RecurrentPPO whose models load as both policy solvers, and
-the shipped multi-shot policies replay their recorded held-out episodes.
+the shipped multi-shot policies play as their models do on their own envs.
 
 The Y catapult runs the realistic preset on coarse meshes with the reach given
 (tests/test_multishot_env.py).
@@ -10,6 +10,7 @@ The Y catapult runs the realistic preset on coarse meshes with the reach given
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -26,8 +27,9 @@ from agents.policy_solver import (
     PolicySolver,
     ResidualPolicySolver,
 )
-from agents.training import TrainConfig, train
+from agents.training import train
 from studies.multishot import make_method
+from tests.builders import short_training
 
 ENV_ID = "YCatapultMultiShot-v0"
 COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
@@ -127,18 +129,7 @@ def test_the_handover_plays_the_first_shots_by_one_and_the_rest_by_the_other():
 def test_a_short_training_loads_as_both_policy_solvers(algo, tmp_path):
     kwargs = {**QUICK, "fidelity": "coarse"}
     hyper = {"sac": {"learning_starts": 40, "batch_size": 32}, "ppo_lstm": {"n_steps": 64}}
-    config = TrainConfig(
-        algo=algo,
-        out=tmp_path,
-        timesteps=64,
-        env_id=ENV_ID,
-        env_kwargs=kwargs,
-        eval_freq=64,
-        n_eval_targets=2,
-        save_freq=64,
-        hyperparams=hyper[algo],
-        progress_bar=False,
-    )
+    config = short_training(algo, tmp_path, ENV_ID, kwargs, hyper[algo])
     result = train(config)
     assert result.timesteps == 64 and result.last_eval is not None
     solver = MultiShotPolicySolver.load(Path(result.model_path))
@@ -155,41 +146,30 @@ def test_a_short_training_loads_as_both_policy_solvers(algo, tmp_path):
     assert solution.action == pytest.approx(record.shots[0].action, abs=1e-6)
 
 
-FIGURES = Path(__file__).parents[1] / "docs" / "figures"
-
-
 @pytest.mark.parametrize(
-    ("load", "path", "recorded", "method"),
+    ("load", "path"),
     [
-        (
-            MultiShotPolicySolver.shipped,
-            SHIPPED_MULTISHOT_POLICY,
-            "multishot_policy_shots.csv",
-            "policy_td3",
-        ),
-        (
-            ResidualPolicySolver.shipped,
-            SHIPPED_RESIDUAL_POLICY,
-            "residual_policy_shots.csv",
-            "residual_td3",
-        ),
+        (MultiShotPolicySolver.shipped, SHIPPED_MULTISHOT_POLICY),
+        (ResidualPolicySolver.shipped, SHIPPED_RESIDUAL_POLICY),
     ],
 )
-def test_a_shipped_multishot_policy_replays_its_recorded_held_out_episode(
-    load, path, recorded, method
-):
-    """Its card's env and the evaluation in docs/figures come back from the file alone."""
-    import pandas as pd
-
-    assert path.stat().st_size < 1_000_000 and path.with_suffix(".json").is_file()
+def test_a_shipped_multishot_policy_plays_as_its_model_does_on_its_own_env(load, path):
+    """The file, under 1 MB, and its card are enough: the solver's shots on a held-out episode
+    of the multi-shot env are those of the model stepped on the env of its card (for the
+    residual policy, the residual env with its own base)."""
+    card = json.loads(path.with_suffix(".json").read_text())
+    assert path.stat().st_size < 1_000_000 and card["held_out"]["episodes"] == 200
     solver = load()
-    shots = pd.read_csv(FIGURES / recorded)
-    rows = shots[(shots["method"] == method) & (shots["episode"] == 0)].sort_values("shot")
-    env = gym.make(ENV_ID)  # the held-out episodes' env: the full simulator, default priors
-    record = run_episode(env, solver, seed=int(rows["seed"].iloc[0]))
-    assert len(record.shots) == len(rows)
-    for shot, row in zip(record.shots, rows.itertuples(), strict=True):
-        assert shot.action["pull"] == pytest.approx(row.action_pull, abs=1e-6)
-        assert shot.action["yaw"] == pytest.approx(row.action_yaw, abs=1e-6)
-        assert shot.landing[0] == pytest.approx(row.landing_x, abs=1e-5)
-        assert shot.simulations == row.simulations
+    kwargs = card["env_kwargs"]  # its fidelity too: the observation's scales are its reach's
+    seed = card["held_out"]["seed"]
+    env = gym.make(card["env_id"], **kwargs)
+    obs, _ = env.reset(seed=seed)
+    rollout, done = [], False
+    while not done:
+        action, _ = solver.model.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(action)
+        rollout.append(info["physical_action"])
+        done = terminated or truncated
+    episodes = gym.make(ENV_ID, **{k: v for k, v in kwargs.items() if k != "residual_scale"})
+    record = run_episode(episodes, solver, seed=seed)
+    assert [s.action for s in record.shots] == [pytest.approx(a, abs=1e-6) for a in rollout]

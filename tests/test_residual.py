@@ -24,12 +24,19 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import catapult_env  # noqa: F401  (registers the ids)
-from agents.multishot import AdjustFireSolver, MultiShotSolver, ShotHistory, run_episode
+from agents.multishot import (
+    AdjustFireSolver,
+    MultiShotSolver,
+    ShotHistory,
+    run_episode,
+    shot_of,
+)
 from agents.policy_solver import MultiShotPolicySolver, PolicySolver, ResidualPolicySolver
 from agents.residual import RESIDUAL_ENV_ID, ResidualAimEnv, find_residual
-from agents.training import TrainConfig, train
+from agents.training import train
 from studies.multishot_seeds import score_run
 from studies.seeds import MULTISHOT_ENV_IDS
+from tests.builders import short_training
 from tests.test_multishot_policy import Recorder, ScriptedModel
 
 MULTISHOT_ID = "YCatapultMultiShot-v0"
@@ -114,7 +121,8 @@ def test_the_observation_is_the_multishot_one_the_misses_and_the_proposal_never_
     miss = (landing - inner._target) / (10 * inner.hit_radius)
     assert np.abs(miss).max() < 10 and obs[size : size + 2] == pytest.approx(miss, rel=1e-6)
     assert not obs[size + 2 : size + 2 * inner.max_shots].any()  # shots not fired yet
-    assert np.array_equal(obs, env.observation_of(inner._target, fired, obs[-3:]))
+    history = ShotHistory(inner._target, (shot_of(info),))
+    assert np.array_equal(obs, env.observation_of(history, obs[-3:]))
     assert env.observation_space.contains(obs)
 
 
@@ -176,18 +184,8 @@ def test_the_residual_solver_shows_the_policy_what_the_env_shows():
 
 def test_a_short_training_plays_and_scores_as_a_residual_solver(tmp_path):
     kwargs = {**QUICK, "fidelity": "coarse", "residual_scale": 0.2}
-    config = TrainConfig(
-        algo="td3",
-        out=tmp_path,
-        timesteps=64,
-        env_id=RESIDUAL_ENV_ID,
-        env_kwargs=kwargs,
-        eval_freq=64,
-        n_eval_targets=2,
-        save_freq=64,
-        hyperparams={"learning_starts": 40, "batch_size": 32},
-        progress_bar=False,
-    )
+    hyper = {"learning_starts": 40, "batch_size": 32}
+    config = short_training("td3", tmp_path, RESIDUAL_ENV_ID, kwargs, hyper)
     result = train(config)
     assert result.timesteps == 64 and result.last_eval is not None
     solver = MultiShotPolicySolver.load(Path(result.model_path))
