@@ -16,7 +16,8 @@ option with its default).
                    [--resume | -i MODEL.zip] [--env-id ID] [--env-kwargs KEY=VALUE ...]
                    [--conf-file FILE.yml] [--hyperparams KEY=VALUE ...] [--max-minutes M]
     catapult train-seeds --algos ALGO [ALGO ...] --seeds 0-4 --timesteps N --out DIR
-                         [--env-kwargs KEY=VALUE ...] [--workers N | --scheduler ADDR]
+                         [--env-kwargs KEY=VALUE ...] [--hyperparams KEY=VALUE ...]
+                         [--workers N | --scheduler ADDR]
     catapult evaluate --out DIR [--task oneshot|multishot] [--methods NAME[,NAME ...]]
                       [--targets N] [--seed S] [--env-id ID] [--env-kwargs KEY=VALUE ...]
                       [--no-progress]
@@ -567,6 +568,7 @@ def run_train_seeds(args: argparse.Namespace) -> int:
         timesteps=args.timesteps,
         env_id=args.env_id,
         env_kwargs=parse_yaml_pairs(args.env_kwargs, "--env-kwargs"),
+        hyperparams=parse_yaml_pairs(args.hyperparams, "--hyperparams"),
         eval_freq=args.eval_freq,
         n_eval_targets=args.eval_targets,
         save_freq=args.save_freq,
@@ -991,6 +993,14 @@ def _add_train_seeds_parser(sub) -> None:
         metavar="KEY=VALUE",
         help="training env arguments, values read as YAML (fidelity=launch_map); the scores "
         "are on the full simulator",
+    )
+    seeds.add_argument(
+        "--hyperparams",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override every algorithm's YAML entries, values read as YAML "
+        "(learning_rate=lin_1e-3)",
     )
     seeds.add_argument("--eval-freq", type=int, default=1000, help="env steps between evals")
     seeds.add_argument("--eval-targets", type=int, default=50, help="targets per evaluation")

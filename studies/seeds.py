@@ -113,6 +113,8 @@ class SeedRuns:
             :mod:`studies.multishot_seeds` scores).
         env_kwargs: the training env's arguments (e.g. ``{"fidelity": "launch_map"}``); the
             held-out scores are always on the full simulator.
+        hyperparams: entries that override every algorithm's YAML ones (rl-zoo3's
+            ``--hyperparams``, e.g. ``{"learning_rate": "lin_1e-3"}``).
         eval_freq, n_eval_targets, save_freq: as in :class:`agents.training.TrainConfig`.
         n_held_out: held-out targets per scored model.
     """
@@ -122,6 +124,7 @@ class SeedRuns:
     timesteps: int
     env_id: str = ENV_ID
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    hyperparams: dict[str, Any] = field(default_factory=dict)
     eval_freq: int = 1000
     n_eval_targets: int = 50
     save_freq: int = 1000
@@ -145,8 +148,10 @@ class SeedRuns:
             check_int_at_least(name, getattr(self, name), 1)
 
     def budget(self) -> dict[str, Any]:
-        """What every run shares (the held-out table's spec): all but the algos and seeds."""
-        return {k: v for k, v in asdict(self).items() if k not in ("algos", "seeds")}
+        """What every run shares (the held-out table's spec): all but the algos and seeds
+        (and no overrides, where there are none: the spec of the tables before them)."""
+        left_out = ("algos", "seeds") + (() if self.hyperparams else ("hyperparams",))
+        return {k: v for k, v in asdict(self).items() if k not in left_out}
 
     def config(self, out: Path, algo: str, seed: int) -> TrainConfig:
         """The training run of ``algo`` and ``seed``, resuming its checkpoint if it has one."""
@@ -159,6 +164,7 @@ class SeedRuns:
             timesteps=self.timesteps,
             env_id=self.env_id,
             env_kwargs=dict(self.env_kwargs),
+            hyperparams=dict(self.hyperparams),
             seed=seed,
             resume=not is_finished(run, self.env_id) and last_checkpoint(run) is not None,
             eval_freq=self.eval_freq,
@@ -203,6 +209,9 @@ def _check_finished(runs: SeedRuns, run: Path, algo: str, seed: int) -> None:
     card = json.loads((run / "card.json").read_text())
     asked = {"algo": algo, "seed": seed, "env_id": runs.env_id, "env_kwargs": dict(runs.env_kwargs)}
     found = {k: card.get(k) for k in asked}
+    trained_with = card.get("hyperparams", {})
+    asked["hyperparams"] = dict(runs.hyperparams)
+    found["hyperparams"] = {k: trained_with.get(k) for k in runs.hyperparams}
     short = int(card.get("timesteps", 0)) < runs.timesteps
     if found != asked or short:
         raise ValueError(

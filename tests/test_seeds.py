@@ -41,12 +41,14 @@ pytest.importorskip("rliable")
 COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 FAST = {"overrides": COARSE, "fidelity": "launch_map", "launch_map_points": 5}
 TINY = {"timesteps": 300, "eval_freq": 100, "n_eval_targets": 4, "save_freq": 100}
+DECAYING = {"learning_rate": "lin_1e-3"}  # a schedule: rl-zoo3 reads the string
 
 
 def test_seeds_train_on_a_local_cluster_resume_and_are_never_retrained(tmp_path):
     from distributed import Client, LocalCluster
 
-    runs = SeedRuns(("sac", "tqc"), (0,), env_kwargs=FAST, n_held_out=6, **TINY)
+    runs = SeedRuns(("sac", "tqc"), (0,), env_kwargs=FAST, hyperparams=DECAYING, n_held_out=6,
+                    **TINY)  # fmt: skip
     # An interrupted TQC run: checkpoints up to 200 steps, no final model or card yet.
     tqc = run_dir(tmp_path, "tqc", 0)
     train(TrainConfig(**{**_config_args(runs, "tqc"), "out": tqc, "timesteps": 200}))
@@ -62,6 +64,7 @@ def test_seeds_train_on_a_local_cluster_resume_and_are_never_retrained(tmp_path)
     for algo in ("sac", "tqc"):
         card = json.loads((run_dir(tmp_path, algo, 0) / "card.json").read_text())
         assert card["timesteps"] == 300 and card["algo"] == algo and card["env_kwargs"] == FAST
+        assert card["hyperparams"]["learning_rate"] == "lin_1e-3"
     curves = read_frame(summary.curves)
     assert sorted(curves[curves.algo == "tqc"].timesteps) == [100, 200, 300]
 
@@ -90,16 +93,21 @@ def test_seeds_train_on_a_local_cluster_resume_and_are_never_retrained(tmp_path)
     before = misses.sort_values(["algo", "model", "index"])
     assert redone.miss_m.to_numpy() == pytest.approx(before.miss_m.to_numpy(), rel=1e-12)
 
-    # A finished run of another budget is refused, not retrained.
-    longer = SeedRuns(("sac",), (0,), env_kwargs=FAST, **{**TINY, "timesteps": 400})
-    with pytest.raises(ValueError, match="never retrained"):
-        train_seeds(longer, tmp_path, workers=1)
+    # A finished run of another budget, or other hyperparameters, is refused, not retrained.
+    longer = SeedRuns(("sac",), (0,), env_kwargs=FAST, hyperparams=DECAYING,
+                      **{**TINY, "timesteps": 400})  # fmt: skip
+    constant = SeedRuns(("sac",), (0,), env_kwargs=FAST, hyperparams={"learning_rate": 1e-3},
+                        **TINY)  # fmt: skip
+    for other in (longer, constant):
+        with pytest.raises(ValueError, match="never retrained"):
+            train_seeds(other, tmp_path, workers=1)
 
 
 def _config_args(runs: SeedRuns, algo: str) -> dict:
     return {
         "algo": algo,
         "env_kwargs": runs.env_kwargs,
+        "hyperparams": runs.hyperparams,
         "seed": 0,
         "eval_freq": runs.eval_freq,
         "n_eval_targets": runs.n_eval_targets,
