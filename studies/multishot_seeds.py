@@ -37,6 +37,7 @@ from studies import multishot
 from studies.seeds import (
     CURVE_REPS,
     MODELS,
+    RESET,
     SIMULATOR_KWARGS,
     interval_estimates,
     model_file,
@@ -380,27 +381,6 @@ def report(
 
 
 # ---------------------------------------------------------------------------------- shipping
-OPTIMIZER_SUFFIX = ".optimizer.pth"  # SB3's saved optimizer states in a model zip
-
-
-def _fresh_optimizer(saved: bytes) -> bytes:
-    """A saved optimizer state (``torch.save`` of ``state_dict()``) with every per-parameter
-    entry (Adam's step count and running moments) zeroed: a model that acts never reads them,
-    and zeros compress to nothing, so the shipped zip is about half the size."""
-    import io
-
-    import torch
-
-    state = torch.load(io.BytesIO(saved), map_location="cpu", weights_only=True)
-    for entry in state["state"].values():
-        for value in entry.values():
-            if torch.is_tensor(value):
-                value.zero_()
-    out = io.BytesIO()
-    torch.save(state, out)
-    return out.getvalue()
-
-
 def ship(
     runs: Path, dest: Path, *, max_shots: int, hit_radius: float, command: str
 ) -> dict[str, Any]:
@@ -409,30 +389,18 @@ def ship(
     zips uncompressed) with its card ``NAME.json``: the run's card, the rule and what it chose,
     the model's held-out figures by shot and ``command``, the study that produced the runs.
     Returns the card."""
-    import zipfile
-
-    from studies.seeds import run_dir
+    from studies.seeds import copy_model, run_dir
 
     shots = read_shots(Path(runs) / EPISODES)
     algo, seed, hit, miss = choose_shipped(shots, max_shots)
     run = run_dir(Path(runs), algo, seed)
     source = run / model_file("best", ENV_ID)
     dest = Path(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(source) as inner, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as out:
-        for item in inner.infolist():
-            data = inner.read(item.filename)
-            if item.filename.endswith(OPTIMIZER_SUFFIX):
-                data = _fresh_optimizer(data)
-            out.writestr(item.filename, data, compresslevel=9)
+    copy_model(source, dest)
     chosen = shots[shots["method"] == method_name(algo, seed, "best")]
     by_shot = multishot.by_shot_table(chosen, max_shots)
     card = json.loads((run / "card.json").read_text())
-    card["model"] = (
-        "best_model.zip of the run: its evaluation with the best mean reward; the optimizers' "
-        "running averages are reset (a shipped model acts: training it further starts them "
-        "afresh)"
-    )
+    card["model"] = f"best_model.zip of the run: its evaluation with the best mean reward; {RESET}"
     card["selection"] = {
         "rule": SHIPPING_RULE,
         "chosen": f"{algo} seed {seed}, best_model.zip",

@@ -26,8 +26,9 @@ interquartile mean and the median of the per-seed median miss with 95 % stratifi
 intervals, performance profiles (the fraction of (seed, target) pairs with a miss within tau),
 and learning curves (IQM across seeds of the evaluation median miss, with its 95 % band) against
 env steps and training wall time. :func:`choose_shipped` is the rule that picks the shipped
-policy (:data:`SHIPPING_RULE`). ``python -m studies.seeds report ...`` writes the table and
-the figures. Units: m, s.
+policy (:data:`SHIPPING_RULE`) and :func:`ship` copies the model it picks to ``agents/policies``
+with its card, if it does at least as well as the policy shipped before.
+``python -m studies.seeds report|ship ...`` runs both. Units: m, s.
 """
 
 from __future__ import annotations
@@ -76,6 +77,7 @@ __all__ = [
     "run_dir",
     "score_model",
     "seed_job",
+    "ship",
     "train_seeds",
 ]
 
@@ -95,6 +97,15 @@ SHIPPING_RULE = (
     "the algorithm with the lowest interquartile mean over seeds of the per-seed median miss "
     "of best_model.zip on the held-out targets; of its seeds, the median one (sorted by median "
     "miss, the one at index (n - 1) // 2, so the lower of the two middle ones for even n)"
+)
+REPLACEMENT_RULE = (
+    "it replaces the shipped policy only if its median miss on the same held-out targets is at "
+    "most the shipped policy's"
+)
+OPTIMIZER_SUFFIX = ".optimizer.pth"  # SB3's saved optimizer states in a model zip
+RESET = (
+    "the optimizers' running averages are reset (a shipped model acts: training it further "
+    "starts them afresh)"
 )
 
 
@@ -688,16 +699,127 @@ def report(
     return text
 
 
+# ---------------------------------------------------------------------------------- shipping
+def _fresh_optimizer(saved: bytes) -> bytes:
+    """A saved optimizer state (``torch.save`` of ``state_dict()``) with every per-parameter
+    entry (Adam's step count and running moments) zeroed: a model that acts never reads them,
+    and zeros compress to nothing, so the shipped zip is about half the size."""
+    import io
+
+    import torch
+
+    state = torch.load(io.BytesIO(saved), map_location="cpu", weights_only=True)
+    for entry in state["state"].values():
+        for value in entry.values():
+            if torch.is_tensor(value):
+                value.zero_()
+    out = io.BytesIO()
+    torch.save(state, out)
+    return out.getvalue()
+
+
+def copy_model(source: Path, dest: Path) -> None:
+    """Copy the SB3 model zip ``source`` to ``dest``, recompressed (SB3 stores its zips
+    uncompressed), with its optimizers' running averages reset (:func:`_fresh_optimizer`)."""
+    import zipfile
+
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(source) as inner, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as out:
+        for item in inner.infolist():
+            data = inner.read(item.filename)
+            if item.filename.endswith(OPTIMIZER_SUFFIX):
+                data = _fresh_optimizer(data)
+            out.writestr(item.filename, data, compresslevel=9)
+
+
+def _miss_figures(misses: np.ndarray) -> dict[str, float]:
+    return {
+        "median_miss_m": round(float(np.median(misses)), 5),
+        "p95_miss_m": round(float(np.percentile(misses, 95)), 5),
+        "within_1cm": round(float(np.mean(misses <= 0.01)), 4),
+    }
+
+
+def ship(
+    misses: Path, runs: Sequence[Path], dest: Path, *, command: str, current: Path | None
+) -> dict[str, Any]:
+    """Copy the ``best_model.zip`` that :func:`choose_shipped` picks by the held-out misses
+    ``misses`` (a ``held_out.csv`` of :func:`train_seeds`, or several concatenated) from the
+    first of the ``--out`` folders ``runs`` that holds its run, to ``dest``
+    (:func:`copy_model`) with its card ``dest.json``, unless the policy ``current`` (the one
+    shipped so far, scored now on the same held-out targets; None: no policy yet) misses less
+    at the median (:data:`REPLACEMENT_RULE`). The card is the run's, with the rule and what it
+    chose, the held-out figures of both and ``command``, the study that produced the runs; its
+    ``env_kwargs`` are those of the full simulator the policy acts on (the fidelity it trained
+    on is kept as ``trained_env_kwargs``). Returns the card and ``"shipped"`` True, or only
+    ``"shipped"`` False and the selection where ``current`` is kept (then nothing is
+    written)."""
+    from agents.policy_solver import find_card
+    from studies.aiming import HELD_OUT_SEED
+
+    frame = read_frame(Path(misses))
+    algo, seed, miss = choose_shipped(frame)
+    run = next((r for r in (run_dir(Path(o), algo, seed) for o in runs) if is_finished(r)), None)
+    if run is None:
+        raise ValueError(f"no finished run of {algo} seed {seed} in {[str(o) for o in runs]}")
+    card = json.loads((run / "card.json").read_text())
+    trained = dict(card.get("env_kwargs", {}))
+    acts_on = {k: v for k, v in trained.items() if k not in SIMULATOR_KWARGS}
+    rows = frame[(frame["algo"] == algo) & (frame["seed"] == seed) & (frame["model"] == "best")]
+    chosen = rows.sort_values("index")["miss_m"].to_numpy(dtype=float)
+    selection: dict[str, Any] = {
+        "rule": f"{SHIPPING_RULE}; {REPLACEMENT_RULE}",
+        "chosen": f"{algo} seed {seed}, best_model.zip",
+        "study": command,
+        "held_out": {"targets": len(chosen), "seed": HELD_OUT_SEED, **_miss_figures(chosen)},
+    }
+    if current is not None:
+        theirs = find_card(Path(current)).get("env_kwargs", {})
+        if {k: v for k, v in theirs.items() if k not in SIMULATOR_KWARGS} != acts_on:
+            raise ValueError(f"{current} acts on the env {theirs}, the runs on {acts_on}")
+        before = np.array([m for _, m, _ in score_model(Path(current), len(chosen))])
+        selection["previous"] = {"policy": Path(current).name, **_miss_figures(before)}
+        if miss > float(np.median(before)):
+            return {"shipped": False, "selection": selection}
+    dest = Path(dest)
+    copy_model(run / model_file("best"), dest)
+    card["env_kwargs"] = acts_on
+    card["trained_env_kwargs"] = trained
+    card["model"] = f"best_model.zip of the run: its evaluation with the best mean reward; {RESET}"
+    card["selection"] = selection
+    dest.with_suffix(".json").write_text(json.dumps(card, indent=2, default=str) + "\n")
+    return {"shipped": True, **card}
+
+
 def _main(argv: Sequence[str] | None = None) -> int:
-    """``python -m studies.seeds report --misses CSV --curves CSV --out DIR [--prefix P]``."""
+    """``python -m studies.seeds report --misses CSV --curves CSV --out DIR [--prefix P]``, or
+    ``ship --misses CSV --runs DIR [DIR ...] --dest NAME.zip --command TEXT [--current ZIP]``."""
     parser = argparse.ArgumentParser(prog="python -m studies.seeds")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="action", required=True)
     rep = sub.add_parser("report", help="the table and figures from the two CSV files")
     rep.add_argument("--misses", type=Path, required=True, help="held_out.csv of train-seeds")
     rep.add_argument("--curves", type=Path, required=True, help="learning_curves.csv")
     rep.add_argument("--out", type=Path, required=True, help="folder of the table and figures")
     rep.add_argument("--prefix", default="seeds", help="file name prefix")
+    shp = sub.add_parser("ship", help="copy the model the shipping rule picks, with its card")
+    shp.add_argument("--misses", type=Path, required=True, help="held_out.csv of train-seeds")
+    shp.add_argument("--runs", type=Path, nargs="+", required=True, help="--out of train-seeds")
+    shp.add_argument("--dest", type=Path, required=True, help="NAME.zip to write")
+    shp.add_argument("--command", required=True, help="the train-seeds commands of the runs")
+    shp.add_argument(
+        "--current",
+        type=Path,
+        help="the policy shipped so far, replaced only by a better one (default: "
+        "agents.policy_solver.SHIPPED_POLICY)",
+    )
     args = parser.parse_args(argv)
+    if args.action == "ship":
+        from agents.policy_solver import SHIPPED_POLICY
+
+        current = args.current or SHIPPED_POLICY
+        card = ship(args.misses, args.runs, args.dest, command=args.command, current=current)
+        print(json.dumps({"shipped": card["shipped"], **card["selection"]}, indent=2))
+        return 0
     print(report(args.misses, args.curves, args.out, args.prefix), end="")
     return 0
 

@@ -32,6 +32,7 @@ from studies.seeds import (
     parse_seeds,
     report,
     run_dir,
+    ship,
     train_seeds,
 )
 
@@ -92,6 +93,27 @@ def test_seeds_train_on_a_local_cluster_resume_and_are_never_retrained(tmp_path)
     redone = read_frame(tmp_path / MISSES).sort_values(["algo", "model", "index"])
     before = misses.sort_values(["algo", "model", "index"])
     assert redone.miss_m.to_numpy() == pytest.approx(before.miss_m.to_numpy(), rel=1e-12)
+
+    # Shipping: the rule's pick with its card, acting on the full simulator; an equal policy
+    # is replaced, a better one kept.
+    algo, seed, _ = choose_shipped(misses)
+    best = run_dir(tmp_path, algo, seed) / "best_model.zip"
+    dest = tmp_path / "policies" / f"ycatapult_{algo}.zip"
+    card = ship(tmp_path / MISSES, [tmp_path], dest, command="train-seeds ...", current=best)
+    assert card["shipped"] and (card["algo"], card["seed"]) == (algo, seed)
+    assert card["env_kwargs"] == {"overrides": COARSE} and card["trained_env_kwargs"] == FAST
+    assert (
+        card["selection"]["held_out"]["median_miss_m"]
+        == card["selection"]["previous"]["median_miss_m"]
+    )
+    shipped, original = PolicySolver.load(dest), PolicySolver.load(best)
+    for target in targets:
+        assert shipped.policy_guess(target) == original.policy_guess(target)
+    worse = tmp_path / "worse.csv"
+    misses.assign(miss_m=misses.miss_m + 1.0).to_csv(worse, index=False)  # the same pick
+    dest.unlink()
+    kept = ship(worse, [tmp_path], dest, command="train-seeds ...", current=best)
+    assert not kept["shipped"] and not dest.exists()
 
     # A finished run of another budget, or other hyperparameters, is refused, not retrained.
     longer = SeedRuns(("sac",), (0,), env_kwargs=FAST, hyperparams=DECAYING,
