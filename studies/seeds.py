@@ -392,9 +392,16 @@ def _held_out_keys(runs: SeedRuns, algo: str, seed: int) -> list[dict[str, Any]]
     ]
 
 
+# Dask's nanny spawns workers with MALLOC_TRIM_THRESHOLD_=65536, which hands freed memory
+# back to the OS at once: torch's training steps then fault their buffers in afresh each time,
+# which made a TQC run 2.4 times as slow as in a plain process (half its time in the kernel).
+TRIM_SETTING = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+
+
 class _client:
     """The given client, or a ``LocalCluster`` of ``workers`` processes and its client, closed
-    on exit (a context manager)."""
+    on exit (a context manager). The local workers keep glibc's default memory trimming
+    (:data:`TRIM_SETTING`); a cluster given by its scheduler has its own settings."""
 
     def __init__(self, client: Client | None, workers: int) -> None:
         self.given = client
@@ -405,11 +412,13 @@ class _client:
         if self.given is not None:
             return self.given
         with requires_extra("cluster"):
+            import dask
             from distributed import Client, LocalCluster
 
-        cluster = LocalCluster(
-            n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=":0"
-        )
+        with dask.config.set({TRIM_SETTING: None}):  # unset before the workers are spawned
+            cluster = LocalCluster(
+                n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=":0"
+            )
         client = Client(cluster)
         self._own = [client, cluster]
         return client
