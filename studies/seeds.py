@@ -674,14 +674,23 @@ def plot_curves(
     return written
 
 
+def _read_all(paths: Path | Sequence[Path]) -> pd.DataFrame:
+    """The rows of one table, or of several (studies of other plans) one after the other."""
+    import pandas as pd
+
+    paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
+    return pd.concat([read_frame(p) for p in paths], ignore_index=True)
+
+
 def report(
-    misses: Path,
-    curves: Path,
+    misses: Path | Sequence[Path],
+    curves: Path | Sequence[Path],
     out: Path,
     prefix: str = "seeds",
     reps: tuple[int, int] = (BOOTSTRAP_REPS, CURVE_REPS),
 ) -> str:
-    """From the two tables of :func:`train_seeds` (as committed): the markdown tables of the
+    """From the two tables of :func:`train_seeds` (as committed; or the tables of several
+    studies, whose algorithms differ, each given as a sequence): the markdown tables of the
     best and the final models (also written to ``out/PREFIX_table.md``), the chosen seed,
     and the figures (of the best models)
     ``PREFIX_profiles.png``, ``PREFIX_learning_steps.png`` and ``PREFIX_learning_time.png``
@@ -689,9 +698,9 @@ def report(
     bands."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    frame = read_frame(misses)
+    frame = _read_all(misses)
     scored = set(zip(frame["algo"], frame["seed"], strict=True))
-    curve_frame = read_frame(curves)
+    curve_frame = _read_all(curves)
     keep = [(a, s) in scored for a, s in zip(curve_frame["algo"], curve_frame["seed"], strict=True)]
     curve_frame = curve_frame[keep]  # the curves of the runs in the table only
     steps = curve_frame.groupby("algo", sort=False)["timesteps"].max()
@@ -801,13 +810,16 @@ def ship(
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
-    """``python -m studies.seeds report --misses CSV --curves CSV --out DIR [--prefix P]``, or
+    """``python -m studies.seeds report --misses CSV [CSV ...] --curves CSV [CSV ...] --out DIR
+    [--prefix P]``, or
     ``ship --misses CSV --runs DIR [DIR ...] --dest NAME.zip --command TEXT [--current ZIP]``."""
     parser = argparse.ArgumentParser(prog="python -m studies.seeds")
     sub = parser.add_subparsers(dest="action", required=True)
     rep = sub.add_parser("report", help="the table and figures from the two CSV files")
-    rep.add_argument("--misses", type=Path, required=True, help="held_out.csv of train-seeds")
-    rep.add_argument("--curves", type=Path, required=True, help="learning_curves.csv")
+    rep.add_argument(
+        "--misses", type=Path, nargs="+", required=True, help="held_out.csv of train-seeds"
+    )
+    rep.add_argument("--curves", type=Path, nargs="+", required=True, help="learning_curves.csv")
     rep.add_argument("--out", type=Path, required=True, help="folder of the table and figures")
     rep.add_argument("--prefix", default="seeds", help="file name prefix")
     shp = sub.add_parser("ship", help="copy the model the shipping rule picks, with its card")

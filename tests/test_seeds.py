@@ -208,6 +208,17 @@ def test_report_writes_the_table_and_figures_from_the_csv_files(tmp_path):
     for name in ("table.md", "profiles.png", "learning_steps.png", "learning_time.png"):
         assert (tmp_path / "out" / f"seeds_{name}").stat().st_size > 0
     assert math.isfinite(aggregate(frame, reps=100)["td3"]["iqm"])
+    # Two studies, one algorithm each: the same report from their tables together.
+    parts = {}
+    for algo in ("sac", "td3"):
+        parts[algo] = (tmp_path / f"misses_{algo}.csv", tmp_path / f"curves_{algo}.csv")
+        frame[frame.algo == algo].to_csv(parts[algo][0], index=False)
+        curves[curves.algo == algo].to_csv(parts[algo][1], index=False)
+    together = report(
+        [m for m, _ in parts.values()], [c for _, c in parts.values()], tmp_path / "two",
+        reps=(500, 100),
+    )  # fmt: skip
+    assert together == text
 
 
 def test_cli_refuses_bad_plans_before_training(tmp_path, capsys):
