@@ -558,7 +558,9 @@ def _write_card(
     command = ["catapult", "train", "--algo", config.algo, "--timesteps", str(result.timesteps)]
     command += ["--out", str(config.out), "--seed", str(config.seed), "--env-id", config.env_id]
     command += ["--eval-freq", str(config.eval_freq), "--eval-targets", str(config.n_eval_targets)]
-    command += ["--save-freq", str(config.save_freq), "--conf-file", str(config.conf_file)]
+    command += ["--save-freq", str(config.save_freq)]
+    if config.conf_file != HYPERPARAMS_DIR / f"{config.algo}.yml":  # the default: left out, so
+        command += ["--conf-file", str(config.conf_file)]  # that the command runs anywhere
     overrides = {"--hyperparams": config.hyperparams, "--env-kwargs": config.env_kwargs}
     for option, pairs in overrides.items():
         if pairs:

@@ -599,10 +599,10 @@ def run_train_seeds(args: argparse.Namespace) -> int:
 
 
 ALGO_HELP = (
-    "the stable-baselines3 algorithm: sac (off-policy, entropy-regularised; the shipped policy), "
+    "the stable-baselines3 algorithm: sac (off-policy, entropy-regularised), "
     "td3 (off-policy, deterministic actor with target smoothing), tqc (sb3-contrib: SAC with "
-    "truncated quantile critics), ppo (on-policy) or ppo_lstm (sb3-contrib's RecurrentPPO, for "
-    "the multi-shot env)"
+    "truncated quantile critics; the shipped policy), ppo (on-policy) or ppo_lstm (sb3-contrib's "
+    "RecurrentPPO, for the multi-shot env)"
 )
 
 
@@ -776,7 +776,7 @@ def _add_evaluate_parser(sub) -> None:
         "--methods",
         nargs="+",
         help=f"comma- or space-separated, of {', '.join(METHOD_NAMES)}; policies as "
-        "KIND:MODEL.zip, e.g. sac:agents/policies/ycatapult_sac.zip (default: "
+        "KIND:MODEL.zip, e.g. tqc:agents/policies/ycatapult_tqc.zip (default: "
         f"{' '.join(DEFAULT_METHODS)}); with --task multishot, of "
         f"{', '.join(multishot.METHOD_NAMES)}, policy:MODEL.zip or hybrid:MODEL.zip (a "
         "multi-shot policy, alone or its first shot then calibrate; default: "

@@ -14,10 +14,10 @@ simulations and wall time per target, build or training cost) and :func:`plot` i
 plot of miss against cost.
 
 Methods are named by :data:`METHOD_NAMES` entries, or ``KIND:PATH`` for a trained policy
-(``ppo:run/ppo.zip``, ``sac:...``, ``td3:...``) and the hybrid, the policy's action refined by
-Newton's method on the simulator within 3 simulations (``hybrid:PATH``, finite differences: one
-Newton step; ``hybrid_exact:PATH``, forward sensitivities: two steps). :func:`register` adds a
-factory under a new kind. Units: m, s.
+(``ppo:run/ppo.zip``, ``sac:...``, ``td3:...``, ``tqc:...``) and the hybrid, the policy's
+action refined by Newton's method on the simulator within 3 simulations (``hybrid:PATH``,
+finite differences: one Newton step; ``hybrid_exact:PATH``, forward sensitivities: two steps).
+:func:`register` adds a factory under a new kind. Units: m, s.
 """
 
 from __future__ import annotations
@@ -190,6 +190,7 @@ _FACTORIES: dict[str, Factory] = {
     "ppo": _policy("ppo"),
     "sac": _policy("sac"),
     "td3": _policy("td3"),
+    "tqc": _policy("tqc"),
     "hybrid": _policy("hybrid"),
     "hybrid_exact": _policy("hybrid_exact"),
 }

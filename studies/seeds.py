@@ -759,10 +759,15 @@ def _miss_figures(misses: np.ndarray) -> dict[str, float]:
 
 
 def ship(
-    misses: Path, runs: Sequence[Path], dest: Path, *, command: str, current: Path | None
+    misses: Path | Sequence[Path],
+    runs: Sequence[Path],
+    dest: Path,
+    *,
+    command: str,
+    current: Path | None,
 ) -> dict[str, Any]:
     """Copy the ``best_model.zip`` that :func:`choose_shipped` picks by the held-out misses
-    ``misses`` (a ``held_out.csv`` of :func:`train_seeds`, or several concatenated) from the
+    ``misses`` (a ``held_out.csv`` of :func:`train_seeds`, or those of several studies) from the
     first of the ``--out`` folders ``runs`` that holds its run, to ``dest``
     (:func:`copy_model`) with its card ``dest.json``, unless the policy ``current`` (the one
     shipped so far, scored now on the same held-out targets; None: no policy yet) misses less
@@ -775,7 +780,7 @@ def ship(
     from agents.policy_solver import find_card
     from studies.aiming import HELD_OUT_SEED
 
-    frame = read_frame(Path(misses))
+    frame = _read_all(misses)
     algo, seed, miss = choose_shipped(frame)
     run = next((r for r in (run_dir(Path(o), algo, seed) for o in runs) if is_finished(r)), None)
     if run is None:
@@ -812,7 +817,8 @@ def ship(
 def _main(argv: Sequence[str] | None = None) -> int:
     """``python -m studies.seeds report --misses CSV [CSV ...] --curves CSV [CSV ...] --out DIR
     [--prefix P]``, or
-    ``ship --misses CSV --runs DIR [DIR ...] --dest NAME.zip --command TEXT [--current ZIP]``."""
+    ``ship --misses CSV [CSV ...] --runs DIR [DIR ...] --dest NAME.zip --command TEXT
+    [--current ZIP]``."""
     parser = argparse.ArgumentParser(prog="python -m studies.seeds")
     sub = parser.add_subparsers(dest="action", required=True)
     rep = sub.add_parser("report", help="the table and figures from the two CSV files")
@@ -823,7 +829,9 @@ def _main(argv: Sequence[str] | None = None) -> int:
     rep.add_argument("--out", type=Path, required=True, help="folder of the table and figures")
     rep.add_argument("--prefix", default="seeds", help="file name prefix")
     shp = sub.add_parser("ship", help="copy the model the shipping rule picks, with its card")
-    shp.add_argument("--misses", type=Path, required=True, help="held_out.csv of train-seeds")
+    shp.add_argument(
+        "--misses", type=Path, nargs="+", required=True, help="held_out.csv of train-seeds"
+    )
     shp.add_argument("--runs", type=Path, nargs="+", required=True, help="--out of train-seeds")
     shp.add_argument("--dest", type=Path, required=True, help="NAME.zip to write")
     shp.add_argument("--command", required=True, help="the train-seeds commands of the runs")

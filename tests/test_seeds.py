@@ -96,7 +96,7 @@ def test_seeds_train_on_a_local_cluster_resume_and_are_never_retrained(tmp_path)
 
     # Shipping: the rule's pick with its card, acting on the full simulator; an equal policy
     # is replaced, a better one kept.
-    algo, seed, _ = choose_shipped(misses)
+    algo, seed, _ = choose_shipped(read_frame(tmp_path / MISSES))  # ties: the file's order
     best = run_dir(tmp_path, algo, seed) / "best_model.zip"
     dest = tmp_path / "policies" / f"ycatapult_{algo}.zip"
     card = ship(tmp_path / MISSES, [tmp_path], dest, command="train-seeds ...", current=best)
