@@ -58,7 +58,7 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {
     "td3": TD3,
     "tqc": TQC,
 }
-SHIPPED_POLICY = Path(__file__).parent / "policies" / "ycatapult_sac.zip"
+SHIPPED_POLICY = Path(__file__).parent / "policies" / "ycatapult_tqc.zip"
 SHIPPED_MULTISHOT_POLICY = Path(__file__).parent / "policies" / "ycatapult_multishot.zip"
 SHIPPED_RESIDUAL_POLICY = Path(__file__).parent / "policies" / "ycatapult_residual.zip"
 
