@@ -393,8 +393,8 @@ def _held_out_keys(runs: SeedRuns, algo: str, seed: int) -> list[dict[str, Any]]
 
 
 # Dask's nanny spawns workers with MALLOC_TRIM_THRESHOLD_=65536, which hands freed memory
-# back to the OS at once: torch's training steps then fault their buffers in afresh each time,
-# which made a TQC run 2.4 times as slow as in a plain process (half its time in the kernel).
+# back to the OS at once: torch's training steps then fault their buffers in afresh each time
+# (docs/inverse.md, "Longer budgets on the launch map", has what it cost).
 TRIM_SETTING = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
 
 
@@ -753,7 +753,7 @@ def copy_model(source: Path, dest: Path) -> None:
 def _miss_figures(misses: np.ndarray) -> dict[str, float]:
     return {
         "median_miss_m": round(float(np.median(misses)), 5),
-        "p95_miss_m": round(float(np.percentile(misses, 95)), 5),
+        "p95_miss_m": round(float(np.percentile(misses, 95, method="higher")), 5),  # as aggregate
         "within_1cm": round(float(np.mean(misses <= 0.01)), 4),
     }
 

@@ -1,9 +1,13 @@
-"""Test structures shared by several test modules (geometry, made-up curves, short training
-configurations; no reference results)."""
+"""Test structures shared by several test modules (geometry, coarse meshes, made-up curves,
+short training configurations, an observation recorder and a scripted policy; no reference
+results)."""
 
 from __future__ import annotations
 
 import math
+
+import gymnasium as gym
+import numpy as np
 
 from physics import Model, Rectangle, RodNetwork, SolidCircle
 from physics.materials import SEED_STEEL, STEEL
@@ -11,6 +15,8 @@ from physics.materials import SEED_STEEL, STEEL
 L = 1.0  # m, cantilever length
 STRIP = Rectangle(width=0.03, thickness=0.0035)  # the seed steel strip, thickness along m1
 JOINT_ROD = SolidCircle(0.005)  # the steel rods of the joint tests
+# Coarse Y-catapult meshes (YParams overrides) for tests that need launches, not accuracy.
+COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 
 
 def cantilever(n_nodes, *, planar=True, gravity=0.0, damping=0.0):
@@ -113,3 +119,35 @@ def short_training(algo, out, env_id, env_kwargs, hyperparams):
         hyperparams=hyperparams,
         progress_bar=False,
     )
+
+
+class Recorder(gym.Wrapper):
+    """The observations the env returns, in order."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.seen: list[np.ndarray] = []
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.seen.append(obs)
+        return obs, info
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.seen.append(out[0])
+        return out
+
+
+class ScriptedModel:
+    """A model's ``predict`` that records its arguments and plays fixed actions, with a state
+    that counts the calls of the episode (as a recurrent policy's would carry)."""
+
+    def __init__(self, actions: list[np.ndarray]) -> None:
+        self.actions = actions
+        self.calls: list[tuple[np.ndarray, object, bool]] = []
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=False):
+        self.calls.append((obs.copy(), state, bool(episode_start[0])))
+        count = 0 if state is None else state
+        return self.actions[count % len(self.actions)], count + 1

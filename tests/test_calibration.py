@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from builders import COARSE
 
 from agents.base import AimProblem
 from agents.calibration import PARAMETERS, CalibratingSolver, default_bounds
@@ -20,7 +21,6 @@ from agents.multishot import Shot, ShotHistory, run_episode
 from catapult_env.multishot import YCatapultMultiShotEnv
 from physics.scenes.ycatapult import YCatapult
 
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 QUICK = {"overrides": COARSE, "target_range": (2.0, 10.0)}
 
 

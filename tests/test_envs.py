@@ -17,6 +17,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from builders import COARSE
 from gymnasium.utils.env_checker import check_env, data_equivalence
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
 from stable_baselines3 import SAC
@@ -29,7 +30,6 @@ from agents.classical import seed_energy_pull
 from catapult_env import FAILURE_MARGIN, SHAPED_FAILURE_REWARD, grid_landings
 
 Y_ID, BEAM_ID = "YCatapult-v0", "BeamCatapult-v0"
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 Y_KWARGS = {"overrides": COARSE}
 BEAM_KWARGS = {"preset": "seed"}
 

@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from builders import COARSE
 
 from catapult_cli.html import launch_frames
 from catapult_cli.main import main
 from physics.scenes.ycatapult import PRESETS, YCatapult
 
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 ARGV = ["launch", "--scene", "y", "--preset", "realistic", "--pull", "0.2", "--angle", "40"]
 ARGV += [arg for k, v in COARSE.items() for arg in ("--set", f"{k}={v}")]
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")

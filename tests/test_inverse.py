@@ -13,6 +13,7 @@ import re
 
 import numpy as np
 import pytest
+from builders import COARSE
 
 from agents.base import AimProblem, Found, InverseSolver, Launcher, miss_distance
 from agents.classical import (
@@ -40,7 +41,6 @@ from studies.aiming import (
 )
 
 SEED_ANGLE = math.radians(45.0)
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 ANGLE_MAX = math.radians(60.0)
 BOUNDS = {"pull": (0.03, 0.3), "angle": (0.0, ANGLE_MAX)}
 YAW_BOUNDS = {**BOUNDS, "yaw": (-math.radians(10.0), math.radians(10.0))}

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from builders import COARSE
 
 from catapult_cli.launch_map import main as launch_map_main
 from physics.launch import LaunchResult
@@ -17,7 +18,6 @@ from physics.scenes.ycatapult import PRESETS, YCatapult
 
 G = 9.80665
 BOUNDS = {"pull": (0.05, 0.3), "angle": (0.1, 1.0)}
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 
 
 @dataclass(frozen=True)

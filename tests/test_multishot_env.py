@@ -18,6 +18,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from builders import COARSE
 from gymnasium.utils.env_checker import check_env, data_equivalence
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -27,7 +28,6 @@ from catapult_env import FAILURE_MARGIN
 from catapult_env.multishot import HIDDEN, LANDING_LIMIT, YCatapultMultiShotEnv
 
 ENV_ID = "YCatapultMultiShot-v0"
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 QUICK = {"overrides": COARSE, "target_range": (1.0, 10.0)}  # no grid over the prior's corners
 CALM = {"string_youngs_modulus": 1.5e6, "bird_mass": 0.02, "tail_wind": 0.0, "cross_wind": 0.0}
 

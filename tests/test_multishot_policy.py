@@ -16,6 +16,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from builders import COARSE, Recorder, ScriptedModel, short_training
 
 import catapult_env  # noqa: F401  (registers the ids)
 from agents.base import AimProblem
@@ -29,43 +30,9 @@ from agents.policy_solver import (
 )
 from agents.training import train
 from studies.multishot import make_method
-from tests.builders import short_training
 
 ENV_ID = "YCatapultMultiShot-v0"
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 QUICK = {"overrides": COARSE, "target_range": (2.0, 8.0)}
-
-
-class Recorder(gym.Wrapper):
-    """The observations the env returns, in order."""
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.seen: list[np.ndarray] = []
-
-    def reset(self, **kwargs):
-        obs, info = self.env.reset(**kwargs)
-        self.seen.append(obs)
-        return obs, info
-
-    def step(self, action):
-        out = self.env.step(action)
-        self.seen.append(out[0])
-        return out
-
-
-class ScriptedModel:
-    """A model's ``predict`` that records its arguments and plays fixed actions, with a state
-    that counts the calls of the episode (as a recurrent policy's would carry)."""
-
-    def __init__(self, actions: list[np.ndarray]) -> None:
-        self.actions = actions
-        self.calls: list[tuple[np.ndarray, object, bool]] = []
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=False):
-        self.calls.append((obs.copy(), state, bool(episode_start[0])))
-        count = 0 if state is None else state
-        return self.actions[count % len(self.actions)], count + 1
 
 
 def test_the_policy_sees_what_the_env_shows_and_keeps_its_state():

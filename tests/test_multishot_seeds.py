@@ -10,7 +10,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from builders import made_up_curves
+from builders import COARSE, made_up_curves
 from scipy import stats
 
 import catapult_env  # noqa: F401  (registers the env ids)
@@ -34,7 +34,6 @@ pytest.importorskip("distributed")
 pytest.importorskip("rliable")
 
 ENV_ID = "YCatapultMultiShot-v0"
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 KWARGS = {"overrides": COARSE, "target_range": [2.0, 8.0], "max_shots": 3, "fidelity": "coarse"}
 
 

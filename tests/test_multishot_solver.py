@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from builders import COARSE
 
 import catapult_env  # noqa: F401  (registers the ids)
 import physics.scenes.sensitivity as sensitivity
@@ -23,7 +24,6 @@ from catapult_cli.main import main
 from catapult_env.multishot import YCatapultMultiShotEnv
 from studies import multishot
 
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 KWARGS = {"overrides": COARSE, "target_range": (1.0, 10.0)}
 EPISODES = 6
 

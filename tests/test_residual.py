@@ -20,6 +20,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from builders import COARSE, Recorder, ScriptedModel, short_training
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -36,11 +37,8 @@ from agents.residual import RESIDUAL_ENV_ID, ResidualAimEnv, find_residual
 from agents.training import train
 from studies.multishot_seeds import score_run
 from studies.seeds import MULTISHOT_ENV_IDS
-from tests.builders import short_training
-from tests.test_multishot_policy import Recorder, ScriptedModel
 
 MULTISHOT_ID = "YCatapultMultiShot-v0"
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 QUICK = {"overrides": COARSE, "target_range": (2.0, 8.0)}
 NEVER_HIT = {"max_shots": 3, "hit_radius": 1e-6, **QUICK}
 

@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from builders import COARSE
 from stable_baselines3 import SAC
 from stable_baselines3.common.noise import NormalActionNoise
 
@@ -44,7 +45,6 @@ from studies.settings import parse_yaml_pairs
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "YCatapult-v0"
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 FAST = {"overrides": COARSE, "fidelity": "launch_map", "launch_map_points": 5}
 SHORT = {  # few steps before learning starts, short PPO rollouts
     "ppo": {"n_steps": 50, "batch_size": 25, "n_epochs": 2},

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
-from builders import made_up_curves
+from builders import COARSE, made_up_curves
 from scipy import stats
 
 import catapult_env  # noqa: F401  (registers the env ids)
@@ -39,7 +39,6 @@ from studies.seeds import (
 pytest.importorskip("distributed")
 pytest.importorskip("rliable")
 
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 FAST = {"overrides": COARSE, "fidelity": "launch_map", "launch_map_points": 5}
 TINY = {"timesteps": 300, "eval_freq": 100, "n_eval_targets": 4, "save_freq": 100}
 DECAYING = {"learning_rate": "lin_1e-3"}  # a schedule: rl-zoo3 reads the string

@@ -22,6 +22,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from builders import COARSE
 from gymnasium.utils.env_checker import check_env, data_equivalence
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from gymnasium.vector.utils import batch_space
@@ -35,7 +36,6 @@ from catapult_env.vector import THREAD_VARIABLES, BeamCatapultVectorEnv, YCatapu
 from catapult_env.ycatapult_env import YCatapultEnv
 
 Y_ID, BEAM_ID = "YCatapult-v0", "BeamCatapult-v0"
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 Y_KWARGS = {"overrides": COARSE}
 YAW_KWARGS = {**Y_KWARGS, "yaw": True, "target_range": (1.0, 20.0)}
 # Beyond about 15 degrees of yaw the band of some pulls goes slack and the static solve fails.

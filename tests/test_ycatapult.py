@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 import pytest
+from builders import COARSE
 
 from catapult_cli.main import main
 from physics.flight import Drag, fly
@@ -34,7 +35,6 @@ from physics.scenes.ycatapult import (
 ANGLE = PAPER_ACTION["angle"]
 PULL = PAPER_ACTION["pull"]
 # Small meshes keep the suite fast; accuracy against refined meshes is benchmarks/launch.py's job.
-COARSE = {"stem_nodes": 5, "arm_nodes": 5, "string_nodes": 11}
 PAPER = PRESETS["paper"].with_values(**COARSE)
 # The closed forms below (T = E A strain, E A (l - l0)^2 / 2 l0) are Hookean: the realistic band is
 # checked with that law here and with the neo-Hookean law in test_neo_hookean_band_tension.
