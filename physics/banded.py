@@ -3,7 +3,11 @@
 Degrees of freedom are numbered by reverse Cuthill-McKee, so every stencil couples DOFs that are
 close in number and the Jacobian is a band matrix of small half-width. It is stored in LAPACK's
 general-band layout (``A[i, j] = ab[kl + ku + i - j, j]``, with ``kl`` spare rows for the LU fill)
-and factorised by ``dgbsv`` (partial pivoting: the Jacobian need not be symmetric or definite).
+and factorised in place. The Newton matrix ``c M + hess E`` is symmetric and, away from
+instabilities, positive definite: where it is both, LAPACK's band Cholesky factorisation
+(``dpbtrf``, on the lower band of the same storage) serves, at about half the work of LU and a
+back substitution of two triangular band solves; else the LU factorisation with partial
+pivoting (``dgbtrf``), which needs neither.
 """
 
 from __future__ import annotations
@@ -15,13 +19,21 @@ from numba.extending import get_cython_function_address, intrinsic
 
 from physics.jit import compiled_only
 
-#: The addresses of (dgbtrf, dgbtrs): banded LU factorisation with partial pivoting, and its
-#: back substitution, as SciPy links them (``scipy.linalg.cython_lapack``). Compiled code takes
-#: them as arguments (integers, cheap to pass; numba's cache cannot keep an address held in a
-#: global, which changes from process to process).
+#: The addresses of (dgbtrf, dgbtrs, dpbtrf, dpbtrs): banded LU factorisation with partial
+#: pivoting, banded Cholesky factorisation, and their back substitutions, as SciPy links them
+#: (``scipy.linalg.cython_lapack``). Compiled code takes them as arguments (integers, cheap to
+#: pass; numba's cache cannot keep an address held in a global, which changes from process to
+#: process).
 LAPACK = tuple(
-    get_cython_function_address("scipy.linalg.cython_lapack", name) for name in ("dgbtrf", "dgbtrs")
+    get_cython_function_address("scipy.linalg.cython_lapack", name)
+    for name in ("dgbtrf", "dgbtrs", "dpbtrf", "dpbtrs")
 )
+
+#: Difference between ``A[i, j]`` and ``A[j, i]``, relative to ``sqrt(|A[i, i] A[j, j]|)``, up
+#: to which a band counts as symmetric (assembly sums the two in different orders: they differ
+#: by round-off of the diagonal's size, which bounds an off-diagonal entry of a definite matrix).
+SYMMETRY_TOLERANCE = 1e-12
+_CHOLESKY = 6  # the index in ``ints`` that records which factorisation ``ab`` holds
 
 
 @intrinsic
@@ -51,8 +63,27 @@ def _call_by_reference(typingctx, address, arrays):
 
 @njit(cache=True)
 def band_factor(lapack, ab, kl, ipiv, ints):
-    """LU-factorise the square band matrix ``ab`` (half-width ``kl``, LAPACK layout) in place;
-    returns LAPACK's ``info`` (0, or the first zero pivot). ``ints``: int32 scratch (8)."""
+    """Factorise the square band matrix ``ab`` (half-width ``kl``, LAPACK's general-band
+    layout) in place: by Cholesky where it is symmetric (:data:`SYMMETRY_TOLERANCE`) and
+    positive definite, else by LU with partial pivoting. Returns LAPACK's ``info`` of the LU
+    (0, or the first zero pivot; 0 after a Cholesky factorisation). ``ints``: int32 scratch
+    (8), which also records the factorisation for :func:`band_solve`."""
+    ints[_CHOLESKY] = 0
+    if kl > 0 and _symmetric(ab, kl):
+        ints[0] = ab.shape[1]
+        ints[1] = kl
+        ints[2] = ab.shape[0]
+        ints[3] = 0
+        ints[5] = 76  # UPLO = "L", read as one byte
+        # the diagonal, kept in the LU's fill rows (free until dgbtrf, which needs them unset)
+        for j in range(ab.shape[1]):
+            ab[0, j] = ab[2 * kl, j]
+        # dpbtrf(uplo, n, kd, ab, ldab, info) on the lower band: rows 2 kl .. 3 kl of ab
+        _call_by_reference(lapack[2], (ints[5:], ints, ints[1:], ab[2 * kl :], ints[2:], ints[3:]))
+        if ints[3] == 0:
+            ints[_CHOLESKY] = 1
+            return 0
+        _restore_lower(ab, kl)  # not definite: the matrix again, for LU
     ints[0] = ab.shape[1]
     ints[1] = kl
     ints[2] = ab.shape[0]
@@ -71,6 +102,14 @@ def band_solve(lapack, ab, kl, ipiv, ints, b):
     ints[2] = ab.shape[0]
     ints[3] = 0
     ints[4] = b.size // ab.shape[1]
+    if ints[_CHOLESKY] == 1:
+        ints[5] = 76  # UPLO = "L"
+        # dpbtrs(uplo, n, kd, nrhs, ab, ldab, b, ldb, info)
+        _call_by_reference(
+            lapack[3],
+            (ints[5:], ints, ints[1:], ints[4:], ab[2 * kl :], ints[2:], b, ints, ints[3:]),
+        )
+        return ints[3]
     ints[5] = 78  # TRANS = "N", read as one byte
     # dgbtrs(trans, n, kl, ku, nrhs, ab, ldab, ipiv, b, ldb, info)
     _call_by_reference(
@@ -78,6 +117,30 @@ def band_solve(lapack, ab, kl, ipiv, ints, b):
         (ints[5:], ints, ints[1:], ints[1:], ints[4:], ab, ints[2:], ipiv, b, ints, ints[3:]),
     )
     return ints[3]
+
+
+@compiled_only
+def _symmetric(ab, kl) -> bool:
+    """Whether the band in ``ab`` is symmetric to :data:`SYMMETRY_TOLERANCE`."""
+    n, d = ab.shape[1], 2 * kl
+    for j in range(n):
+        for i in range(j + 1, min(n, j + kl + 1)):
+            lower, upper = ab[d + i - j, j], ab[d + j - i, i]  # A[i, j], A[j, i]
+            scale = np.sqrt(abs(ab[d, i] * ab[d, j]))
+            if abs(lower - upper) > SYMMETRY_TOLERANCE * scale:
+                return False
+    return True
+
+
+@compiled_only
+def _restore_lower(ab, kl) -> None:
+    """Undo a failed Cholesky factorisation of a symmetric band: the diagonal from row 0, where
+    :func:`band_factor` kept it, and ``A[i, j] = A[j, i]`` below it, from the upper band."""
+    n, d = ab.shape[1], 2 * kl
+    for j in range(n):
+        ab[d, j] = ab[0, j]
+        for i in range(j + 1, min(n, j + kl + 1)):
+            ab[d + i - j, j] = ab[d + j - i, i]
 
 
 class SingularMatrixError(ArithmeticError):

@@ -71,9 +71,9 @@ def _narrow_band_ordering(graph, rows: np.ndarray, cols: np.ndarray) -> np.ndarr
     """New index of every DOF: the narrowest band among reverse Cuthill-McKee orderings from
     scipy's start and from the ends of breadth-first sweeps (pseudo-peripheral DOFs).
 
-    The banded LU costs ``n`` times the half-width squared, and a rod network with a loop (the
-    Y catapult's string closes one between the arm tips) is ordered narrower from some starts
-    than from others.
+    The band factorisation costs ``n`` times the half-width squared, and a rod network with a
+    loop (the Y catapult's string closes one between the arm tips) is ordered narrower from some
+    starts than from others.
     """
     n = graph.shape[0]
 

@@ -2,7 +2,7 @@
 
 The iteration runs compiled (:func:`_newton`, numba, inside the time step's compiled call
 :func:`physics.dynamics._step_kernel`, which static solves make without a scheme), with the
-model's assembly kernel and LAPACK's banded LU called from inside, so no Python runs per
+model's assembly kernel and LAPACK's band factorisation called from inside, so no Python runs per
 iteration; :func:`newton_solve` is its front.
 """
 
