@@ -25,6 +25,7 @@ the form shared by statics (``c = 0``) and every implicit time stepper.
 from __future__ import annotations
 
 import copy
+import hashlib
 from typing import NamedTuple
 
 import numpy as np
@@ -65,6 +66,29 @@ class Evaluation(NamedTuple):
     elastic: np.ndarray = np.zeros(3)
     inertia: float = 0.0
     reactions: np.ndarray = np.zeros(0)
+
+
+_ORDERINGS: dict[tuple[int, bytes], np.ndarray] = {}  # :func:`_ordering`'s, by pattern
+MAX_ORDERINGS = 64  # patterns kept; the oldest goes first
+
+
+def _ordering(n_dofs: int, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """:func:`_narrow_band_ordering` of the ``n_dofs`` x ``n_dofs`` sparsity pattern with
+    entries at ``rows, cols`` (read-only), kept per pattern: the ordering depends on the
+    connectivity alone, which a scene that builds its model for each launch (the beam, at its
+    clamp angle) has the same every time."""
+    digest = hashlib.blake2b(rows.tobytes(), digest_size=16)
+    digest.update(cols.tobytes())
+    key = (n_dofs, digest.digest())
+    index = _ORDERINGS.get(key)
+    if index is None:
+        graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_dofs, n_dofs)).tocsr()
+        index = _narrow_band_ordering(graph, rows, cols)
+        index.setflags(write=False)
+        if len(_ORDERINGS) >= MAX_ORDERINGS:
+            del _ORDERINGS[next(iter(_ORDERINGS))]
+        _ORDERINGS[key] = index
+    return index
 
 
 def _narrow_band_ordering(graph, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -373,8 +397,7 @@ class Model:
         rows.append(np.arange(n_dofs))
         cols.append(np.arange(n_dofs))
         r, c = np.concatenate(rows), np.concatenate(cols)
-        graph = coo_matrix((np.ones(len(r)), (r, c)), shape=(n_dofs, n_dofs)).tocsr()
-        new_index = _narrow_band_ordering(graph, r, c)
+        new_index = _ordering(n_dofs, r.astype(np.int64), c.astype(np.int64))
         self.n_dofs = n_dofs
         self.node_dofs = new_index[natural_node]
         self.edge_dofs = new_index[natural_edge] if not self.planar else np.zeros(0, np.int64)

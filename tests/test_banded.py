@@ -91,3 +91,23 @@ def test_a_singular_band_raises():
 def test_a_diagonal_band_solves():
     band = band_of(np.diag(np.arange(1.0, N + 1)), 0)
     np.testing.assert_allclose(band.solve(np.ones(N)), 1.0 / np.arange(1.0, N + 1))
+
+
+def test_the_dof_ordering_is_kept_per_connectivity():
+    """Models of the same connectivity (the beam at two clamp angles) share one ordering,
+    equal to a fresh one; another connectivity gets its own."""
+    from physics import model as model_module
+    from physics.scenes.beam import PRESETS, BeamCatapult
+
+    beam = BeamCatapult(PRESETS["default"])
+    first, _, _ = beam._build(0.1)
+    kept = dict(model_module._ORDERINGS)
+    second, _, _ = beam._build(0.7)
+    assert model_module._ORDERINGS.keys() == kept.keys()  # found, not computed again
+    np.testing.assert_array_equal(first.node_dofs, second.node_dofs)
+    model_module._ORDERINGS.clear()
+    fresh, _, _ = beam._build(0.7)
+    np.testing.assert_array_equal(fresh.node_dofs, second.node_dofs)
+    assert fresh.half_width == second.half_width
+    finer = BeamCatapult(PRESETS["default"].with_values(n_nodes=20))._build(0.7)[0]
+    assert len(model_module._ORDERINGS) == 2 and finer.n_dofs != fresh.n_dofs
