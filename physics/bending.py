@@ -30,17 +30,19 @@ from physics.jit import compiled_only
 
 
 @compiled_only
-def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work):
-    """Planar bending of one stencil: energy (J); fills gradient (6) and Hessian (6 x 6).
+def planar_bend_stencil(xa, xb, xc, k, kappa_bar, grad, hess, work, want_hess):
+    """Planar bending of one stencil: energy (J); fills gradient (6) and, if ``want_hess``,
+    Hessian (6 x 6) (a residual alone neither computes nor writes it).
 
     ``k`` is EI / l (N m). ``work`` (4, 4) is scratch space.
     """
-    kappa = planar_curvature_terms(xa, xb, xc, grad, hess, work, True)
+    kappa = planar_curvature_terms(xa, xb, xc, grad, hess, work, want_hess)
     dk = kappa - kappa_bar
     c = k * dk
-    for p in range(6):
-        for r in range(6):
-            hess[p, r] = c * hess[p, r] + k * grad[p] * grad[r]
+    if want_hess:
+        for p in range(6):
+            for r in range(6):
+                hess[p, r] = c * hess[p, r] + k * grad[p] * grad[r]
     for p in range(6):
         grad[p] *= c
     return 0.5 * k * dk * dk
