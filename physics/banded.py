@@ -3,11 +3,12 @@
 Degrees of freedom are numbered by reverse Cuthill-McKee, so every stencil couples DOFs that are
 close in number and the Jacobian is a band matrix of small half-width. It is stored in LAPACK's
 general-band layout (``A[i, j] = ab[kl + ku + i - j, j]``, with ``kl`` spare rows for the LU fill)
-and factorised in place. The Newton matrix ``c M + hess E`` is symmetric and, away from
-instabilities, positive definite: where it is both, LAPACK's band Cholesky factorisation
-(``dpbtrf``, on the lower band of the same storage) serves, at about half the work of LU and a
-back substitution of two triangular band solves; else the LU factorisation with partial
-pivoting (``dgbtrf``), which needs neither.
+and factorised in place. A planar model's Newton matrix ``c M + hess E`` is symmetric and, away
+from instabilities, positive definite (a 3-D one is not symmetric away from its frames' source:
+the twist's holonomy): where the band is both, LAPACK's band Cholesky factorisation (``dpbtrf``,
+on the lower band of the same storage) serves, at about half the work of LU and a back
+substitution of two triangular band solves; else the LU factorisation with partial pivoting
+(``dgbtrf``), which needs neither.
 """
 
 from __future__ import annotations
@@ -123,11 +124,11 @@ def band_solve(lapack, ab, kl, ipiv, ints, b):
 def _symmetric(ab, kl) -> bool:
     """Whether the band in ``ab`` is symmetric to :data:`SYMMETRY_TOLERANCE`."""
     n, d = ab.shape[1], 2 * kl
+    tol2 = SYMMETRY_TOLERANCE * SYMMETRY_TOLERANCE
     for j in range(n):
         for i in range(j + 1, min(n, j + kl + 1)):
-            lower, upper = ab[d + i - j, j], ab[d + j - i, i]  # A[i, j], A[j, i]
-            scale = np.sqrt(abs(ab[d, i] * ab[d, j]))
-            if abs(lower - upper) > SYMMETRY_TOLERANCE * scale:
+            gap = ab[d + i - j, j] - ab[d + j - i, i]  # A[i, j] - A[j, i]
+            if gap * gap > tol2 * abs(ab[d, i] * ab[d, j]):  # squared: no root per entry
                 return False
     return True
 
