@@ -84,7 +84,7 @@ def _joints_planar(
         energy += 0.5 * (dk @ coef)
         for i in range(n):
             g_i = coef[i] * grads[i]
-            h_i = coef[i] * hessians[i] if want_jac else hessians[i]  # unread without
+            h_i = coef[i] * hessians[i] if want_jac else hessians[i]  # unset, and unread, without
             _scatter(r, ab, offset, want_jac, bend_dofs[s0 + i], g_i, h_i)
         if want_jac:
             for i in range(n):

@@ -4,11 +4,11 @@ Degrees of freedom are numbered by reverse Cuthill-McKee, so every stencil coupl
 close in number and the Jacobian is a band matrix of small half-width. It is stored in LAPACK's
 general-band layout (``A[i, j] = ab[kl + ku + i - j, j]``, with ``kl`` spare rows for the LU fill)
 and factorised in place. A planar model's Newton matrix ``c M + hess E`` is symmetric and, away
-from instabilities, positive definite (a 3-D one is not symmetric away from its frames' source:
-the twist's holonomy): where the band is both, LAPACK's band Cholesky factorisation (``dpbtrf``,
+from instabilities, positive definite: there LAPACK's band Cholesky factorisation (``dpbtrf``,
 on the lower band of the same storage) serves, at about half the work of LU and a back
-substitution of two triangular band solves; else the LU factorisation with partial pivoting
-(``dgbtrf``), which needs neither.
+substitution of two triangular band solves. Elsewhere (a band that is not symmetric or not
+definite, and every 3-D model's, which the twist's holonomy makes unsymmetric away from its
+frames' source) the LU factorisation with partial pivoting (``dgbtrf``), which needs neither.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ LAPACK = tuple(
 #: by round-off of the diagonal's size, which bounds an off-diagonal entry of a definite matrix).
 SYMMETRY_TOLERANCE = 1e-12
 _CHOLESKY = 6  # the index in ``ints`` that records which factorisation ``ab`` holds
+_MAY_BE_SYMMETRIC = 7  # the index in ``ints`` of BandMatrix's ``symmetric``
 
 
 @intrinsic
@@ -65,15 +66,16 @@ def _call_by_reference(typingctx, address, arrays):
 @njit(cache=True)
 def band_factor(lapack, ab, kl, ipiv, ints):
     """Factorise the square band matrix ``ab`` (half-width ``kl``, LAPACK's general-band
-    layout) in place: by Cholesky where it is symmetric (:data:`SYMMETRY_TOLERANCE`) and
-    positive definite, else by LU with partial pivoting. Returns LAPACK's ``info`` of the LU
-    (0, or the first zero pivot; 0 after a Cholesky factorisation). ``ints``: int32 scratch
-    (8), which also records the factorisation for :func:`band_solve`."""
+    layout) in place: by Cholesky where the matrix may be symmetric (``ints[7]``, set by
+    :class:`BandMatrix`), is symmetric (:data:`SYMMETRY_TOLERANCE`) and is positive definite,
+    else by LU with partial pivoting. Returns LAPACK's ``info`` of the LU (0, or the first zero
+    pivot; 0 after a Cholesky factorisation). ``ints``: int32 scratch (8), which also records
+    the factorisation for :func:`band_solve`."""
+    ints[0] = ab.shape[1]
+    ints[1] = kl
+    ints[2] = ab.shape[0]
     ints[_CHOLESKY] = 0
-    if kl > 0 and _symmetric(ab, kl):
-        ints[0] = ab.shape[1]
-        ints[1] = kl
-        ints[2] = ab.shape[0]
+    if ints[_MAY_BE_SYMMETRIC] == 1 and kl > 0 and _symmetric(ab, kl):
         ints[3] = 0
         ints[5] = 76  # UPLO = "L", read as one byte
         # the diagonal, kept in the LU's fill rows (free until dgbtrf, which needs them unset)
@@ -85,9 +87,6 @@ def band_factor(lapack, ab, kl, ipiv, ints):
             ints[_CHOLESKY] = 1
             return 0
         _restore_lower(ab, kl)  # not definite: the matrix again, for LU
-    ints[0] = ab.shape[1]
-    ints[1] = kl
-    ints[2] = ab.shape[0]
     ints[3] = 0
     # dgbtrf(m, n, kl, ku, ab, ldab, ipiv, info)
     _call_by_reference(lapack[0], (ints, ints, ints[1:], ints[1:], ab, ints[2:], ipiv, ints[3:]))
@@ -163,15 +162,21 @@ def impose_fixed(ab, offset, half_width, fixed_dofs, rhs):
 
 
 class BandMatrix:
-    """A square band matrix of half-width ``half_width`` in LAPACK ``gbsv`` layout."""
+    """A square band matrix of half-width ``half_width`` in LAPACK ``gbsv`` layout.
 
-    def __init__(self, n: int, half_width: int) -> None:
+    ``symmetric``: whether the matrices it holds may be symmetric. Only then does a
+    factorisation check the band's symmetry and try Cholesky (a check that costs about as much
+    as a back substitution, spent for nothing on matrices known to be unsymmetric).
+    """
+
+    def __init__(self, n: int, half_width: int, symmetric: bool = True) -> None:
         self.n = n
         self.half_width = half_width
         self.offset = 2 * half_width  # kl + ku
         self.ab = np.zeros((3 * half_width + 1, n), order="F")
         self.ipiv = np.zeros(n, dtype=np.int32)
         self.ints = np.zeros(8, dtype=np.int32)
+        self.ints[_MAY_BE_SYMMETRIC] = int(symmetric)
         self.factored = False
         self.workspace: dict = {}  # scratch arrays of the solvers that use this matrix
 

@@ -586,7 +586,8 @@ class Model:
 
     # ------------------------------------------------------------------ evaluation
     def new_jacobian(self) -> BandMatrix:
-        return BandMatrix(self.n_dofs, self.half_width)
+        # a 3-D Jacobian is symmetric only at its frames' source (the holonomy term vanishes)
+        return BandMatrix(self.n_dofs, self.half_width, symmetric=self.planar)
 
     def assemble(
         self,

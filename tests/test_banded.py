@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from physics.banded import _CHOLESKY, BandMatrix, SingularMatrixError
+from physics.banded import _CHOLESKY, _MAY_BE_SYMMETRIC, BandMatrix, SingularMatrixError
 
 N, HALF_WIDTH = 40, 4
 
 
-def band_of(dense: np.ndarray, half_width: int) -> BandMatrix:
-    band = BandMatrix(dense.shape[0], half_width)
+def band_of(dense: np.ndarray, half_width: int, symmetric: bool = True) -> BandMatrix:
+    band = BandMatrix(dense.shape[0], half_width, symmetric)
     for j in range(band.n):
         for i in range(max(0, j - half_width), min(band.n, j + half_width + 1)):
             band.ab[band.offset + i - j, j] = dense[i, j]
@@ -52,6 +52,22 @@ def test_the_factorisation_solves_like_a_dense_solve(make, cholesky):
     np.testing.assert_allclose(x, np.linalg.solve(dense, rhs), rtol=1e-9, atol=1e-11)
     many = np.asfortranarray(rng.normal(size=(N, 3)))  # the sensitivities' matrix right side
     np.testing.assert_allclose(band.resolve(many), np.linalg.solve(dense, many), rtol=1e-9)
+
+
+def test_a_band_declared_unsymmetric_takes_lu():
+    """A 3-D model's Jacobian (symmetric only at its frames' source) is not checked for
+    symmetry: LU, with the same solution; a planar model's may take Cholesky."""
+    from builders import cantilever
+
+    rng = np.random.default_rng(7)
+    dense = definite(rng)
+    band = band_of(dense, HALF_WIDTH, symmetric=False)
+    rhs = rng.normal(size=N)
+    x = band.solve(rhs)
+    assert not band.ints[_CHOLESKY]
+    np.testing.assert_allclose(x, np.linalg.solve(dense, rhs), rtol=1e-9, atol=1e-11)
+    assert cantilever(11, planar=True)[0].new_jacobian().ints[_MAY_BE_SYMMETRIC] == 1
+    assert cantilever(11, planar=False)[0].new_jacobian().ints[_MAY_BE_SYMMETRIC] == 0
 
 
 def test_round_off_asymmetry_still_takes_cholesky():
