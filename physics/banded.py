@@ -165,8 +165,8 @@ class BandMatrix:
     """A square band matrix of half-width ``half_width`` in LAPACK ``gbsv`` layout.
 
     ``symmetric``: whether the matrices it holds may be symmetric. Only then does a
-    factorisation check the band's symmetry and try Cholesky (a check that costs about as much
-    as a back substitution, spent for nothing on matrices known to be unsymmetric).
+    factorisation check the band's symmetry and try Cholesky (a pass over every pair of
+    entries, spent for nothing on matrices known to be unsymmetric).
     """
 
     def __init__(self, n: int, half_width: int, symmetric: bool = True) -> None:
