@@ -267,6 +267,29 @@ def _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain, reaction
             r[i] = 0.0
 
 
+@compiled_only
+def _planar_frames(x, edge_nodes, src_tangents, src_angles, tangents, angles):
+    """Unit tangents of the edges at node positions ``x`` (n_nodes, 2) and their angles,
+    unwrapped from the source's (each turns by less than half a turn from it)."""
+    for j in range(edge_nodes.shape[0]):
+        e0 = x[edge_nodes[j, 1], 0] - x[edge_nodes[j, 0], 0]
+        e1 = x[edge_nodes[j, 1], 1] - x[edge_nodes[j, 0], 1]
+        ln = np.sqrt(e0 * e0 + e1 * e1)
+        tangents[j, 0], tangents[j, 1] = e0 / ln, e1 / ln
+        ts0, ts1 = src_tangents[j, 0], src_tangents[j, 1]
+        angles[j] = src_angles[j] + np.arctan2(ts0 * e1 - ts1 * e0, ts0 * e0 + ts1 * e1)
+
+
+@compiled_only
+def _positions(node_dofs, y):
+    """The node positions (n_nodes, dim) held in the coordinates ``y``."""
+    x = np.empty(node_dofs.shape)
+    for n in range(node_dofs.shape[0]):
+        for p in range(node_dofs.shape[1]):
+            x[n, p] = y[node_dofs[n, p]]
+    return x
+
+
 @njit(cache=True)
 def assemble_planar(geometry, source, system, y, want_jac, ab, offset, half_width, r, out,
                     scalars, reactions):  # fmt: skip
@@ -282,20 +305,11 @@ def assemble_planar(geometry, source, system, y, want_jac, ab, offset, half_widt
     src_tangents, _, _, src_angles = source
     mass, c, y_tilde, dead, fixed_dofs, constrain, moment_edges, moment_values = system
     tangents, _, _, angles = out
-    x = np.empty((node_dofs.shape[0], 2))
-    for n in range(node_dofs.shape[0]):
-        x[n, 0] = y[node_dofs[n, 0]]
-        x[n, 1] = y[node_dofs[n, 1]]
+    x = _positions(node_dofs, y)
     r[:] = 0.0
     if want_jac:
         ab[:, :] = 0.0
-    for j in range(edge_nodes.shape[0]):
-        e0 = x[edge_nodes[j, 1], 0] - x[edge_nodes[j, 0], 0]
-        e1 = x[edge_nodes[j, 1], 1] - x[edge_nodes[j, 0], 1]
-        ln = np.sqrt(e0 * e0 + e1 * e1)
-        tangents[j, 0], tangents[j, 1] = e0 / ln, e1 / ln
-        ts0, ts1 = src_tangents[j, 0], src_tangents[j, 1]
-        angles[j] = src_angles[j] + np.arctan2(ts0 * e1 - ts1 * e0, ts0 * e0 + ts1 * e1)
+    _planar_frames(x, edge_nodes, src_tangents, src_angles, tangents, angles)
     _stretch_all(
         x,
         edge_nodes,
@@ -440,11 +454,7 @@ def assemble_3d(geometry, source, system, y, want_jac, ab, offset, half_width, r
     src_tangents, src_directors, src_twist, _ = source
     mass, c, y_tilde, dead, fixed_dofs, constrain, _, _ = system
     tangents, directors, twist, _ = out
-    n_nodes = node_dofs.shape[0]
-    x = np.empty((n_nodes, 3))
-    for n in range(n_nodes):
-        for p in range(3):
-            x[n, p] = y[node_dofs[n, p]]
+    x = _positions(node_dofs, y)
     theta = np.empty(edge_dofs.shape[0])
     for j in range(edge_dofs.shape[0]):
         theta[j] = y[edge_dofs[j]]
@@ -541,6 +551,44 @@ def assemble_3d(geometry, source, system, y, want_jac, ab, offset, half_width, r
     potential += _inertia_and_loads(y, mass, c, y_tilde, dead, r, ab, offset, want_jac, scalars)
     _finish(r, ab, offset, half_width, fixed_dofs, want_jac, constrain, reactions)
     return potential
+
+
+@njit(cache=True)
+def frames_planar(geometry, source, y, out):
+    """The frames of a planar model at ``y`` into ``out``, as :func:`assemble_planar` fills
+    them (the arguments are those of :func:`frames_kernel`)."""
+    node_dofs, edge_nodes = geometry[0], geometry[2]
+    tangents, _, _, angles = out
+    _planar_frames(_positions(node_dofs, y), edge_nodes, source[0], source[3], tangents, angles)
+
+
+@njit(cache=True)
+def frames_3d(geometry, source, y, out):
+    """The frames of a 3-D model at ``y`` into ``out``, as :func:`assemble_3d` fills them
+    (the arguments are those of :func:`frames_kernel`)."""
+    node_dofs, edge_nodes, st_edges, st_signs = geometry[0], geometry[2], geometry[9], geometry[10]
+    tangents, directors, twist, _ = out
+    transport_frames(_positions(node_dofs, y), edge_nodes, source[0], source[1], tangents,
+                     directors)  # fmt: skip
+    reference_twist(tangents, directors, st_edges, st_signs, source[2], twist)
+
+
+def frames_kernel(geometry):
+    """The frames kernel of a model's kind, :func:`frames_planar` or :func:`frames_3d`, in
+    Python and in compiled code (as :func:`assembly_kernel`).
+
+    ``frames_kernel(geometry)(geometry, source, y, out)`` fills ``out`` with the frames at
+    ``y`` transported from ``source`` (both tangents, directors, reference twists, edge
+    angles; see :func:`assembly_kernel`), the frames an assembly at ``y`` fills, without
+    assembling.
+    """
+    return frames_planar if geometry[11].ndim == 1 else frames_3d
+
+
+@overload(frames_kernel)
+def _frames_kernel(geometry):
+    kernel = frames_kernel(geometry)
+    return lambda geometry: kernel
 
 
 def assembly_kernel(geometry):

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 from scipy.optimize import brentq
 
-from physics.assembly import assembly_kernel
+from physics.assembly import assembly_kernel, frames_kernel
 from physics.banded import BandMatrix
 from physics.errors import ConvergenceError
 from physics.jit import compiled_only
@@ -103,8 +103,6 @@ class TimeStepper(ABC):
         if not result.converged:
             raise StepFailure(result)
         self._last_solve = (system, result.y)
-        if not forces:
-            frames = self.model.frames_at(q, state)[3:7]
         # every step allocates its own arrays, so the state can own them
         tangents, directors, ref_twist, edge_angles = frames
         new = RodState(state.time + dt, q, v, tangents, directors, ref_twist, edge_angles, a)
@@ -141,8 +139,8 @@ class TimeStepper(ABC):
 
     def _run(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool, reuse: bool):
         """One compiled step (:func:`_step_kernel`): the Newton result and the new ``q, v, a``
-        (those of the last iterate if Newton failed), with ``forces`` also the frames and the
-        elastic forces ``-grad E`` at ``q``."""
+        (those of the last iterate if Newton failed), the frames at ``q`` (if it converged) and
+        with ``forces`` the elastic forces ``-grad E`` at ``q``."""
         model, source = self.model, system.source
         arguments = newton_arguments(model, system, y0, self._jacobian, self.options, None, reuse)
         n = model.n_dofs
@@ -190,14 +188,19 @@ class TimeStepper(ABC):
 
 
 class ImplicitEuler(TimeStepper):
-    """Backward Euler: ``M (q1 - q0 - dt v0) / dt^2 = f(q1)``, ``v1 = (q1 - q0) / dt``."""
+    """Backward Euler: ``M (q1 - q0 - dt v0) / dt^2 = f(q1)``, ``v1 = (q1 - q0) / dt``.
+
+    The guess of a step is ``q0 + dt v0 + dt^2 a0``, the last step's acceleration held: the
+    scheme damps the modes it does not resolve, so ``a0`` is smooth (the midpoint rule keeps
+    their ringing in it and guesses with constant velocity).
+    """
 
     name = "implicit_euler"
     order = 1
     code = 0
 
     def _system(self, state, dt):
-        return _backward_euler(state, dt, self.model)
+        return _backward_euler(state, dt, self.model, state.a)
 
 
 class ImplicitMidpoint(ImplicitEuler):
@@ -240,13 +243,14 @@ class Newmark(TimeStepper):
 
 
 _NO_ACCELERATIONS = np.zeros(0)
-_NO_FRAMES = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))  # as Model.new_frames
 
 
-def _backward_euler(state: RodState, h: float, model: Model):
-    """``c, y_tilde, y0`` of a backward-Euler step of ``h`` (s) from ``state``, new arrays."""
+def _backward_euler(state: RodState, h: float, model: Model, a0: np.ndarray | None = None):
+    """``c, y_tilde, y0`` of a backward-Euler step of ``h`` (s) from ``state``, new arrays;
+    the guess holds the acceleration ``a0`` (m/s^2 per DOF) if given, else the velocity."""
     y_tilde, y0 = np.empty(model.n_dofs), np.empty(model.n_dofs)
-    c = _backward_euler_system(state.q, state.v, h, model.damping, model.fixed, y_tilde, y0)
+    a0 = _NO_ACCELERATIONS if a0 is None else a0
+    c = _backward_euler_system(state.q, state.v, a0, h, model.damping, model.fixed, y_tilde, y0)
     return c, y_tilde, y0
 
 
@@ -256,8 +260,9 @@ def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, force, fr
     arguments ``newton``), the finish of the scheme ``code`` (:class:`ImplicitEuler` 0,
     :class:`ImplicitMidpoint` 1, :class:`Newmark` 2; none for -1, a static solve) and, with
     ``forces``, the elastic forces ``-grad E`` (no loads, no inertia, fixed DOFs kept) into
-    ``force`` and the frames at the new state into ``frames``; the new state's coordinates,
-    rates and accelerations into ``q, v, a``. Returns what ``_newton`` returned.
+    ``force``; the frames at the new state (a static solve's solution) into ``frames`` if it
+    converged; the new state's coordinates, rates and accelerations into ``q, v, a``. Returns
+    what ``_newton`` returned.
 
     Compiled code called from Python here returns no arrays: boxing one runs Python code, where
     a signal handler's exception (a time limit) would be lost inside the call.
@@ -271,38 +276,48 @@ def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, force, fr
         _midpoint_finish(y, q0, v0, dt, fixed, q, v, a)
     elif code == 2:
         _newmark_finish(y, q0, v0, a0, dt, fixed, q, v, a)
-    if forces and returned[0] == 0:
+    if returned[0] == 0:
         geometry, source, system, band, buffers = newton[:3] + newton[8:]
-        off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
-        elastic = (system[0], 0.0, q, no_load, system[4], off, system[6], system[7])
-        assembly_kernel(geometry)(geometry, source, elastic, q, off, band[0], band[1], band[2],
-                                  force, frames, buffers[4][1], buffers[5][1])  # fmt: skip
-        for i in range(force.shape[0]):
-            force[i] = -force[i]
+        if forces:
+            off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
+            elastic = (system[0], 0.0, q, no_load, system[4], off, system[6], system[7])
+            assembly_kernel(geometry)(geometry, source, elastic, q, off, band[0], band[1],
+                                      band[2], force, frames, buffers[4][1],
+                                      buffers[5][1])  # fmt: skip
+            for i in range(force.shape[0]):
+                force[i] = -force[i]
+        else:
+            frames_kernel(geometry)(geometry, source, q if code >= 0 else y, frames)
     return returned
 
 
-def static_solve(model: Model, arguments: tuple) -> tuple:
+def static_solve(model: Model, arguments: tuple, frames: tuple) -> tuple:
     """:func:`_step_kernel` without a scheme: Newton's solve alone on ``arguments`` (of
-    :func:`~physics.newton.newton_arguments`), for :func:`~physics.newton.newton_solve`; what
+    :func:`~physics.newton.newton_arguments`), for :func:`~physics.newton.newton_solve`, the
+    frames at the solution into ``frames`` (of :meth:`~physics.model.Model.new_frames`); what
     ``_newton`` returned. Static solves and time steps share the one compiled call: each
     compiled function that Python calls links and optimises the whole assembly again."""
     none = _NO_ACCELERATIONS
     return _step_kernel(-1, 0.0, none, none, none, model.fixed, arguments, False, none, none,
-                        _NO_FRAMES, none, none, none)  # fmt: skip
+                        frames, none, none, none)  # fmt: skip
 
 
 # The schemes' arithmetic, one compiled pass over the DOFs each (``fixed``: the model's mask).
 @njit(cache=True)
-def _backward_euler_system(q, v, h, gamma, fixed, y_tilde, y0):
-    """``c`` (returned), ``y_tilde`` and the constant-velocity guess ``y0`` of a backward-Euler
-    step of ``h`` (s), with mass-proportional damping ``gamma M (y - q) / h`` folded into ``c``
-    and ``y_tilde``."""
+def _backward_euler_system(q, v, a, h, gamma, fixed, y_tilde, y0):
+    """``c`` (returned), ``y_tilde`` and the guess ``y0`` of a backward-Euler step of ``h``
+    (s), with mass-proportional damping ``gamma M (y - q) / h`` folded into ``c`` and
+    ``y_tilde``. The guess is ``q + h v + h^2 a`` on free DOFs, with constant velocity for an
+    empty ``a``."""
     c_inertia = 1.0 / h**2
     c = c_inertia + gamma / h
+    accelerate = a.shape[0] > 0
     for i in range(q.shape[0]):
         y_tilde[i] = (c_inertia * (q[i] + h * v[i]) + gamma / h * q[i]) / c
-        y0[i] = q[i] if fixed[i] else q[i] + h * v[i]
+        if fixed[i]:
+            y0[i] = q[i]
+        else:
+            y0[i] = q[i] + h * v[i] + (h * h * a[i] if accelerate else 0.0)
     return c
 
 
@@ -642,7 +657,8 @@ def _locate_events(model, events, s0, s1, force1, g_prev, out) -> tuple[int, Rod
         a, b, g_b = bracket
         tol = 1e-12 * (s1.time - s0.time)
         t_root = b if g_b == 0.0 else brentq(g, a, b, xtol=tol)
-        st = hermite_state(model, s0, s1, t_root) if t_root < s1.time else s1.copy()
+        # the state at the crossing as the event evaluates it (with forces if it takes them)
+        st = _interpolate(model, s0, s1, t_root, event.forces)[0] if t_root < s1.time else s1.copy()
         out.t_events[i].append(t_root)
         out.state_events[i].append(st)
         if event.terminal and (first_terminal is None or t_root < first_terminal[0]):

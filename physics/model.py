@@ -33,7 +33,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, reverse_cuthill_mckee
 
 from physics import bending, frames
-from physics.assembly import assembly_kernel, stretch_energies
+from physics.assembly import assembly_kernel, frames_kernel, stretch_energies
 from physics.banded import BandMatrix
 from physics.joints import build_joint_springs
 from physics.network import RodNetwork
@@ -693,19 +693,6 @@ class Model:
         edges = np.array([self._edge(e) for e in end_moments], dtype=np.int64)
         return edges, np.array([float(m) for m in end_moments.values()])
 
-    def _planar_tangents(self, x: np.ndarray) -> np.ndarray:
-        e = x[self.edge_nodes[:, 1]] - x[self.edge_nodes[:, 0]]
-        return e / np.linalg.norm(e, axis=1)[:, None]
-
-    @staticmethod
-    def _unwrap_angles(tangents: np.ndarray, source: RodState) -> np.ndarray:
-        ts = source.tangents
-        turn = np.arctan2(
-            ts[:, 0] * tangents[:, 1] - ts[:, 1] * tangents[:, 0],
-            np.sum(ts * tangents, axis=1),
-        )
-        return source.edge_angles + turn
-
     # ------------------------------------------------------------------ read-out
     def positions(self, state: RodState, include_ghosts: bool = False) -> np.ndarray:
         """Node positions (n_nodes, 3) in metres; planar models give y = 0."""
@@ -770,17 +757,10 @@ class Model:
         residual."""
         if forces:
             return self.assemble(q, source, dead_load=self._no_load, constrain=False)
-        x = q[self.node_dofs]
-        if self.planar:
-            t = self._planar_tangents(x)
-            return Evaluation(_NO_VALUES, 0.0, None, t, _NO_DIRECTORS, _NO_VALUES,
-                              self._unwrap_angles(t, source))  # fmt: skip
-        t = np.empty((self.n_edges, 3))
-        u = np.empty((self.n_edges, 3))
-        frames.transport_frames(x, self.edge_nodes, source.tangents, source.directors, t, u)
-        twist = np.empty(self.n_stencils)
-        frames.reference_twist(t, u, self.st_edges, self.st_signs, source.ref_twist, twist)
-        return Evaluation(_NO_VALUES, 0.0, None, t, u, twist, _NO_VALUES)
+        out = self.new_frames()
+        geometry = self.kernel_geometry()
+        frames_kernel(geometry)(geometry, self.frames_of(source), q, out)
+        return Evaluation(_NO_VALUES, 0.0, None, *out)
 
     def rod_energies(self, state: RodState) -> np.ndarray:
         """Elastic energy (J) stored in each rod (network order): its edges' stretching, its

@@ -8,7 +8,7 @@ iteration; :func:`newton_solve` is its front.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -94,8 +94,9 @@ class NewtonResult:
         work: residual-only evaluations, evaluations with the Jacobian, factorisations and
             back substitutions.
         frames: tangents, directors, reference twists and edge angles at ``y`` (an
-            :class:`~physics.model.Evaluation` of :meth:`~physics.model.Model.frames_at`,
-            computed when first asked for).
+            :class:`~physics.model.Evaluation` with frames only: a converged static solve's
+            from its compiled call, else :meth:`~physics.model.Model.frames_at`'s, computed
+            when first asked for).
     """
 
     y: np.ndarray
@@ -106,9 +107,12 @@ class NewtonResult:
     work: tuple[int, int, int, int]
     _model: Model = field(repr=False, compare=False)
     _source: RodState = field(repr=False, compare=False)
+    _frames: tuple | None = field(default=None, repr=False, compare=False)
 
     @cached_property
     def frames(self) -> Evaluation:
+        if self._frames is not None:
+            return Evaluation(_EMPTY, 0.0, None, *self._frames)
         return self._model.frames_at(self.y, self._source)
 
 
@@ -161,8 +165,10 @@ def newton_solve(
     from physics.dynamics import static_solve
 
     arguments = newton_arguments(model, system, y0, jacobian, options, control, reuse)
-    returned = static_solve(model, arguments)
-    return newton_result(model, system, jacobian, control, returned, arguments)
+    frames = model.new_frames()
+    returned = static_solve(model, arguments, frames)
+    result = newton_result(model, system, jacobian, control, returned, arguments)
+    return replace(result, _frames=frames) if result.converged else result
 
 
 def newton_arguments(

@@ -372,6 +372,47 @@ def test_free_rod_falls_as_g_t_squared_over_two(planar) -> None:
     np.testing.assert_allclose(com[:, :2] - com[0, :2], 0.0, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("planar", [True, False])
+def test_implicit_euler_guess_holds_the_acceleration(planar) -> None:
+    """Free fall under implicit Euler: each step's guess ``q + dt v + dt^2 a`` is the step's
+    solution (``q1 = q0 + dt v0 + dt^2 g`` for a constant force), so no step needs a Newton
+    iteration and the drop is the scheme's exact ``g dt^2 k (k + 1) / 2`` after ``k`` steps."""
+    g, dt = 9.80665, 1e-3
+    net = RodNetwork(planar=planar)
+    start, end = ([0.0, 0.5], [0.2, 0.6]) if planar else ([0.0, 0.0, 0.5], [0.2, 0.1, 0.6])
+    net.add_rod(section=STRIP, material=SEED_STEEL, start=start, end=end, n_nodes=6)
+    model = Model(net, gravity=g)
+    out = integrate(model, model.rest_state(), 20 * dt, dt, scheme="implicit_euler")
+    assert out.n_steps == 20 and out.n_newton == 0
+    k = np.arange(len(out.states))
+    drop = out.states[0].q[model.node_dofs[:, -1]][None] - np.array(
+        [s.q[model.node_dofs[:, -1]] for s in out.states]
+    )
+    exact = np.outer(0.5 * g * dt**2 * k * (k + 1), np.ones(drop.shape[1]))
+    np.testing.assert_allclose(drop, exact, rtol=1e-9)
+
+
+@pytest.mark.parametrize("planar", [True, False])
+def test_step_and_static_frames_match_frames_at(planar) -> None:
+    """The frames a time step and a static solve return (computed in their compiled call)
+    are those :meth:`Model.frames_at` computes at the new coordinates from the same source."""
+    model, rod = cantilever(8, planar=planar, gravity=STANDARD_GRAVITY)
+    rest = model.rest_state()
+    load = np.zeros(model.dim)
+    load[-1], load[1 if not planar else 0] = -5.0, 2.0  # down and across (3-D) or along
+    torques = {} if planar else {0: 0.01}  # and a twist on the first edge (3-D)
+    loads = Loads(forces={rod.nodes[-1]: load}, torques=torques)
+    out = integrate(model, rest, 3e-3, 1e-3, loads=loads, record_energies=False)
+    static = newton_solve(model, NewtonSystem(rest), rest.q, model.new_jacobian())
+    pairs = [(a, b.q, b) for a, b in zip(out.states, out.states[1:], strict=False)]
+    for source, q, got in pairs + [(rest, static.y, static.frames)]:
+        want = model.frames_at(q, source)
+        for name in ("tangents", "directors", "ref_twist", "edge_angles"):
+            np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0,
+                                       atol=1e-15, err_msg=name)  # fmt: skip
+    assert np.ptp(out.final.tangents[:, -1]) > 1e-3  # the tip load bent the rod
+
+
 # ---------------------------------------------------------------------------------------------
 # pieces of a step
 
