@@ -100,6 +100,10 @@ class TimeStepper(ABC):
         c, y_tilde, y0 = self._system(state, dt)
         system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
         result, (q, v, a, frames, force) = self._solve(system, y0, dt, forces)
+        if not result.converged and (guess := self._fallback_guess(state, dt)) is not None:
+            first = result
+            result, (q, v, a, frames, force) = self._solve(system, guess, dt, forces)
+            result = _after(first, result)
         if not result.converged:
             raise StepFailure(result)
         self._last_solve = (system, result.y)
@@ -131,8 +135,7 @@ class TimeStepper(ABC):
         if reuse and not result.converged:
             first = result
             result, end = self._run(system, y0, dt, forces, False)
-            work = tuple(a + b for a, b in zip(first.work, result.work, strict=True))
-            result = replace(result, iterations=first.iterations + result.iterations, work=work)
+            result = _after(first, result)
         if result.converged and self._jacobian.factored:
             self._factors_of = (c, model.fixed_dofs)
         return result, end
@@ -154,6 +157,10 @@ class TimeStepper(ABC):
         )  # fmt: skip
         result = newton_result(model, system, self._jacobian, None, returned, arguments)
         return result, (q, v, a, frames, force)
+
+    def _fallback_guess(self, state: RodState, dt: float) -> np.ndarray | None:
+        """Another guess of the step from ``state`` to retry a failed solve from, or None."""
+        return None
 
     @property
     def last_jacobian(self) -> BandMatrix:
@@ -192,7 +199,9 @@ class ImplicitEuler(TimeStepper):
 
     The guess of a step is ``q0 + dt v0 + dt^2 a0``, the last step's acceleration held: the
     scheme damps the modes it does not resolve, so ``a0`` is smooth (the midpoint rule keeps
-    their ringing in it and guesses with constant velocity).
+    their ringing in it and guesses with constant velocity). Where the acceleration changes
+    abruptly within a long step (a release) that guess can overshoot: a solve that fails from
+    it is redone from the constant-velocity guess before the step is cut.
     """
 
     name = "implicit_euler"
@@ -201,6 +210,9 @@ class ImplicitEuler(TimeStepper):
 
     def _system(self, state, dt):
         return _backward_euler(state, dt, self.model, state.a)
+
+    def _fallback_guess(self, state, dt):
+        return None if state.a is None else _backward_euler(state, dt, self.model)[2]
 
 
 class ImplicitMidpoint(ImplicitEuler):
@@ -217,6 +229,9 @@ class ImplicitMidpoint(ImplicitEuler):
     def _system(self, state, dt):
         h = 0.5 * dt
         return _backward_euler(state, h, self.model)
+
+    def _fallback_guess(self, state, dt):
+        return None  # the guess is the constant-velocity one already
 
 
 class Newmark(TimeStepper):
@@ -240,6 +255,12 @@ class Newmark(TimeStepper):
         if state.a is not None:
             return state.a
         raise ValueError("the Newmark scheme needs state.a; integrate() computes it at the start")
+
+
+def _after(first: NewtonResult, second: NewtonResult) -> NewtonResult:
+    """``second``, a solve redone after ``first`` failed, with the work of both."""
+    work = tuple(a + b for a, b in zip(first.work, second.work, strict=True))
+    return replace(second, iterations=first.iterations + second.iterations, work=work)
 
 
 _NO_ACCELERATIONS = np.zeros(0)

@@ -392,6 +392,29 @@ def test_implicit_euler_guess_holds_the_acceleration(planar) -> None:
     np.testing.assert_allclose(drop, exact, rtol=1e-9)
 
 
+def test_implicit_euler_redoes_a_failed_solve_from_the_constant_velocity_guess(
+    monkeypatch,
+) -> None:
+    """A release at 40 times the realistic Y's step: the band snaps within one step, the
+    last step's acceleration makes a guess from which Newton diverges, and the solve is redone
+    from the constant-velocity guess instead of cutting the step; the launch is the one that
+    guesses with constant velocity throughout (the same steps, the same landing)."""
+    from physics.dynamics import ImplicitEuler, _backward_euler
+    from physics.scenes.ycatapult import PAPER_ACTION, PRESETS, YCatapult
+
+    params = PRESETS["realistic"].with_values(string_model="rod", scheme="implicit_euler",
+                                              dt=0.02)  # fmt: skip
+    first = YCatapult(params).launch(0.3, PAPER_ACTION["angle"], 0.0)
+    monkeypatch.setattr(ImplicitEuler, "_system",
+                        lambda self, state, dt: _backward_euler(state, dt, self.model))  # fmt: skip
+    constant = YCatapult(params).launch(0.3, PAPER_ACTION["angle"], 0.0)
+    assert first.status == constant.status == "ok"
+    assert first.solver["rejected_steps"] == constant.solver["rejected_steps"] == 0
+    assert first.solver["steps"] == constant.solver["steps"]
+    assert first.solver["newton_iterations"] > constant.solver["newton_iterations"]  # the retry
+    assert abs(first.range - constant.range) < 1e-9
+
+
 @pytest.mark.parametrize("planar", [True, False])
 def test_step_and_static_frames_match_frames_at(planar) -> None:
     """The frames a time step and a static solve return (computed in their compiled call)
