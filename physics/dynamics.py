@@ -259,7 +259,8 @@ class Newmark(TimeStepper):
 
 def _after(first: NewtonResult, second: NewtonResult) -> NewtonResult:
     """``second``, a solve redone after ``first`` failed, with the work of both."""
-    work = tuple(a + b for a, b in zip(first.work, second.work, strict=True))
+    (a0, a1, a2, a3), (b0, b1, b2, b3) = first.work, second.work
+    work = (a0 + b0, a1 + b1, a2 + b2, a3 + b3)
     return replace(second, iterations=first.iterations + second.iterations, work=work)
 
 
