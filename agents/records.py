@@ -370,10 +370,18 @@ def cells_frame(
 
     frame = pd.DataFrame.from_records(list(rows), columns=columns)
     for name in frame.columns:
+        cells = frame[name].replace("", None)
         try:
-            frame[name] = pd.to_numeric(frame[name].replace("", None))
+            numbers = pd.to_numeric(cells)
         except (ValueError, TypeError):
             continue
+        if numbers.dtype.kind == "f":
+            # pandas' parser is not correctly rounded (about 1 repr float in 6 comes back one
+            # unit in the last place off); Python's float() is
+            numbers = pd.Series(
+                [np.nan if c is None else float(c) for c in cells], index=cells.index
+            )
+        frame[name] = numbers
     return frame
 
 

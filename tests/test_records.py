@@ -107,3 +107,16 @@ def test_cells_are_one_line_and_exact():
     assert cell(None) == "" and cell(True) == "True" and cell(np.int64(3)) == "3"
     assert float(cell(np.float64(0.1) + 0.2)) == 0.1 + 0.2
     assert cell({"a": [1, 2]}) == '{"a":[1,2]}' and cell("two\nlines") == "two lines"
+
+
+def test_floats_read_back_exactly_from_csv(tmp_path):
+    """A float column reads back to the bit (pandas' own parser is off by one unit in the last
+    place for about one value in six); integer and text columns keep their kinds."""
+    values = np.random.default_rng(0).random(2000) * 20.0
+    path = tmp_path / "t.csv"
+    with ResultsTable(path, COLUMNS) as table:
+        for i, v in enumerate(values):
+            table.append({"name": f"n{i}", "x": i, "status": "ok", "range": float(v)})
+    frame = read_frame(path)
+    np.testing.assert_array_equal(frame["range"].to_numpy(), values)
+    assert frame["x"].dtype.kind == "i" and frame["name"].dtype == object
