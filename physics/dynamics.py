@@ -197,41 +197,37 @@ class TimeStepper(ABC):
 class ImplicitEuler(TimeStepper):
     """Backward Euler: ``M (q1 - q0 - dt v0) / dt^2 = f(q1)``, ``v1 = (q1 - q0) / dt``.
 
-    The guess of a step is ``q0 + dt v0 + dt^2 a0``, the last step's acceleration held: the
-    scheme damps the modes it does not resolve, so ``a0`` is smooth (the midpoint rule keeps
-    their ringing in it and guesses with constant velocity). Where the acceleration changes
-    abruptly within a long step (a release) that guess can overshoot: a solve that fails from
-    it is redone from the constant-velocity guess before the step is cut.
+    The guess of a step's solve is ``q0 + h v0 + h^2 a0`` (``h``: the time its solve spans,
+    ``dt`` here), the last step's acceleration held. Where the acceleration changes abruptly
+    within a long step (a release) that guess can overshoot: a solve that fails from it is
+    redone from the constant-velocity guess ``q0 + h v0`` before the step is cut.
     """
 
     name = "implicit_euler"
     order = 1
     code = 0
+    span = 1.0  # the fraction of the step its backward-Euler solve spans
 
     def _system(self, state, dt):
-        return _backward_euler(state, dt, self.model, state.a)
+        return _backward_euler(state, self.span * dt, self.model, state.a)
 
     def _fallback_guess(self, state, dt):
-        return None if state.a is None else _backward_euler(state, dt, self.model)[2]
+        return None if state.a is None else _backward_euler(state, self.span * dt, self.model)[2]
 
 
 class ImplicitMidpoint(ImplicitEuler):
     """Implicit midpoint: ``M (v1 - v0) / dt = f((q0 + q1) / 2)``, ``q1 - q0 = dt (v0 + v1) / 2``.
 
-    The midpoint ``y`` solves a backward-Euler half step; then ``q1 = 2 y - q0``.
+    The midpoint ``y`` solves a backward-Euler half step (``h = dt / 2``; its guess
+    ``q0 + h v0 + h^2 a0`` is the midpoint of a step of constant acceleration); then
+    ``q1 = 2 y - q0``.
     """
 
     name = "implicit_midpoint"
     order = 2
     code = 1
     load_fraction = 0.5
-
-    def _system(self, state, dt):
-        h = 0.5 * dt
-        return _backward_euler(state, h, self.model)
-
-    def _fallback_guess(self, state, dt):
-        return None  # the guess is the constant-velocity one already
+    span = 0.5
 
 
 class Newmark(TimeStepper):
