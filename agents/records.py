@@ -376,8 +376,8 @@ def cells_frame(
         except (ValueError, TypeError):
             continue
         if numbers.dtype.kind == "f":
-            # pandas' parser is not correctly rounded (about 1 repr float in 6 comes back one
-            # unit in the last place off); Python's float() is
+            # pandas' parser is not correctly rounded (it reads some repr floats one unit in
+            # the last place off); Python's float() is
             numbers = pd.Series(
                 [np.nan if c is None else float(c) for c in cells], index=cells.index
             )

@@ -110,8 +110,8 @@ def test_cells_are_one_line_and_exact():
 
 
 def test_floats_read_back_exactly_from_csv(tmp_path):
-    """A float column reads back to the bit (pandas' own parser is off by one unit in the last
-    place for about one value in six); integer and text columns keep their kinds."""
+    """A float column reads back to the bit (pandas' own parser reads some values one unit in
+    the last place off); integer and text columns keep their kinds."""
     values = np.random.default_rng(0).random(2000) * 20.0
     path = tmp_path / "t.csv"
     with ResultsTable(path, COLUMNS) as table:
