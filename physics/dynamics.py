@@ -234,6 +234,8 @@ class Newmark(TimeStepper):
     """Newmark average acceleration (beta = 1/4, gamma = 1/2), the trapezoidal rule.
 
     ``q1 = q0 + dt v0 + dt^2 (a0 + a1) / 4``, ``v1 = v0 + dt (a0 + a1) / 2``, ``M a1 = f(q1)``.
+    The guess of ``q1`` is ``q0 + dt v0 + dt^2 a0 / 2`` (``a1 = a0``); a solve that fails from
+    it is redone from the constant-velocity guess ``q0 + dt v0`` before the step is cut.
     """
 
     name = "newmark"
@@ -241,10 +243,17 @@ class Newmark(TimeStepper):
     code = 2
 
     def _system(self, state, dt):
+        return self._newmark(state, dt, True)
+
+    def _fallback_guess(self, state, dt):
+        return self._newmark(state, dt, False)[2]
+
+    def _newmark(self, state: RodState, dt: float, accelerate: bool):
         a0 = self._acceleration(state)
         model = self.model
         y_tilde, y0 = np.empty(model.n_dofs), np.empty(model.n_dofs)
-        c = _newmark_system(state.q, state.v, a0, dt, model.damping, model.fixed, y_tilde, y0)
+        c = _newmark_system(state.q, state.v, a0, dt, model.damping, model.fixed, accelerate,
+                            y_tilde, y0)  # fmt: skip
         return c, y_tilde, y0
 
     def _acceleration(self, state: RodState) -> np.ndarray:
@@ -361,15 +370,18 @@ def _midpoint_finish(y, q0, v0, dt, fixed, q, v, a):
 
 
 @njit(cache=True)
-def _newmark_system(q, v, a0, dt, gamma, fixed, y_tilde, y0):
-    """``c`` (returned), ``y_tilde`` and the guess ``y0`` of a Newmark step. The
-    constant-velocity guess: ``a0`` carries the ringing of stiff axial modes."""
+def _newmark_system(q, v, a0, dt, gamma, fixed, accelerate, y_tilde, y0):
+    """``c`` (returned), ``y_tilde`` and the guess ``y0`` of a Newmark step: ``q + dt v +
+    dt^2 a0 / 2`` on free DOFs with ``accelerate``, else ``q + dt v``."""
     c_in = 4.0 / dt**2
     c = c_in + 2.0 * gamma / dt
     for i in range(q.shape[0]):
         target = c_in * (q[i] + dt * v[i]) + a0[i] + gamma * (2.0 * q[i] / dt + v[i])
         y_tilde[i] = target / c
-        y0[i] = q[i] if fixed[i] else q[i] + dt * v[i]
+        if fixed[i]:
+            y0[i] = q[i]
+        else:
+            y0[i] = q[i] + dt * v[i] + (0.5 * dt * dt * a0[i] if accelerate else 0.0)
     return c
 
 

@@ -392,10 +392,14 @@ def test_implicit_euler_guess_holds_the_acceleration(planar) -> None:
     np.testing.assert_allclose(drop, exact, rtol=1e-9)
 
 
-@pytest.mark.parametrize(("scheme", "span"), [("implicit_euler", 1.0), ("implicit_midpoint", 0.5)])
-def test_guesses_hold_the_acceleration_and_fall_back_to_constant_velocity(scheme, span) -> None:
-    """A step's guess is ``q + h v + h^2 a`` and its fallback ``q + h v`` on the free DOFs
-    (``h`` the time the step's backward-Euler solve spans), ``q`` on the fixed ones."""
+@pytest.mark.parametrize(
+    ("scheme", "h", "k"),
+    [("implicit_euler", 1.0, 1.0), ("implicit_midpoint", 0.5, 0.25), ("newmark", 1.0, 0.5)],
+)
+def test_guesses_hold_the_acceleration_and_fall_back_to_constant_velocity(scheme, h, k) -> None:
+    """A step's guess is ``q + h v + k a`` and its fallback ``q + h v`` on the free DOFs, ``q``
+    on the fixed ones: ``h, k = dt, dt^2`` for implicit Euler, ``dt / 2, dt^2 / 4`` for the
+    midpoint rule's half step, ``dt, dt^2 / 2`` for Newmark (``a1 = a0``)."""
     from physics.dynamics import STEPPERS
 
     model, _ = cantilever(6, gravity=STANDARD_GRAVITY)
@@ -403,11 +407,12 @@ def test_guesses_hold_the_acceleration_and_fall_back_to_constant_velocity(scheme
     rng = np.random.default_rng(5)
     state.v, state.a = rng.standard_normal(model.n_dofs), rng.standard_normal(model.n_dofs)
     stepper, dt = STEPPERS[scheme](model), 2e-3
-    h, free = span * dt, ~model.fixed
+    free = ~model.fixed
     guess = stepper._system(state, dt)[2]
     fallback = stepper._fallback_guess(state, dt)
-    np.testing.assert_allclose(guess[free], (state.q + h * state.v + h * h * state.a)[free])
-    np.testing.assert_allclose(fallback[free], (state.q + h * state.v)[free])
+    velocity = state.q + h * dt * state.v
+    np.testing.assert_allclose(guess[free], (velocity + k * dt**2 * state.a)[free])
+    np.testing.assert_allclose(fallback[free], velocity[free])
     np.testing.assert_array_equal(guess[~free], state.q[~free])
     np.testing.assert_array_equal(fallback[~free], state.q[~free])
 
