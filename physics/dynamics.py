@@ -100,10 +100,6 @@ class TimeStepper(ABC):
         c, y_tilde, y0 = self._system(state, dt)
         system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
         result, (q, v, a, frames, force) = self._solve(system, y0, dt, forces)
-        if not result.converged and (guess := self._fallback_guess(state, dt)) is not None:
-            first = result
-            result, (q, v, a, frames, force) = self._solve(system, guess, dt, forces)
-            result = _after(first, result)
         if not result.converged:
             raise StepFailure(result)
         self._last_solve = (system, result.y)
@@ -119,8 +115,9 @@ class TimeStepper(ABC):
         contraction assembles a Jacobian, see :func:`~physics.newton.newton_solve`). A solve
         from them that still needed a Jacobian makes the next steps start from fresh ones,
         1, 2, 4, ... up to ``MAX_FRESH_STEPS`` steps after such solves in a row (the old factors
-        of a fast-changing Jacobian lead Newton further away); a solve from them that fails is
-        redone from a fresh Jacobian before the step is cut.
+        of a fast-changing Jacobian lead Newton further away). A solve that fails is redone
+        before the step is cut: from a fresh Jacobian if it started from the old factors, then
+        from the scheme's fallback guess (:meth:`_fallback_guess`) if it has one.
         """
         model, c, last = self.model, system.mass_coefficient, self._factors_of
         same = last is not None and last[0] == c and last[1] is model.fixed_dofs
@@ -135,6 +132,10 @@ class TimeStepper(ABC):
         if reuse and not result.converged:
             first = result
             result, end = self._run(system, y0, dt, forces, False)
+            result = _after(first, result)
+        if not result.converged and (guess := self._fallback_guess(system.source, dt)) is not None:
+            first = result
+            result, end = self._run(system, guess, dt, forces, False)
             result = _after(first, result)
         if result.converged and self._jacobian.factored:
             self._factors_of = (c, model.fixed_dofs)

@@ -8,7 +8,7 @@ iteration; :func:`newton_solve` is its front.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -167,8 +167,7 @@ def newton_solve(
     arguments = newton_arguments(model, system, y0, jacobian, options, control, reuse)
     frames = model.new_frames()
     returned = static_solve(model, arguments, frames)
-    result = newton_result(model, system, jacobian, control, returned, arguments)
-    return replace(result, _frames=frames) if result.converged else result
+    return newton_result(model, system, jacobian, control, returned, arguments, frames)
 
 
 def newton_arguments(
@@ -226,9 +225,11 @@ def newton_result(
     control: LoadControl | None,
     returned: tuple,
     arguments: tuple,
+    frames: tuple | None = None,
 ) -> NewtonResult:
-    """The :class:`NewtonResult` of what :func:`_newton` ``returned`` on ``arguments``; updates
-    the control's multiplier and whether ``jacobian`` holds factors."""
+    """The :class:`NewtonResult` of what :func:`_newton` ``returned`` on ``arguments``, with
+    ``frames`` the frames at its solution where the compiled call filled them (a converged
+    static solve); updates the control's multiplier and whether ``jacobian`` holds factors."""
     code, iterations, r_norm, multiplier, cur, _, factored = returned
     if control is not None:
         control.multiplier = multiplier
@@ -243,6 +244,7 @@ def newton_result(
         tuple(buffers[7].tolist()),
         model,
         system.source,
+        frames if code == 0 else None,
     )
 
 

@@ -3,7 +3,8 @@
 Every reference is independent of the engine's output: Euler-Bernoulli frequencies from
 ``references.py``, generalised eigenvalues of the engine's own Jacobian and lumped mass computed
 here with scipy, the closed-form energy behaviour of each scheme on a linear mode, the exact
-energy envelope of a mass-proportionally damped oscillator, and free fall under constant gravity.
+energy envelope of a mass-proportionally damped oscillator, free fall under constant gravity,
+and a step's frames by their definitions (scipy's rotations).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import pytest
 import scipy.linalg
 from builders import STRIP, L, cantilever
 from references import cantilever_frequencies
+from scipy.spatial.transform import Rotation
 
 from physics import (
     ConvergenceError,
@@ -440,25 +442,67 @@ def test_implicit_euler_redoes_a_failed_solve_from_the_constant_velocity_guess(
     assert abs(first.range - constant.range) < 1e-9
 
 
+def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> Rotation:
+    """The rotation about ``a x b`` that takes the unit vector ``a`` to ``b`` (scipy)."""
+    axis = np.cross(a, b)
+    sine = np.linalg.norm(axis)
+    if sine == 0.0:
+        return Rotation.identity()
+    return Rotation.from_rotvec(axis / sine * math.atan2(sine, float(a @ b)))
+
+
+def _reference_frames(model, q, source):
+    """Tangents, time-parallel directors, reference twists and unwrapped edge angles at ``q``
+    from ``source``, by their definitions: unit edge vectors; each source director turned by
+    the minimal rotation of its source tangent onto the new one; at each stencil, the first
+    edge's director turned onto the second tangent and by the source twist, then the signed
+    angle to the second director about that tangent; each edge's turn in the plane added to
+    its source angle."""
+    x = q[model.node_dofs]
+    e = x[model.edge_nodes[:, 1]] - x[model.edge_nodes[:, 0]]
+    t = e / np.linalg.norm(e, axis=1)[:, None]
+    if model.planar:
+        ts = source.tangents
+        turn = np.arctan2(ts[:, 0] * t[:, 1] - ts[:, 1] * t[:, 0], np.sum(ts * t, axis=1))
+        return t, None, None, source.edge_angles + turn
+    pairs = zip(source.tangents, t, source.directors, strict=True)
+    u = np.array([_minimal_rotation(t0, t1).apply(d) for t0, t1, d in pairs])
+    twist = np.empty(model.n_stencils)
+    for k, ((ea, eb), (sa, sb)) in enumerate(zip(model.st_edges, model.st_signs, strict=True)):
+        a, b = sa * t[ea], sb * t[eb]
+        p = _minimal_rotation(a, b).apply(u[ea])
+        p = Rotation.from_rotvec(b * source.ref_twist[k]).apply(p)
+        twist[k] = source.ref_twist[k] + math.atan2(float(np.cross(p, u[eb]) @ b), float(p @ u[eb]))
+    return t, u, twist, None
+
+
+@pytest.mark.parametrize("scheme", ["implicit_euler", "implicit_midpoint"])
 @pytest.mark.parametrize("planar", [True, False])
-def test_step_and_static_frames_match_frames_at(planar) -> None:
+def test_step_and_static_frames_follow_their_definitions(planar, scheme) -> None:
     """The frames a time step and a static solve return (computed in their compiled call)
-    are those :meth:`Model.frames_at` computes at the new coordinates from the same source."""
+    are those their definitions give at the new coordinates from the step's source, computed
+    here with numpy and scipy's rotations (1e-12)."""
     model, rod = cantilever(8, planar=planar, gravity=STANDARD_GRAVITY)
     rest = model.rest_state()
-    load = np.zeros(model.dim)
-    load[-1], load[1 if not planar else 0] = -5.0, 2.0  # down and across (3-D) or along
-    torques = {} if planar else {0: 0.01}  # and a twist on the first edge (3-D)
-    loads = Loads(forces={rod.nodes[-1]: load}, torques=torques)
-    out = integrate(model, rest, 3e-3, 1e-3, loads=loads, record_energies=False)
-    static = newton_solve(model, NewtonSystem(rest), rest.q, model.new_jacobian())
+    down, across = np.zeros(model.dim), np.zeros(model.dim)
+    down[-1], across[0 if planar else 1] = -20.0, 20.0  # across: along y (3-D), x (planar)
+    # the tip pushed down and the middle sideways: a non-planar curve, with reference twist
+    loads = Loads(forces={rod.nodes[-1]: down, rod.nodes[4]: across})
+    out = integrate(model, rest, 5e-3, 1e-3, scheme=scheme, loads=loads, record_energies=False)
+    heavy = model.dead_load_vector(loads.scaled(10.0))  # a large static deflection
+    static = newton_solve(model, NewtonSystem(rest, dead_load=heavy), rest.q,
+                          model.new_jacobian())  # fmt: skip
+    assert static.converged
     pairs = [(a, b.q, b) for a, b in zip(out.states, out.states[1:], strict=False)]
+    names = ("tangents", "directors", "ref_twist", "edge_angles")
     for source, q, got in pairs + [(rest, static.y, static.frames)]:
-        want = model.frames_at(q, source)
-        for name in ("tangents", "directors", "ref_twist", "edge_angles"):
-            np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0,
-                                       atol=1e-15, err_msg=name)  # fmt: skip
-    assert np.ptp(out.final.tangents[:, -1]) > 1e-3  # the tip load bent the rod
+        for name, want in zip(names, _reference_frames(model, q, source), strict=True):
+            if want is not None:
+                np.testing.assert_allclose(getattr(got, name), want, rtol=0, atol=1e-12,
+                                           err_msg=name)  # fmt: skip
+    assert np.ptp(out.final.tangents[:, -1]) > 1e-3  # the loads bent the rod
+    if not planar:
+        assert np.ptp(static.frames.ref_twist) > 1e-3  # out of its plane: reference twist
 
 
 # ---------------------------------------------------------------------------------------------
