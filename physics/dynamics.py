@@ -15,17 +15,18 @@ growing it back), and locates events like :func:`scipy.integrate.solve_ivp` does
 function of the state whose sign change inside a step is found by Brent's method on the cubic
 Hermite interpolant of the step.
 
-A step runs compiled (:func:`_step_kernel`): the Newton solve, the scheme's update of ``q, v, a``
-and, for events that take forces, the elastic forces at the new state, in one call; it starts
-from the last step's LU factors while they pay (:meth:`TimeStepper._solve`).
+Steps run compiled (:func:`_step_kernel`), several in one call (:meth:`TimeStepper.march`): per
+step the scheme's guess, the Newton solve (from the last step's LU factors while they pay), the
+scheme's update of ``q, v, a`` and, for events that take forces, the elastic forces at the new
+state. :func:`integrate` evaluates the events after the call, step by step, and drops the steps
+taken past a terminal event's crossing.
 """
 
 from __future__ import annotations
 
 import time as _time
-from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -38,12 +39,12 @@ from physics.jit import compiled_only
 from physics.model import Model
 from physics.newton import (
     DEFAULT_NEWTON,
+    MESSAGES,
     NewtonOptions,
     NewtonResult,
     NewtonSystem,
     _newton,
     newton_arguments,
-    newton_result,
 )
 from physics.state import Loads, RodState
 from physics.validation import check_finite_array, check_int_at_least, check_positive
@@ -59,7 +60,7 @@ class StepFailure(Exception):
         self.result = result
 
 
-class TimeStepper(ABC):
+class TimeStepper:
     """Base class of the implicit schemes.
 
     Args:
@@ -69,8 +70,10 @@ class TimeStepper(ABC):
 
     name: str = ""
     order: int = 0
-    code: int = -1  # the scheme's finish in _step_kernel
+    code: int = -1  # the scheme's system and finish in _step_kernel
     load_fraction: float = 1.0  # where in the step time-dependent loads are evaluated
+    #: whether a step's guess holds the last step's acceleration (else its velocity)
+    accelerate: bool = True
 
     def __init__(self, model: Model, options: NewtonOptions = DEFAULT_NEWTON) -> None:
         self.model = model
@@ -97,71 +100,86 @@ class TimeStepper(ABC):
     ) -> tuple[RodState, NewtonResult, np.ndarray | None]:
         """:meth:`step`, and with ``forces`` the elastic forces ``-grad E`` (N, N m per DOF)
         at the new state, computed with its frames in one pass (else None)."""
-        c, y_tilde, y0 = self._system(state, dt)
-        system = NewtonSystem(state, c, y_tilde, dead_load, end_moments)
-        result, (q, v, a, frames, force) = self._solve(system, y0, dt, forces)
-        if not result.converged:
-            raise StepFailure(result)
-        self._last_solve = (system, result.y)
-        # every step allocates its own arrays, so the state can own them
-        tangents, directors, ref_twist, edge_angles = frames
-        new = RodState(state.time + dt, q, v, tangents, directors, ref_twist, edge_angles, a)
-        return new, result, (force if forces else None)
+        marched = self.march(state, dt, 1, dead_load[None], end_moments, forces)
+        if marched.failure is not None:
+            raise StepFailure(marched.failure)
+        return marched.states[0], marched.last, (marched.forces[0] if forces else None)
 
-    def _solve(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool):
-        """The step's :meth:`_run`, from the last step's factors where they pay.
+    def march(
+        self,
+        state: RodState,
+        dt: float,
+        n_steps: int,
+        dead_loads: np.ndarray,
+        end_moments: dict[int, float],
+        forces: bool = False,
+    ) -> Marched:
+        """Up to ``n_steps`` steps of ``dt`` (s) from ``state`` in one compiled call, step
+        ``i`` under the dead load ``dead_loads[i]`` (N per DOF; a single row serves every
+        step), stopping at the first step that fails.
 
-        They serve while the step and the constraints stay the same (chord steps; a slow
-        contraction assembles a Jacobian, see :func:`~physics.newton.newton_solve`). A solve
-        from them that still needed a Jacobian makes the next steps start from fresh ones,
-        1, 2, 4, ... up to ``MAX_FRESH_STEPS`` steps after such solves in a row (the old factors
-        of a fast-changing Jacobian lead Newton further away). A solve that fails is redone
-        before the step is cut: from a fresh Jacobian if it started from the old factors, then
-        from the scheme's fallback guess (:meth:`_fallback_guess`) if it has one.
+        Each step is the one :meth:`advance` takes. Its solve starts from the last step's
+        factors while they pay; after a solve from them that still needed a Jacobian, the next
+        1, 2, 4, ... up to ``MAX_FRESH_STEPS`` steps (doubling with each such solve in a row)
+        start from fresh Jacobians: the old factors of a fast-changing Jacobian lead Newton
+        further away. A solve that fails is redone before the step fails: from a fresh
+        Jacobian if it started from the old factors, then, if the guess held the acceleration,
+        from the constant-velocity guess (:meth:`guess`). Raises ValueError for Newmark's
+        scheme from a state without accelerations.
         """
-        model, c, last = self.model, system.mass_coefficient, self._factors_of
-        same = last is not None and last[0] == c and last[1] is model.fixed_dofs
-        reuse = same and self._wait == 0
-        self._wait = max(0, self._wait - 1)
-        self._factors_of = None
-        result, end = self._run(system, y0, dt, forces, reuse)
-        if reuse and result.converged and result.work[1] == 0:
-            self._backoff = 1
-        elif reuse:
-            self._wait, self._backoff = self._backoff, min(2 * self._backoff, MAX_FRESH_STEPS)
-        if reuse and not result.converged:
-            first = result
-            result, end = self._run(system, y0, dt, forces, False)
-            result = _after(first, result)
-        if not result.converged and (guess := self._fallback_guess(system.source, dt)) is not None:
-            first = result
-            result, end = self._run(system, guess, dt, forces, False)
-            result = _after(first, result)
-        if result.converged and self._jacobian.factored:
-            self._factors_of = (c, model.fixed_dofs)
-        return result, end
-
-    def _run(self, system: NewtonSystem, y0: np.ndarray, dt: float, forces: bool, reuse: bool):
-        """One compiled step (:func:`_step_kernel`): the Newton result and the new ``q, v, a``
-        (those of the last iterate if Newton failed), the frames at ``q`` (if it converged) and
-        with ``forces`` the elastic forces ``-grad E`` at ``q``."""
-        model, source = self.model, system.source
-        arguments = newton_arguments(model, system, y0, self._jacobian, self.options, None, reuse)
+        model = self.model
+        if self.code == Newmark.code and state.a is None:
+            raise ValueError("the Newmark scheme needs state.a (integrate computes it first)")
         n = model.n_dofs
-        frames = model.new_frames()
-        force = np.empty(n if forces else 0)
-        a0 = source.a if source.a is not None else _NO_ACCELERATIONS
-        q, v, a = np.empty(n), np.empty(n), np.empty(n)
-        returned = _step_kernel(
-            self.code, dt, source.q, source.v, a0, model.fixed, arguments, forces,
-            model._no_load, force, frames, q, v, a,
+        last = self._factors_of
+        same = last is not None and last[1] is model.fixed_dofs and self._jacobian.factored
+        policy = np.array([last[0] if same else np.nan, self._wait, self._backoff])
+        y_tildes = np.empty((n_steps, n))
+        start = NewtonSystem(state, 0.0, y_tildes[0], dead_loads[0], end_moments)
+        arguments = newton_arguments(model, start, state.q, self._jacobian, self.options, None,
+                                     False)  # fmt: skip
+        q, v, a = np.empty((3, n_steps, n))
+        frames = model.new_frames(n_steps)
+        force = np.empty((n_steps, n if forces else 0))
+        records = np.empty((n_steps, len(RECORD)))
+        a0 = _NO_ACCELERATIONS if state.a is None else state.a
+        done, returned = _step_kernel(
+            self.code, dt, model.damping, self.accelerate, (state.q, state.v, a0), model.fixed,
+            arguments, policy, dead_loads, forces, model._no_load, y_tildes, q, v, a, frames,
+            force, records,
         )  # fmt: skip
-        result = newton_result(model, system, self._jacobian, None, returned, arguments)
-        return result, (q, v, a, frames, force)
+        self._factors_of = None if np.isnan(policy[0]) else (float(policy[0]), model.fixed_dofs)
+        self._wait, self._backoff = int(policy[1]), int(policy[2])
+        self._jacobian.factored = returned[6]
+        states, time = [], state.time
+        tangents, directors, ref_twist, edge_angles = frames
+        for i in range(done):
+            time += dt
+            states.append(RodState(time, q[i], v[i], tangents[i], directors[i], ref_twist[i],
+                                   edge_angles[i], a[i]))  # fmt: skip
+        # the last solve: the failed one, or the last step's
+        k = min(done, n_steps - 1)
+        source = state if k == 0 else states[k - 1]
+        c = float(records[k, RECORD.index("c")])
+        system = NewtonSystem(source, c, y_tildes[k], dead_loads[min(k, len(dead_loads) - 1)],
+                              end_moments)  # fmt: skip
+        result = _step_result(model, system, returned, arguments, records[k])
+        if done == n_steps:
+            self._last_solve = (system, result.y)
+        elif done > 0:
+            self._last_solve = None  # the last converged solve's iterate is gone
+        return Marched(states, records[:done], result, force, None if done == n_steps else result)
 
-    def _fallback_guess(self, state: RodState, dt: float) -> np.ndarray | None:
-        """Another guess of the step from ``state`` to retry a failed solve from, or None."""
-        return None
+    def guess(self, state: RodState, dt: float, accelerate: bool = True) -> np.ndarray:
+        """The guess of a step of ``dt`` (s) from ``state``: with ``accelerate`` (and
+        ``state.a``) one that holds the acceleration, else the constant-velocity one (a new
+        array; see the schemes)."""
+        n = self.model.n_dofs
+        y_tilde, y0 = np.empty(n), np.empty(n)
+        a = _NO_ACCELERATIONS if state.a is None else state.a
+        _scheme_system(self.code, dt, self.model.damping, state.q, state.v, a, self.model.fixed,
+                       accelerate, y_tilde, y0)  # fmt: skip
+        return y0
 
     @property
     def last_jacobian(self) -> BandMatrix:
@@ -190,10 +208,6 @@ class TimeStepper(ABC):
             jacobian=jacobian,
         )
 
-    @abstractmethod
-    def _system(self, state: RodState, dt: float) -> tuple[float, np.ndarray, np.ndarray]:
-        """Mass coefficient ``c`` (1/s^2), target ``y_tilde`` and initial guess of the step."""
-
 
 class ImplicitEuler(TimeStepper):
     """Backward Euler: ``M (q1 - q0 - dt v0) / dt^2 = f(q1)``, ``v1 = (q1 - q0) / dt``.
@@ -201,19 +215,12 @@ class ImplicitEuler(TimeStepper):
     The guess of a step's solve is ``q0 + h v0 + h^2 a0`` (``h``: the time its solve spans,
     ``dt`` here), the last step's acceleration held. Where the acceleration changes abruptly
     within a long step (a release) that guess can overshoot: a solve that fails from it is
-    redone from the constant-velocity guess ``q0 + h v0`` before the step is cut.
+    redone from the constant-velocity guess ``q0 + h v0`` before the step fails.
     """
 
     name = "implicit_euler"
     order = 1
     code = 0
-    span = 1.0  # the fraction of the step its backward-Euler solve spans
-
-    def _system(self, state, dt):
-        return _backward_euler(state, self.span * dt, self.model, state.a)
-
-    def _fallback_guess(self, state, dt):
-        return None if state.a is None else _backward_euler(state, self.span * dt, self.model)[2]
 
 
 class ImplicitMidpoint(ImplicitEuler):
@@ -228,7 +235,6 @@ class ImplicitMidpoint(ImplicitEuler):
     order = 2
     code = 1
     load_fraction = 0.5
-    span = 0.5
 
 
 class Newmark(TimeStepper):
@@ -236,110 +242,189 @@ class Newmark(TimeStepper):
 
     ``q1 = q0 + dt v0 + dt^2 (a0 + a1) / 4``, ``v1 = v0 + dt (a0 + a1) / 2``, ``M a1 = f(q1)``.
     The guess of ``q1`` is ``q0 + dt v0 + dt^2 a0 / 2`` (``a1 = a0``); a solve that fails from
-    it is redone from the constant-velocity guess ``q0 + dt v0`` before the step is cut.
+    it is redone from the constant-velocity guess ``q0 + dt v0`` before the step fails.
     """
 
     name = "newmark"
     order = 2
     code = 2
 
-    def _system(self, state, dt):
-        return self._newmark(state, dt, True)
 
-    def _fallback_guess(self, state, dt):
-        return self._newmark(state, dt, False)[2]
+@dataclass
+class Marched:
+    """What :meth:`TimeStepper.march` did.
 
-    def _newmark(self, state: RodState, dt: float, accelerate: bool):
-        a0 = self._acceleration(state)
-        model = self.model
-        y_tilde, y0 = np.empty(model.n_dofs), np.empty(model.n_dofs)
-        c = _newmark_system(state.q, state.v, a0, dt, model.damping, model.fixed, accelerate,
-                            y_tilde, y0)  # fmt: skip
-        return c, y_tilde, y0
+    Attributes:
+        states: the new state of each step taken (their arrays are rows of shared blocks).
+        records: per step taken, the columns of :data:`RECORD` (its Newton outcome and work,
+            summed over the solves the step took).
+        last: the Newton result of the last solve (the failed step's, or the last step's).
+        forces: per step, the elastic forces ``-grad E`` at its new state (N, N m per DOF), if
+            asked for (else rows of no columns).
+        failure: the failed step's result, None if every step converged.
+    """
 
-    def _acceleration(self, state: RodState) -> np.ndarray:
-        if state.a is not None:
-            return state.a
-        raise ValueError("the Newmark scheme needs state.a; integrate() computes it at the start")
+    states: list[RodState]
+    records: np.ndarray
+    last: NewtonResult
+    forces: np.ndarray
+    failure: NewtonResult | None
 
 
-def _after(first: NewtonResult, second: NewtonResult) -> NewtonResult:
-    """``second``, a solve redone after ``first`` failed, with the work of both."""
-    (a0, a1, a2, a3), (b0, b1, b2, b3) = first.work, second.work
-    work = (a0 + b0, a1 + b1, a2 + b2, a3 + b3)
-    return replace(second, iterations=first.iterations + second.iterations, work=work)
+#: The columns of a step's record (:meth:`TimeStepper.march`): ``_newton``'s code, Newton
+#: iterations, the four work counts of :attr:`NewtonResult.work`, the residual norm (N) and
+#: the mass coefficient ``c`` (1/s^2) of its system.
+RECORD = ("code", "iterations", "residuals", "jacobians", "factorisations", "solves",
+          "residual_norm", "c")  # fmt: skip
+
+
+def _step_result(model, system, returned, arguments, record) -> NewtonResult:
+    """The :class:`NewtonResult` of a step's last solve, with the iterations and work of
+    every solve the step took (``record``)."""
+    code, _, r_norm, _, cur, _, _ = returned
+    return NewtonResult(
+        arguments[-1][0][cur].copy(),
+        int(record[1]),
+        r_norm,
+        code == 0,
+        MESSAGES[code],
+        (int(record[2]), int(record[3]), int(record[4]), int(record[5])),
+        model,
+        system.source,
+    )
 
 
 _NO_ACCELERATIONS = np.zeros(0)
-
-
-def _backward_euler(state: RodState, h: float, model: Model, a0: np.ndarray | None = None):
-    """``c, y_tilde, y0`` of a backward-Euler step of ``h`` (s) from ``state``, new arrays;
-    the guess holds the acceleration ``a0`` (m/s^2 per DOF) if given, else the velocity."""
-    y_tilde, y0 = np.empty(model.n_dofs), np.empty(model.n_dofs)
-    a0 = _NO_ACCELERATIONS if a0 is None else a0
-    c = _backward_euler_system(state.q, state.v, a0, h, model.damping, model.fixed, y_tilde, y0)
-    return c, y_tilde, y0
+_ATTEMPTS = 3  # from the old factors, from a fresh Jacobian, from the constant-velocity guess
 
 
 @njit(cache=True)
-def _step_kernel(code, dt, q0, v0, a0, fixed, newton, forces, no_load, force, frames, q, v, a):
-    """A time step in compiled code: Newton's solve (:func:`physics.newton._newton` on its
-    arguments ``newton``), the finish of the scheme ``code`` (:class:`ImplicitEuler` 0,
-    :class:`ImplicitMidpoint` 1, :class:`Newmark` 2; none for -1, a static solve) and, with
-    ``forces``, the elastic forces ``-grad E`` (no loads, no inertia, fixed DOFs kept) into
-    ``force``; the frames at the new state (a static solve's solution) into ``frames`` if it
-    converged; the new state's coordinates, rates and accelerations into ``q, v, a``. Returns
-    what ``_newton`` returned.
+def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead_loads, forces,
+                 no_load, y_tildes, q, v, a, frames, force, records):  # fmt: skip
+    """Time steps in compiled code (:meth:`TimeStepper.march`), or a static solve.
 
-    Compiled code called from Python here returns no arrays: boxing one runs Python code, where
-    a signal handler's exception (a time limit) would be lost inside the call.
+    A time step of the scheme ``code`` (:class:`ImplicitEuler` 0, :class:`ImplicitMidpoint`
+    1, :class:`Newmark` 2) from the last step's ``q, v, a`` rows (the first from ``start``):
+    its system and guess (:func:`_scheme_system`, into the ``y_tildes`` row), Newton's solve
+    (:func:`physics.newton._newton` on the arguments ``newton`` with this system and dead load
+    row), redone as :meth:`TimeStepper.march` says, and the scheme's finish into the step's
+    ``q, v, a`` rows; the frames at the new state into the step's ``frames`` rows or, with
+    ``forces``, also the elastic forces ``-grad E`` (no loads, no inertia, fixed DOFs kept) into
+    its ``force`` row. Steps go on to the last row or the first failure. ``policy`` holds, and
+    is left holding, the reuse of factors: the ``c`` they were factorised for (NaN: none),
+    the steps to wait before trying them, the next wait. A step's ``records`` row: see
+    :data:`RECORD`.
+
+    With ``code`` -1, Newton's solve alone on ``newton`` (a static solve, one row), its frames
+    at the solution into the ``frames`` row if it converged.
+
+    Returns ``(steps converged, what the last _newton returned)``. Compiled code called from
+    Python here returns no arrays: boxing one runs Python code, where a signal handler's
+    exception (a time limit) would be lost inside the call.
     """
-    returned = _newton(newton[0], newton[1], newton[2], newton[3], newton[4], newton[5],
-                       newton[6], newton[7], newton[8], newton[9])  # fmt: skip
-    y = newton[9][0][returned[4]]
-    if code == 0:
-        _euler_finish(y, q0, v0, dt, fixed, q, v, a)
-    elif code == 1:
-        _midpoint_finish(y, q0, v0, dt, fixed, q, v, a)
-    elif code == 2:
-        _newmark_finish(y, q0, v0, a0, dt, fixed, q, v, a)
-    if returned[0] == 0:
-        geometry, source, system, band, buffers = newton[:3] + newton[8:]
+    geometry, source, system, scales, controls, multiplier, settings, lapack, band, buffers = newton
+    mass, fixed_dofs, constrain, moment_edges, moment_values = (
+        system[0], system[4], system[5], system[6], system[7])  # fmt: skip
+    x_tol, max_iter, max_backtracks, reuse_static = settings
+    q0, v0, a0 = start
+    returned = (0, 0, 0.0, multiplier, 0, 0.0, False)
+    for i in range(records.shape[0]):
+        if i > 0:
+            source = (frames[0][i - 1], frames[1][i - 1], frames[2][i - 1], frames[3][i - 1])
+            q0, v0, a0 = q[i - 1], v[i - 1], a[i - 1]
+        held = accelerate and a0.shape[0] > 0  # the guess holds the acceleration
+        c, y_tilde, dead = system[1], system[2], system[3]
+        reuse = reuse_static
+        if code >= 0:
+            y_tilde, dead = y_tildes[i], dead_loads[min(i, dead_loads.shape[0] - 1)]
+            c = _scheme_system(code, dt, gamma, q0, v0, a0, fixed, held, y_tilde,
+                               buffers[0][0])  # fmt: skip
+            reuse = policy[0] == c and policy[1] == 0.0
+            policy[1] = max(0.0, policy[1] - 1.0)
+            policy[0] = np.nan
+        record = records[i]
+        record[:] = 0.0
+        record[7] = c
+        for attempt in range(_ATTEMPTS):
+            if (attempt == 1 and not reuse) or (attempt == 2 and not held):
+                continue
+            if attempt > 0:  # the guess again (the solve overwrote it), the last one with
+                # constant velocity
+                _scheme_system(code, dt, gamma, q0, v0, a0, fixed, held and attempt == 1,
+                               y_tilde, buffers[0][0])  # fmt: skip
+            buffers[7][:] = 0
+            step = (mass, c, y_tilde, dead, fixed_dofs, constrain, moment_edges, moment_values)
+            returned = _newton(geometry, source, step, scales, controls, multiplier,
+                               (x_tol, max_iter, max_backtracks, reuse and attempt == 0), lapack,
+                               band, buffers)  # fmt: skip
+            record[1] += returned[1]
+            for w in range(4):
+                record[2 + w] += buffers[7][w]
+            if code >= 0 and attempt == 0 and reuse:
+                if returned[0] == 0 and buffers[7][1] == 0:
+                    policy[2] = 1.0
+                else:
+                    policy[1], policy[2] = policy[2], min(2.0 * policy[2], MAX_FRESH_STEPS)
+            if returned[0] == 0 or code < 0:
+                break
+        record[0] = returned[0]
+        record[6] = returned[2]
+        if returned[0] != 0:
+            return i, returned
+        if code >= 0 and returned[6]:
+            policy[0] = c
+        y = buffers[0][returned[4]]
+        _finish(code, y, q0, v0, a0, dt, fixed, q[i], v[i], a[i])
+        out = (frames[0][i], frames[1][i], frames[2][i], frames[3][i])
         if forces:
             off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
-            elastic = (system[0], 0.0, q, no_load, system[4], off, system[6], system[7])
-            assembly_kernel(geometry)(geometry, source, elastic, q, off, band[0], band[1],
-                                      band[2], force, frames, buffers[4][1],
+            elastic = (mass, 0.0, q[i], no_load, fixed_dofs, off, moment_edges, moment_values)
+            assembly_kernel(geometry)(geometry, source, elastic, q[i], off, band[0], band[1],
+                                      band[2], force[i], out, buffers[4][1],
                                       buffers[5][1])  # fmt: skip
-            for i in range(force.shape[0]):
-                force[i] = -force[i]
+            for j in range(force.shape[1]):
+                force[i, j] = -force[i, j]
         else:
-            frames_kernel(geometry)(geometry, source, q if code >= 0 else y, frames)
-    return returned
+            frames_kernel(geometry)(geometry, source, q[i] if code >= 0 else y, out)
+    return records.shape[0], returned
 
 
 def static_solve(model: Model, arguments: tuple, frames: tuple) -> tuple:
     """:func:`_step_kernel` without a scheme: Newton's solve alone on ``arguments`` (of
     :func:`~physics.newton.newton_arguments`), for :func:`~physics.newton.newton_solve`, the
-    frames at the solution into ``frames`` (of :meth:`~physics.model.Model.new_frames`); what
-    ``_newton`` returned. Static solves and time steps share the one compiled call: each
-    compiled function that Python calls links and optimises the whole assembly again."""
-    none = _NO_ACCELERATIONS
-    return _step_kernel(-1, 0.0, none, none, none, model.fixed, arguments, False, none, none,
-                        frames, none, none, none)  # fmt: skip
+    frames at the solution into ``frames`` (of :meth:`~physics.model.Model.new_frames` of one
+    row); what ``_newton`` returned. Static solves and time steps share the one compiled call:
+    each compiled function that Python calls links and optimises the whole assembly again."""
+    none, rows = _NO_ACCELERATIONS, np.empty((1, 0))
+    return _step_kernel(-1, 0.0, 0.0, False, (none, none, none), model.fixed, arguments,
+                        _NO_POLICY, rows, False, none, rows, rows, rows, rows, frames,
+                        rows, np.empty((1, len(RECORD))))[1]  # fmt: skip
+
+
+_NO_POLICY = np.zeros(3)
+
+
+@njit(cache=True)  # Python calls it too (TimeStepper.guess)
+def _scheme_system(code, dt, gamma, q, v, a, fixed, accelerate, y_tilde, y0):
+    """``c`` (returned), ``y_tilde`` and the guess ``y0`` of a step of the scheme ``code``
+    (as :func:`_step_kernel`) of ``dt`` (s) from ``q, v, a``: the backward-Euler step of the
+    time the scheme's solve spans (``dt``, or ``dt / 2`` for the midpoint rule), or Newmark's;
+    the guess holds the acceleration with ``accelerate``, else the velocity."""
+    if code == 2:
+        return _newmark_system(q, v, a, dt, gamma, fixed, accelerate, y_tilde, y0)
+    h = dt if code == 0 else 0.5 * dt
+    return _backward_euler_system(q, v, a, h, gamma, fixed, accelerate, y_tilde, y0)
 
 
 # The schemes' arithmetic, one compiled pass over the DOFs each (``fixed``: the model's mask).
-@njit(cache=True)
-def _backward_euler_system(q, v, a, h, gamma, fixed, y_tilde, y0):
+@compiled_only
+def _backward_euler_system(q, v, a, h, gamma, fixed, accelerate, y_tilde, y0):
     """``c`` (returned), ``y_tilde`` and the guess ``y0`` of a backward-Euler step of ``h``
     (s), with mass-proportional damping ``gamma M (y - q) / h`` folded into ``c`` and
-    ``y_tilde``. The guess is ``q + h v + h^2 a`` on free DOFs, with constant velocity for an
-    empty ``a``."""
+    ``y_tilde``. The guess is ``q + h v + h^2 a`` on free DOFs with ``accelerate``, else
+    ``q + h v``."""
     c_inertia = 1.0 / h**2
     c = c_inertia + gamma / h
-    accelerate = a.shape[0] > 0
     for i in range(q.shape[0]):
         y_tilde[i] = (c_inertia * (q[i] + h * v[i]) + gamma / h * q[i]) / c
         if fixed[i]:
@@ -347,6 +432,17 @@ def _backward_euler_system(q, v, a, h, gamma, fixed, y_tilde, y0):
         else:
             y0[i] = q[i] + h * v[i] + (h * h * a[i] if accelerate else 0.0)
     return c
+
+
+@compiled_only
+def _finish(code, y, q0, v0, a0, dt, fixed, q, v, a):
+    """The scheme ``code``'s new ``q, v, a`` from its solve's solution ``y`` (none for -1)."""
+    if code == 0:
+        _euler_finish(y, q0, v0, dt, fixed, q, v, a)
+    elif code == 1:
+        _midpoint_finish(y, q0, v0, dt, fixed, q, v, a)
+    elif code == 2:
+        _newmark_finish(y, q0, v0, a0, dt, fixed, q, v, a)
 
 
 @compiled_only
@@ -370,7 +466,7 @@ def _midpoint_finish(y, q0, v0, dt, fixed, q, v, a):
         a[i] = (v[i] - v0[i]) / dt
 
 
-@njit(cache=True)
+@compiled_only
 def _newmark_system(q, v, a0, dt, gamma, fixed, accelerate, y_tilde, y0):
     """``c`` (returned), ``y_tilde`` and the guess ``y0`` of a Newmark step: ``q + dt v +
     dt^2 a0 / 2`` on free DOFs with ``accelerate``, else ``q + dt v``."""
@@ -576,62 +672,118 @@ def integrate(
     force = -model.frames_at(current.q, current, forces=True).residual if forces else None
     g_prev = [e.value(current, force) for e in events]
     h, good, k, status, message = dt, 0, 0, 0, "reached t_end"
+    # several steps a compiled call where nothing runs between steps (made here, the stepper's
+    # state after a terminal event is nobody's)
+    batched = control is None and on_step is None and not isinstance(scheme, TimeStepper)
+    steepest: list[float | None] = [None] * len(events)  # see _batch_size
     while current.time < t_end - 1e-9 * dt:
         step = min(h, t_end - current.time)
-        try:
+        n_max = _batch_size(events, g_prev, steepest) if batched and step == dt else 1
+        rows: list[np.ndarray] = []
+        t = current.time
+        while len(rows) < n_max and t < t_end - 1e-9 * dt and min(h, t_end - t) == step:
             if load_scale is not None:
-                factor = float(load_scale(current.time + stepper.load_fraction * step))
+                factor = float(load_scale(t + stepper.load_fraction * step))
                 if factor != scale:  # else the last step's array serves: steps only read it
                     dead, scale = gravity_only + factor * scaled, factor
-            new, res, force = stepper.advance(current, step, dead, moments, forces)
-        except StepFailure as failure:
-            out.n_rejected += 1
-            h, good = 0.5 * step, 0
-            if h < dt / 2**max_halvings:
-                out.finish(1, "failed", started)
-                raise ConvergenceError(
-                    f"time step failed after {max_halvings} halvings: {failure}",
-                    step=k,
-                    time=current.time,
-                    residual=failure.result.residual_norm,
-                    partial=out.result,
-                ) from None
-            continue
-        out.n_newton += res.iterations
-        out.add_work(res.work)
-        if control is not None:
-            h, accepted = control.next_step(current, new, step)
-            if not accepted:
-                out.n_rejected += 1
-                if h < dt / 2**max_halvings:
-                    out.finish(1, "failed", started)
-                    raise ConvergenceError(
-                        f"local error above error_tolerance = {error_tolerance} m at a step of "
-                        f"{h:.3g} s",
-                        step=k,
-                        time=current.time,
-                        residual=res.residual_norm,
-                        partial=out.result,
-                    )
-                continue
-        out.n_steps += 1
-        k += 1
-        good += 1
-        if control is None and h < dt and good >= 2:
-            h, good = min(2 * h, dt), 0
-        if on_step is not None:
-            on_step(stepper, current, new, step)
-        hit = _locate_events(model, events, current, new, force, g_prev, out) if events else None
+            rows.append(dead)
+            t += step
+        same = all(row is rows[0] for row in rows)
+        dead_loads = rows[0][None] if same else np.stack(rows)
+        marched = stepper.march(current, step, len(rows), dead_loads, moments, forces)
+        hit, taken = None, 0
+        history = [tuple(g_prev)]  # the events' values before and after each step
+        for new, force in zip(marched.states, marched.forces[: len(marched.states)], strict=True):
+            taken += 1
+            if control is not None:
+                h, accepted = control.next_step(current, new, step)
+                if not accepted:
+                    out.n_rejected += 1
+                    if h < dt / 2**max_halvings:
+                        out.finish(1, "failed", started)
+                        raise ConvergenceError(
+                            f"local error above error_tolerance = {error_tolerance} m at a "
+                            f"step of {h:.3g} s",
+                            step=k,
+                            time=current.time,
+                            residual=marched.last.residual_norm,
+                            partial=out.result,
+                        )
+                    break
+            out.n_steps += 1
+            k += 1
+            good += 1
+            if control is None and h < dt and good >= 2:
+                h, good = min(2 * h, dt), 0
+            if on_step is not None:
+                on_step(stepper, current, new, step)
+            if events:
+                hit = _locate_events(model, events, current, new, force if forces else None,
+                                     g_prev, out)  # fmt: skip
+                history.append(tuple(g_prev))
+                if hit is not None:
+                    break
+            current = new
+            if k % store_every == 0 or current.time >= t_end - 1e-9 * dt:
+                # a state that others than the stored ones share arrays with is copied
+                out.store(current, copy=store_every > 1)
+        out.add_work(marched.records[:taken])
+        if events and batched:
+            _steepen(events, history, steepest)
         if hit is not None:
             index, current = hit
             out.store(current)
             status, message = 1, f"terminal event {events[index].name or index} occurred"
             break
-        current = new
-        if k % store_every == 0 or current.time >= t_end - 1e-9 * dt:
-            out.store(current, copy=False)  # a step's new state owns its arrays
+        if marched.failure is not None:
+            out.n_rejected += 1
+            h, good = 0.5 * step, 0
+            if h < dt / 2**max_halvings:
+                out.finish(1, "failed", started)
+                raise ConvergenceError(
+                    f"time step failed after {max_halvings} halvings: {marched.failure.message}",
+                    step=k,
+                    time=current.time,
+                    residual=marched.failure.residual_norm,
+                    partial=out.result,
+                )
     out.finish(status, message, started)
     return out.result
+
+
+#: Most steps of one compiled call of :func:`integrate`.
+MAX_BATCH = 16
+
+
+def _batch_size(events: Sequence[Event], g_now: list[float], steepest: list) -> int:
+    """How many steps :func:`integrate` takes in its next compiled call: ``MAX_BATCH``, fewer
+    as a terminal event nears zero, so that few steps are taken past its crossing (they are
+    dropped: work in vain): its value over the steepest step toward zero it took so far
+    (``steepest``, None before its first step, where one step is taken)."""
+    n = MAX_BATCH
+    for event, g, drop in zip(events, g_now, steepest, strict=True):
+        if event.terminal:
+            if drop is None or g == 0.0:
+                return 1
+            n = min(n, max(1, int(abs(g) / drop))) if drop > 0.0 else n
+    return n
+
+
+def _steepen(events: Sequence[Event], history: list[tuple[float, ...]], steepest: list) -> None:
+    """Update each event's steepest step toward zero (``steepest``, see :func:`_batch_size`)
+    from its values before and after each step of a call (``history``)."""
+    if len(history) < 2:
+        return
+    values = np.array(history)
+    g0, g1 = values[:-1], values[1:]
+    for i, event in enumerate(events):
+        above = g0[:, i] > 0.0
+        toward = np.where(above, g0[:, i] - g1[:, i], g1[:, i] - g0[:, i])  # m per step
+        if event.direction == 0:
+            allowed = np.ones_like(above)
+        else:  # a falling crossing starts above zero, a rising one below
+            allowed = above if event.direction < 0 else ~above
+        steepest[i] = max(steepest[i] or 0.0, float(toward[allowed].max(initial=0.0)))
 
 
 @dataclass
@@ -735,10 +887,12 @@ class _Recorder:
         self.work = [0, 0, 0, 0]  # the NewtonResult.work counts, summed
         self.result: DynamicsResult | None = None
 
-    def add_work(self, work: tuple[int, int, int, int]) -> None:
-        total = self.work
-        for i, count in enumerate(work):
-            total[i] += count
+    def add_work(self, records: np.ndarray) -> None:
+        """Add the Newton iterations and work of steps' records (rows of :data:`RECORD`)."""
+        sums = records[:, 1:6].sum(axis=0).astype(np.int64).tolist()
+        self.n_newton += sums[0]
+        for i in range(4):
+            self.work[i] += sums[1 + i]
 
     def store(self, state: RodState, copy: bool = True) -> None:
         """Store ``state`` (a copy of it unless ``copy`` is False: a state no one else

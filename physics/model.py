@@ -43,6 +43,8 @@ from physics.validation import check_finite_array, check_nonnegative
 STANDARD_GRAVITY = 9.80665  # m/s^2
 _NO_DIRECTORS = np.zeros((0, 3))  # planar models carry no reference directors
 _NO_VALUES = np.zeros(0)
+#: tangents, directors, reference twists, edge angles
+Frames = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 class Evaluation(NamedTuple):
@@ -671,16 +673,18 @@ class Model:
             self.joint_h_ptr,
         )
 
-    def new_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Empty (tangents, directors, reference twists, edge angles) of this model's shape."""
-        if self.planar:
+    def new_frames(self, rows: int | None = None) -> Frames:
+        """Empty (tangents, directors, reference twists, edge angles) of this model's shape;
+        with ``rows``, ``rows`` of each stacked along a first axis (one per time step)."""
+        if self.planar and rows is None:
             return np.empty((self.n_edges, 2)), _NO_DIRECTORS, _NO_VALUES, np.empty(self.n_edges)
-        return (
-            np.empty((self.n_edges, 3)),
-            np.empty((self.n_edges, 3)),
-            np.empty(self.n_stencils),
-            _NO_VALUES,
-        )
+        lead = () if rows is None else (rows,)
+        if self.planar:
+            shapes = ((self.n_edges, 2), (0, 3), (0,), (self.n_edges,))
+        else:
+            shapes = ((self.n_edges, 3), (self.n_edges, 3), (self.n_stencils,), (0,))
+        tangents, directors, twists, angles = (np.empty((*lead, *shape)) for shape in shapes)
+        return tangents, directors, twists, angles
 
     @staticmethod
     def frames_of(state: RodState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

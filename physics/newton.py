@@ -165,9 +165,10 @@ def newton_solve(
     from physics.dynamics import static_solve
 
     arguments = newton_arguments(model, system, y0, jacobian, options, control, reuse)
-    frames = model.new_frames()
+    frames = model.new_frames(1)
     returned = static_solve(model, arguments, frames)
-    return newton_result(model, system, jacobian, control, returned, arguments, frames)
+    return newton_result(model, system, jacobian, control, returned, arguments,
+                         tuple(f[0] for f in frames))  # fmt: skip
 
 
 def newton_arguments(

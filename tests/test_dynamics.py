@@ -410,8 +410,8 @@ def test_guesses_hold_the_acceleration_and_fall_back_to_constant_velocity(scheme
     state.v, state.a = rng.standard_normal(model.n_dofs), rng.standard_normal(model.n_dofs)
     stepper, dt = STEPPERS[scheme](model), 2e-3
     free = ~model.fixed
-    guess = stepper._system(state, dt)[2]
-    fallback = stepper._fallback_guess(state, dt)
+    guess = stepper.guess(state, dt)
+    fallback = stepper.guess(state, dt, accelerate=False)
     velocity = state.q + h * dt * state.v
     np.testing.assert_allclose(guess[free], (velocity + k * dt**2 * state.a)[free])
     np.testing.assert_allclose(fallback[free], velocity[free])
@@ -426,14 +426,13 @@ def test_implicit_euler_redoes_a_failed_solve_from_the_constant_velocity_guess(
     last step's acceleration makes a guess from which Newton diverges, and the solve is redone
     from the constant-velocity guess instead of cutting the step; the launch is the one that
     guesses with constant velocity throughout (the same steps, the same landing)."""
-    from physics.dynamics import ImplicitEuler, _backward_euler
+    from physics.dynamics import ImplicitEuler
     from physics.scenes.ycatapult import PAPER_ACTION, PRESETS, YCatapult
 
     params = PRESETS["realistic"].with_values(string_model="rod", scheme="implicit_euler",
                                               dt=0.02)  # fmt: skip
     first = YCatapult(params).launch(0.3, PAPER_ACTION["angle"], 0.0)
-    monkeypatch.setattr(ImplicitEuler, "_system",
-                        lambda self, state, dt: _backward_euler(state, dt, self.model))  # fmt: skip
+    monkeypatch.setattr(ImplicitEuler, "accelerate", False)
     constant = YCatapult(params).launch(0.3, PAPER_ACTION["angle"], 0.0)
     assert first.status == constant.status == "ok"
     assert first.solver["rejected_steps"] == constant.solver["rejected_steps"] == 0
