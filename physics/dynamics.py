@@ -24,9 +24,12 @@ taken past a terminal event's crossing.
 
 from __future__ import annotations
 
+import itertools
 import time as _time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -79,10 +82,11 @@ class TimeStepper:
         self.model = model
         self.options = options
         self._jacobian = model.new_jacobian()
-        self._factors_of: tuple[float, np.ndarray] | None = None  # (c, fixed DOFs) factorised
-        self._wait, self._backoff = 0, 1  # steps until the factors are tried again, next wait
+        # the reuse of factors, as _step_kernel keeps it: the c they were factorised for (NaN:
+        # none), the steps to wait before trying them, the next wait
+        self._policy = np.array([np.nan, 0.0, 1.0])
         self._linearization: BandMatrix | None = None
-        self._last_solve: tuple[NewtonSystem, np.ndarray] | None = None
+        self._last_solve: _Solve | None = None  # the last converged step's
 
     def step(
         self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
@@ -131,9 +135,6 @@ class TimeStepper:
         if self.code == Newmark.code and state.a is None:
             raise ValueError("the Newmark scheme needs state.a (integrate computes it first)")
         n = model.n_dofs
-        last = self._factors_of
-        same = last is not None and last[1] is model.fixed_dofs and self._jacobian.factored
-        policy = np.array([last[0] if same else np.nan, self._wait, self._backoff])
         y_tildes = np.empty((n_steps, n))
         start = NewtonSystem(state, 0.0, y_tildes[0], dead_loads[0], end_moments)
         arguments = newton_arguments(model, start, state.q, self._jacobian, self.options, None,
@@ -145,11 +146,9 @@ class TimeStepper:
         a0 = _NO_ACCELERATIONS if state.a is None else state.a
         done, returned = _step_kernel(
             self.code, dt, model.damping, self.accelerate, (state.q, state.v, a0), model.fixed,
-            arguments, policy, dead_loads, forces, model._no_load, y_tildes, q, v, a, frames,
+            arguments, self._policy, dead_loads, forces, model._no_load, y_tildes, q, v, a, frames,
             force, records,
         )  # fmt: skip
-        self._factors_of = None if np.isnan(policy[0]) else (float(policy[0]), model.fixed_dofs)
-        self._wait, self._backoff = int(policy[1]), int(policy[2])
         self._jacobian.factored = returned[6]
         states, time = [], state.time
         tangents, directors, ref_twist, edge_angles = frames
@@ -157,18 +156,24 @@ class TimeStepper:
             time += dt
             states.append(RodState(time, q[i], v[i], tangents[i], directors[i], ref_twist[i],
                                    edge_angles[i], a[i]))  # fmt: skip
-        # the last solve: the failed one, or the last step's
+        # the last solve: the failed step's, or the last step's
         k = min(done, n_steps - 1)
-        source = state if k == 0 else states[k - 1]
-        c = float(records[k, RECORD.index("c")])
-        system = NewtonSystem(source, c, y_tildes[k], dead_loads[min(k, len(dead_loads) - 1)],
-                              end_moments)  # fmt: skip
-        result = _step_result(model, system, returned, arguments, records[k])
+        solve = _Solve(
+            state if k == 0 else states[k - 1],
+            float(records[k, 7]),
+            y_tildes[k],
+            dead_loads[min(k, len(dead_loads) - 1)],
+            end_moments,
+            arguments[-1][0][returned[4]].copy(),
+        )
         if done == n_steps:
-            self._last_solve = (system, result.y)
+            self._last_solve = solve
         elif done > 0:
             self._last_solve = None  # the last converged solve's iterate is gone
-        return Marched(states, records[:done], result, force, None if done == n_steps else result)
+        marched = Marched(states, records[:done], force, model, solve, returned, records[k])
+        if done < n_steps:
+            marched.failure = marched.last
+        return marched
 
     def guess(self, state: RodState, dt: float, accelerate: bool = True) -> np.ndarray:
         """The guess of a step of ``dt`` (s) from ``state``: with ``accelerate`` (and
@@ -197,14 +202,14 @@ class TimeStepper:
         (not factorised): :attr:`last_jacobian` into a matrix of the caller's."""
         if self._last_solve is None:
             raise RuntimeError("linearize needs a converged step")
-        system, y = self._last_solve
+        solve = self._last_solve
         self.model.assemble(
-            y,
-            system.source,
-            mass_coefficient=system.mass_coefficient,
-            y_tilde=system.y_tilde,
-            dead_load=system.dead_load,
-            end_moments=system.end_moments,
+            solve.y,
+            solve.source,
+            mass_coefficient=solve.mass_coefficient,
+            y_tilde=solve.y_tilde,
+            dead_load=solve.dead_load,
+            end_moments=solve.end_moments,
             jacobian=jacobian,
         )
 
@@ -250,6 +255,17 @@ class Newmark(TimeStepper):
     code = 2
 
 
+class _Solve(NamedTuple):
+    """A step's Newton system (see :class:`~physics.newton.NewtonSystem`) and solution."""
+
+    source: RodState
+    mass_coefficient: float
+    y_tilde: np.ndarray
+    dead_load: np.ndarray
+    end_moments: dict[int, float]
+    y: np.ndarray
+
+
 @dataclass
 class Marched:
     """What :meth:`TimeStepper.march` did.
@@ -258,17 +274,36 @@ class Marched:
         states: the new state of each step taken (their arrays are rows of shared blocks).
         records: per step taken, the columns of :data:`RECORD` (its Newton outcome and work,
             summed over the solves the step took).
-        last: the Newton result of the last solve (the failed step's, or the last step's).
         forces: per step, the elastic forces ``-grad E`` at its new state (N, N m per DOF), if
             asked for (else rows of no columns).
-        failure: the failed step's result, None if every step converged.
+        failure: the failed step's Newton result (:attr:`last`), None if every step converged.
     """
 
     states: list[RodState]
     records: np.ndarray
-    last: NewtonResult
     forces: np.ndarray
-    failure: NewtonResult | None
+    _model: Model = field(repr=False)
+    _solve: _Solve = field(repr=False)
+    _returned: tuple = field(repr=False)
+    _record: np.ndarray = field(repr=False)
+    failure: NewtonResult | None = None
+
+    @cached_property
+    def last(self) -> NewtonResult:
+        """The Newton result of the last solve (the failed step's, or the last step's), with
+        the iterations and work of every solve its step took."""
+        code, _, r_norm, _, _, _, _ = self._returned
+        record = self._record.tolist()
+        return NewtonResult(
+            self._solve.y,
+            int(record[1]),
+            r_norm,
+            code == 0,
+            MESSAGES[code],
+            (int(record[2]), int(record[3]), int(record[4]), int(record[5])),
+            self._model,
+            self._solve.source,
+        )
 
 
 #: The columns of a step's record (:meth:`TimeStepper.march`): ``_newton``'s code, Newton
@@ -276,22 +311,6 @@ class Marched:
 #: the mass coefficient ``c`` (1/s^2) of its system.
 RECORD = ("code", "iterations", "residuals", "jacobians", "factorisations", "solves",
           "residual_norm", "c")  # fmt: skip
-
-
-def _step_result(model, system, returned, arguments, record) -> NewtonResult:
-    """The :class:`NewtonResult` of a step's last solve, with the iterations and work of
-    every solve the step took (``record``)."""
-    code, _, r_norm, _, cur, _, _ = returned
-    return NewtonResult(
-        arguments[-1][0][cur].copy(),
-        int(record[1]),
-        r_norm,
-        code == 0,
-        MESSAGES[code],
-        (int(record[2]), int(record[3]), int(record[4]), int(record[5])),
-        model,
-        system.source,
-    )
 
 
 _NO_ACCELERATIONS = np.zeros(0)
@@ -679,7 +698,7 @@ def integrate(
     while current.time < t_end - 1e-9 * dt:
         step = min(h, t_end - current.time)
         n_max = _batch_size(events, g_prev, steepest) if batched and step == dt else 1
-        rows: list[np.ndarray] = []
+        rows: list[np.ndarray] = []  # the dead load of each step
         t = current.time
         while len(rows) < n_max and t < t_end - 1e-9 * dt and min(h, t_end - t) == step:
             if load_scale is not None:
@@ -688,8 +707,7 @@ def integrate(
                     dead, scale = gravity_only + factor * scaled, factor
             rows.append(dead)
             t += step
-        same = all(row is rows[0] for row in rows)
-        dead_loads = rows[0][None] if same else np.stack(rows)
+        dead_loads = rows[0][None] if rows[-1] is rows[0] else np.stack(rows)
         marched = stepper.march(current, step, len(rows), dead_loads, moments, forces)
         hit, taken = None, 0
         history = [tuple(g_prev)]  # the events' values before and after each step
@@ -772,18 +790,15 @@ def _batch_size(events: Sequence[Event], g_now: list[float], steepest: list) -> 
 def _steepen(events: Sequence[Event], history: list[tuple[float, ...]], steepest: list) -> None:
     """Update each event's steepest step toward zero (``steepest``, see :func:`_batch_size`)
     from its values before and after each step of a call (``history``)."""
-    if len(history) < 2:
-        return
-    values = np.array(history)
-    g0, g1 = values[:-1], values[1:]
-    for i, event in enumerate(events):
-        above = g0[:, i] > 0.0
-        toward = np.where(above, g0[:, i] - g1[:, i], g1[:, i] - g0[:, i])  # m per step
-        if event.direction == 0:
-            allowed = np.ones_like(above)
-        else:  # a falling crossing starts above zero, a rising one below
-            allowed = above if event.direction < 0 else ~above
-        steepest[i] = max(steepest[i] or 0.0, float(toward[allowed].max(initial=0.0)))
+    for before, after in itertools.pairwise(history):
+        for i, event in enumerate(events):
+            g0, g1 = before[i], after[i]
+            if event.direction == 0 or (g0 > 0.0) == (event.direction < 0):
+                # a falling crossing starts above zero, a rising one below
+                toward = g0 - g1 if g0 > 0.0 else g1 - g0
+                steepest[i] = max(steepest[i] or 0.0, toward)
+            elif steepest[i] is None:
+                steepest[i] = 0.0
 
 
 @dataclass
@@ -889,10 +904,11 @@ class _Recorder:
 
     def add_work(self, records: np.ndarray) -> None:
         """Add the Newton iterations and work of steps' records (rows of :data:`RECORD`)."""
-        sums = records[:, 1:6].sum(axis=0).astype(np.int64).tolist()
-        self.n_newton += sums[0]
-        for i in range(4):
-            self.work[i] += sums[1 + i]
+        work = self.work
+        for row in records.tolist():
+            self.n_newton += int(row[1])
+            for i in range(4):
+                work[i] += int(row[2 + i])
 
     def store(self, state: RodState, copy: bool = True) -> None:
         """Store ``state`` (a copy of it unless ``copy`` is False: a state no one else

@@ -676,15 +676,24 @@ class Model:
     def new_frames(self, rows: int | None = None) -> Frames:
         """Empty (tangents, directors, reference twists, edge angles) of this model's shape;
         with ``rows``, ``rows`` of each stacked along a first axis (one per time step)."""
-        if self.planar and rows is None:
-            return np.empty((self.n_edges, 2)), _NO_DIRECTORS, _NO_VALUES, np.empty(self.n_edges)
-        lead = () if rows is None else (rows,)
+        e = self.n_edges
+        if rows is None:
+            if self.planar:
+                return np.empty((e, 2)), _NO_DIRECTORS, _NO_VALUES, np.empty(e)
+            return np.empty((e, 3)), np.empty((e, 3)), np.empty(self.n_stencils), _NO_VALUES
         if self.planar:
-            shapes = ((self.n_edges, 2), (0, 3), (0,), (self.n_edges,))
-        else:
-            shapes = ((self.n_edges, 3), (self.n_edges, 3), (self.n_stencils,), (0,))
-        tangents, directors, twists, angles = (np.empty((*lead, *shape)) for shape in shapes)
-        return tangents, directors, twists, angles
+            return (
+                np.empty((rows, e, 2)),
+                np.empty((rows, 0, 3)),
+                np.empty((rows, 0)),
+                np.empty((rows, e)),
+            )
+        return (
+            np.empty((rows, e, 3)),
+            np.empty((rows, e, 3)),
+            np.empty((rows, self.n_stencils)),
+            np.empty((rows, 0)),
+        )
 
     @staticmethod
     def frames_of(state: RodState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -441,6 +441,85 @@ def test_implicit_euler_redoes_a_failed_solve_from_the_constant_velocity_guess(
     assert abs(first.range - constant.range) < 1e-9
 
 
+def _count_calls(monkeypatch) -> list[int]:
+    """Count the compiled calls of time steps (``TimeStepper.march``) and their steps."""
+    from physics.dynamics import TimeStepper
+
+    calls: list[int] = []
+    march = TimeStepper.march
+
+    def counted(self, state, dt, n_steps, *args):
+        calls.append(n_steps)
+        return march(self, state, dt, n_steps, *args)
+
+    monkeypatch.setattr(TimeStepper, "march", counted)
+    return calls
+
+
+@pytest.mark.parametrize("scene", ["beam", "y_realistic"])
+def test_steps_taken_many_a_call_are_the_steps_taken_one_a_call(monkeypatch, scene) -> None:
+    """``integrate`` takes up to ``MAX_BATCH`` steps in one compiled call, evaluates the events
+    after it and drops the steps past a terminal crossing: a launch (a hand letting go, a
+    terminal event on elastic forces; planar and 3-D) is the one it is with one step a call,
+    to the bit, in fewer calls."""
+    import physics.dynamics
+    from physics.scenes.beam import PRESETS as BEAM_PRESETS
+    from physics.scenes.beam import BeamCatapult
+    from physics.scenes.ycatapult import PRESETS, YCatapult
+
+    def launch():
+        if scene == "beam":
+            return BeamCatapult(BEAM_PRESETS["default"]).launch(0.2, math.radians(20.0))
+        return YCatapult(PRESETS["realistic"]).launch(0.3, math.radians(45.0), math.radians(5.0))
+
+    calls = _count_calls(monkeypatch)
+    many = launch()
+    many_calls = list(calls)
+    monkeypatch.setattr(physics.dynamics, "MAX_BATCH", 1)
+    calls.clear()
+    one = launch()
+    assert one.status == many.status == "ok"
+    assert max(many_calls) > 1 and set(calls) == {1}
+    assert len(many_calls) < len(calls) / 2
+    assert (many.range, many.lateral, many.release_time) == (
+        one.range,
+        one.lateral,
+        one.release_time,
+    )
+    assert many.solver == one.solver
+
+
+def test_a_step_that_fails_within_a_call_is_cut_as_it_is_alone(monkeypatch) -> None:
+    """A tip force of 1 MN switched on after 0.1 s of rest makes the step at its switch fail
+    (and one of its halves) in the middle of a compiled call of 16 steps: the steps before it
+    stand, the step is cut, and every state, Newton count and work count is that of one step
+    a call."""
+    import physics.dynamics
+
+    model, rod = cantilever(20)
+    loads = Loads(forces={rod.nodes[-1]: np.array([0.0, -1e6])})
+
+    def run():
+        return integrate(model, model.rest_state(), 0.3, 0.01, loads=loads, record_energies=False,
+                         load_scale=lambda t: 0.0 if t < 0.1 else 1.0)  # fmt: skip
+
+    calls = _count_calls(monkeypatch)
+    many = run()
+    assert calls[0] == 16 and many.n_rejected >= 1
+    monkeypatch.setattr(physics.dynamics, "MAX_BATCH", 1)
+    one = run()
+    assert (many.n_steps, many.n_rejected, many.n_newton) == (
+        one.n_steps,
+        one.n_rejected,
+        one.n_newton,
+    )
+    np.testing.assert_array_equal(many.extras["newton_work"], one.extras["newton_work"])
+    np.testing.assert_array_equal(many.t, one.t)
+    for a, b in zip(many.states, one.states, strict=True):
+        np.testing.assert_array_equal(a.q, b.q)
+        np.testing.assert_array_equal(a.v, b.v)
+
+
 def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> Rotation:
     """The rotation about ``a x b`` that takes the unit vector ``a`` to ``b`` (scipy)."""
     axis = np.cross(a, b)
