@@ -358,9 +358,7 @@ def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead
             y_tilde, dead = y_tildes[i], dead_loads[min(i, dead_loads.shape[0] - 1)]
             c = _scheme_system(code, dt, gamma, q0, v0, a0, fixed, held, y_tilde,
                                buffers[0][0])  # fmt: skip
-            reuse = policy[0] == c and policy[1] == 0.0
-            policy[1] = max(0.0, policy[1] - 1.0)
-            policy[0] = np.nan
+            reuse = _take_factors(policy, c)
         record = records[i]
         record[:] = 0.0
         record[7] = c
@@ -380,10 +378,7 @@ def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead
             for w in range(4):
                 record[2 + w] += buffers[7][w]
             if code >= 0 and attempt == 0 and reuse:
-                if returned[0] == 0 and buffers[7][1] == 0:
-                    policy[2] = 1.0
-                else:
-                    policy[1], policy[2] = policy[2], min(2.0 * policy[2], MAX_FRESH_STEPS)
+                _judge_factors(policy, returned[0] == 0 and buffers[7][1] == 0)
             if returned[0] == 0 or code < 0:
                 break
         record[0] = returned[0]
@@ -406,6 +401,28 @@ def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead
         else:
             frames_kernel(geometry)(geometry, source, q[i] if code >= 0 else y, out)
     return records.shape[0], returned
+
+
+@compiled_only
+def _take_factors(policy, c) -> bool:
+    """Whether a step of mass coefficient ``c`` (1/s^2) starts from the factors kept in
+    ``policy`` (see :func:`_step_kernel`): factorised for ``c`` and no wait left. Counts the
+    wait down; the factors are no longer kept (a solve that ends factorised keeps its own)."""
+    reuse = policy[0] == c and policy[1] == 0.0
+    policy[1] = max(0.0, policy[1] - 1.0)
+    policy[0] = np.nan
+    return reuse
+
+
+@compiled_only
+def _judge_factors(policy, paid) -> None:
+    """After a solve from kept factors: if they ``paid`` (it converged without a Jacobian)
+    the next wait is one step; else the next steps wait that long before trying kept factors,
+    and the wait after doubles, up to ``MAX_FRESH_STEPS``."""
+    if paid:
+        policy[2] = 1.0
+    else:
+        policy[1], policy[2] = policy[2], min(2.0 * policy[2], MAX_FRESH_STEPS)
 
 
 def static_solve(model: Model, arguments: tuple, frames: tuple) -> tuple:
