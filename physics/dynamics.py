@@ -28,7 +28,6 @@ import itertools
 import time as _time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -107,7 +106,9 @@ class TimeStepper:
         marched = self.march(state, dt, 1, dead_load[None], end_moments, forces)
         if marched.failure is not None:
             raise StepFailure(marched.failure)
-        return marched.states[0], marched.last, (marched.forces[0] if forces else None)
+        y = marched.solve(0).y.copy()
+        result = marched.result(0, y, self.model)
+        return marched.states[0], result, (marched.forces[0] if forces else None)
 
     def march(
         self,
@@ -139,15 +140,15 @@ class TimeStepper:
         start = NewtonSystem(state, 0.0, y_tildes[0], dead_loads[0], end_moments)
         arguments = newton_arguments(model, start, state.q, self._jacobian, self.options, None,
                                      False)  # fmt: skip
-        q, v, a = np.empty((3, n_steps, n))
+        q, v, a, ys = np.empty((4, n_steps, n))
         frames = model.new_frames(n_steps)
         force = np.empty((n_steps, n if forces else 0))
         records = np.empty((n_steps, len(RECORD)))
         a0 = _NO_ACCELERATIONS if state.a is None else state.a
         done, returned = _step_kernel(
             self.code, dt, model.damping, self.accelerate, (state.q, state.v, a0), model.fixed,
-            arguments, self._policy, dead_loads, forces, model._no_load, y_tildes, q, v, a, frames,
-            force, records,
+            arguments, self._policy, dead_loads, forces, model._no_load, y_tildes, q, v, a, ys,
+            frames, force, records,
         )  # fmt: skip
         self._jacobian.factored = returned[6]
         states, time = [], state.time
@@ -156,23 +157,12 @@ class TimeStepper:
             time += dt
             states.append(RodState(time, q[i], v[i], tangents[i], directors[i], ref_twist[i],
                                    edge_angles[i], a[i]))  # fmt: skip
-        # the last solve: the failed step's, or the last step's
-        k = min(done, n_steps - 1)
-        solve = _Solve(
-            state if k == 0 else states[k - 1],
-            float(records[k, 7]),
-            y_tildes[k],
-            dead_loads[min(k, len(dead_loads) - 1)],
-            end_moments,
-            arguments[-1][0][returned[4]].copy(),
-        )
-        if done == n_steps:
-            self._last_solve = solve
-        elif done > 0:
-            self._last_solve = None  # the last converged solve's iterate is gone
-        marched = Marched(states, records[:done], force, model, solve, returned, records[k])
-        if done < n_steps:
-            marched.failure = marched.last
+        marched = Marched(states, records, force, state, y_tildes, dead_loads, end_moments, ys)
+        if done > 0:
+            self._last_solve = marched.solve(done - 1)
+        if done < n_steps:  # the failed step: its last iterate
+            last = arguments[-1][0][returned[4]].copy()
+            marched.failure = marched.result(done, last, model)
         return marched
 
     def guess(self, state: RodState, dt: float, accelerate: bool = True) -> np.ndarray:
@@ -272,37 +262,48 @@ class Marched:
 
     Attributes:
         states: the new state of each step taken (their arrays are rows of shared blocks).
-        records: per step taken, the columns of :data:`RECORD` (its Newton outcome and work,
-            summed over the solves the step took).
+        records: per step tried, the columns of :data:`RECORD` (its Newton outcome and work,
+            summed over the solves the step took); the steps taken come first.
         forces: per step, the elastic forces ``-grad E`` at its new state (N, N m per DOF), if
             asked for (else rows of no columns).
-        failure: the failed step's Newton result (:attr:`last`), None if every step converged.
+        failure: the failed step's Newton result, None if every step converged.
     """
 
     states: list[RodState]
     records: np.ndarray
     forces: np.ndarray
-    _model: Model = field(repr=False)
-    _solve: _Solve = field(repr=False)
-    _returned: tuple = field(repr=False)
-    _record: np.ndarray = field(repr=False)
+    _start: RodState = field(repr=False)
+    _y_tildes: np.ndarray = field(repr=False)
+    _dead_loads: np.ndarray = field(repr=False)
+    _end_moments: dict[int, float] = field(repr=False)
+    _ys: np.ndarray = field(repr=False)
     failure: NewtonResult | None = None
 
-    @cached_property
-    def last(self) -> NewtonResult:
-        """The Newton result of the last solve (the failed step's, or the last step's), with
-        the iterations and work of every solve its step took."""
-        code, _, r_norm, _, _, _, _ = self._returned
-        record = self._record.tolist()
+    def solve(self, i: int) -> _Solve:
+        """The Newton system and solution of step ``i`` (taken)."""
+        return _Solve(
+            self._start if i == 0 else self.states[i - 1],
+            float(self.records[i, 7]),
+            self._y_tildes[i],
+            self._dead_loads[min(i, len(self._dead_loads) - 1)],
+            self._end_moments,
+            self._ys[i],
+        )
+
+    def result(self, i: int, y: np.ndarray, model: Model) -> NewtonResult:
+        """The :class:`NewtonResult` of step ``i``'s last solve, at its point ``y``, with the
+        iterations and work of every solve the step took."""
+        record = self.records[i].tolist()
+        code = int(record[0])
         return NewtonResult(
-            self._solve.y,
+            y,
             int(record[1]),
-            r_norm,
+            record[6],
             code == 0,
             MESSAGES[code],
             (int(record[2]), int(record[3]), int(record[4]), int(record[5])),
-            self._model,
-            self._solve.source,
+            model,
+            self._start if i == 0 else self.states[i - 1],
         )
 
 
@@ -319,7 +320,7 @@ _ATTEMPTS = 3  # from the old factors, from a fresh Jacobian, from the constant-
 
 @njit(cache=True)
 def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead_loads, forces,
-                 no_load, y_tildes, q, v, a, frames, force, records):  # fmt: skip
+                 no_load, y_tildes, q, v, a, ys, frames, force, records):  # fmt: skip
     """Time steps in compiled code (:meth:`TimeStepper.march`), or a static solve.
 
     A time step of the scheme ``code`` (:class:`ImplicitEuler` 0, :class:`ImplicitMidpoint`
@@ -329,7 +330,8 @@ def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead
     row), redone as :meth:`TimeStepper.march` says, and the scheme's finish into the step's
     ``q, v, a`` rows; the frames at the new state into the step's ``frames`` rows or, with
     ``forces``, also the elastic forces ``-grad E`` (no loads, no inertia, fixed DOFs kept) into
-    its ``force`` row. Steps go on to the last row or the first failure. ``policy`` holds, and
+    its ``force`` row, and the solution of its solve into its ``ys`` row. Steps go on to the
+    last row or the first failure. ``policy`` holds, and
     is left holding, the reuse of factors: the ``c`` they were factorised for (NaN: none),
     the steps to wait before trying them, the next wait. A step's ``records`` row: see
     :data:`RECORD`.
@@ -388,6 +390,8 @@ def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead
         if code >= 0 and returned[6]:
             policy[0] = c
         y = buffers[0][returned[4]]
+        if code >= 0:
+            ys[i, :] = y
         _finish(code, y, q0, v0, a0, dt, fixed, q[i], v[i], a[i])
         out = (frames[0][i], frames[1][i], frames[2][i], frames[3][i])
         if forces:
@@ -433,7 +437,7 @@ def static_solve(model: Model, arguments: tuple, frames: tuple) -> tuple:
     each compiled function that Python calls links and optimises the whole assembly again."""
     none, rows = _NO_ACCELERATIONS, np.empty((1, 0))
     return _step_kernel(-1, 0.0, 0.0, False, (none, none, none), model.fixed, arguments,
-                        _NO_POLICY, rows, False, none, rows, rows, rows, rows, frames,
+                        _NO_POLICY, rows, False, none, rows, rows, rows, rows, rows, frames,
                         rows, np.empty((1, len(RECORD))))[1]  # fmt: skip
 
 
@@ -708,9 +712,9 @@ def integrate(
     force = -model.frames_at(current.q, current, forces=True).residual if forces else None
     g_prev = [e.value(current, force) for e in events]
     h, good, k, status, message = dt, 0, 0, 0, "reached t_end"
-    # several steps a compiled call where nothing runs between steps (made here, the stepper's
-    # state after a terminal event is nobody's)
-    batched = control is None and on_step is None and not isinstance(scheme, TimeStepper)
+    # several steps a compiled call, unless the step adapts between steps (a stepper made
+    # here: its state after the steps dropped past a terminal event is nobody's)
+    batched = control is None and not isinstance(scheme, TimeStepper)
     steepest: list[float | None] = [None] * len(events)  # see _batch_size
     while current.time < t_end - 1e-9 * dt:
         step = min(h, t_end - current.time)
@@ -741,7 +745,7 @@ def integrate(
                             f"step of {h:.3g} s",
                             step=k,
                             time=current.time,
-                            residual=marched.last.residual_norm,
+                            residual=float(marched.records[taken - 1, 6]),
                             partial=out.result,
                         )
                     break
@@ -751,6 +755,7 @@ def integrate(
             if control is None and h < dt and good >= 2:
                 h, good = min(2 * h, dt), 0
             if on_step is not None:
+                stepper._last_solve = marched.solve(taken - 1)  # its Jacobian for on_step
                 on_step(stepper, current, new, step)
             if events:
                 hit = _locate_events(model, events, current, new, force if forces else None,
