@@ -151,3 +151,12 @@ class ScriptedModel:
         self.calls.append((obs.copy(), state, bool(episode_start[0])))
         count = 0 if state is None else state
         return self.actions[count % len(self.actions)], count + 1
+
+
+def quiet(model):
+    """``model`` (a Stable-Baselines3 algorithm) logging nowhere: without a logger of its own,
+    every ``learn`` makes an empty folder in the system's temporary directory."""
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model

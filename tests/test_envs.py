@@ -17,7 +17,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from builders import COARSE
+from builders import COARSE, quiet
 from gymnasium.utils.env_checker import check_env, data_equivalence
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
 from stable_baselines3 import SAC
@@ -312,14 +312,16 @@ def test_sb3_subprocess_vec_env_steps_two_envs():
 
 def test_sac_trains_for_a_few_hundred_steps():
     env = y_env()
-    model = SAC(
-        "MlpPolicy",
-        env,
-        learning_starts=20,
-        batch_size=32,
-        policy_kwargs={"net_arch": [32, 32]},
-        seed=0,
-        device="cpu",
+    model = quiet(
+        SAC(
+            "MlpPolicy",
+            env,
+            learning_starts=20,
+            batch_size=32,
+            policy_kwargs={"net_arch": [32, 32]},
+            seed=0,
+            device="cpu",
+        )
     )
     model.learn(total_timesteps=200)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)

@@ -18,7 +18,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from builders import COARSE
+from builders import COARSE, quiet
 from gymnasium.utils.env_checker import check_env, data_equivalence
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -286,14 +286,16 @@ def one_torch_thread():
 
 def test_sac_trains_for_a_hundred_shots(one_torch_thread):
     env = make(fidelity="coarse")
-    model = SAC(
-        "MlpPolicy",
-        env,
-        learning_starts=50,
-        batch_size=32,
-        policy_kwargs={"net_arch": [32, 32]},
-        seed=0,
-        device="cpu",
+    model = quiet(
+        SAC(
+            "MlpPolicy",
+            env,
+            learning_starts=50,
+            batch_size=32,
+            policy_kwargs={"net_arch": [32, 32]},
+            seed=0,
+            device="cpu",
+        )
     )
     model.learn(total_timesteps=100)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)

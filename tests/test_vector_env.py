@@ -22,7 +22,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from builders import COARSE
+from builders import COARSE, quiet
 from gymnasium.utils.env_checker import check_env, data_equivalence
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from gymnasium.vector.utils import batch_space
@@ -382,15 +382,17 @@ def test_sb3_adapter_refuses_next_step_autoreset():
 
 def test_ppo_trains_on_the_native_vector_env(envs):
     venv = VecMonitor(GymnasiumVecEnv(envs))
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        n_steps=16,
-        batch_size=48,
-        n_epochs=2,
-        policy_kwargs={"net_arch": [16, 16]},
-        seed=0,
-        device="cpu",
+    model = quiet(
+        PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=16,
+            batch_size=48,
+            n_epochs=2,
+            policy_kwargs={"net_arch": [16, 16]},
+            seed=0,
+            device="cpu",
+        )
     )
     model.learn(total_timesteps=4 * 16 * N)  # 4 rollouts and updates
     episodes = list(model.ep_info_buffer)
