@@ -679,7 +679,12 @@ def integrate(
     raises
     :class:`~physics.errors.ConvergenceError` whose ``partial`` is the result so far.
     ``on_step(stepper, old, new, step)`` is called after every accepted step, before events are
-    located, while ``stepper.last_jacobian`` still holds that step's Jacobian (sensitivities).
+    located, while ``stepper.last_jacobian`` holds that step's Jacobian (sensitivities).
+
+    Steps run several to a compiled call (:meth:`TimeStepper.march`, up to ``MAX_BATCH``, fewer
+    as a terminal event nears zero); the events and ``on_step`` are evaluated after the call,
+    step by step, and the steps past a terminal event's crossing are dropped. The steps are
+    those taken one a call.
 
     With ``error_tolerance`` (m), the step adapts instead (second-order schemes only; ``dt`` is
     the first step): after each step the local error of the node positions is estimated as
