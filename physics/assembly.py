@@ -295,7 +295,8 @@ def assemble_planar(geometry, source, system, y, want_jac, ab, offset, half_widt
                     scalars, reactions):  # fmt: skip
     """Planar model. Fills ``r``, the band ``ab``, tangents, unwrapped edge angles, ``scalars``
     (twist energy 0; the joints' energy counts as bending) and ``reactions``; returns the
-    potential (J).
+    potential (J). Frames of no rows in ``out`` are not wanted: the residual needs them only
+    for end moments (Newton's iterates, whose frames no one reads).
 
     ``bend_k`` is EI / l per stencil (N m). The arguments are those of :func:`assembly_kernel`.
     """
@@ -309,7 +310,10 @@ def assemble_planar(geometry, source, system, y, want_jac, ab, offset, half_widt
     r[:] = 0.0
     if want_jac:
         ab[:, :] = 0.0
-    _planar_frames(x, edge_nodes, src_tangents, src_angles, tangents, angles)
+    if tangents.shape[0] == 0 and moment_edges.shape[0] > 0:  # not wanted, but the moments
+        tangents, angles = np.empty((edge_nodes.shape[0], 2)), np.empty(edge_nodes.shape[0])
+    if tangents.shape[0] > 0:
+        _planar_frames(x, edge_nodes, src_tangents, src_angles, tangents, angles)
     _stretch_all(
         x,
         edge_nodes,
@@ -602,7 +606,8 @@ def assembly_kernel(geometry):
     potential (J). ``geometry`` holds the model's arrays
     (``physics.model.Model.kernel_geometry``), ``source`` the frames transported from and
     ``out`` those at ``y`` (tangents, directors, reference twists, edge angles; the arrays a
-    kind has no use for are empty), ``system`` the term of the Newton system (mass, ``c``,
+    kind has no use for are empty; a planar model's frames of no rows are not computed),
+    ``system`` the term of the Newton system (mass, ``c``,
     ``y_tilde``, dead load, fixed DOFs, whether to constrain them, end-moment edges and values).
     """
     return assemble_planar if geometry[11].ndim == 1 else assemble_3d

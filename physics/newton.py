@@ -259,11 +259,13 @@ def _fixed_arguments(model: Model, jacobian: BandMatrix, options: NewtonOptions)
     n, n_fixed = model.n_dofs, len(model.fixed_dofs)
     key = ("newton", n, n_fixed, model.planar)
     if key not in cache:
+        # a planar residual needs no frames: Newton's iterates get none (arrays of no rows)
+        frames = (_NO_ROWS_2D, _NO_ROWS_3, _EMPTY, _EMPTY)
         cache[key] = (
             np.empty((2, n)),  # iterates
             np.empty((2, n)),  # residuals
             np.empty((2, n)),  # corrections
-            (model.new_frames(), model.new_frames()),
+            (frames, frames) if model.planar else (model.new_frames(), model.new_frames()),
             np.empty((2, 4)),  # energies and inertial force
             np.empty((2, n_fixed)),  # reactions
             np.empty(n),  # the bordered system's second solution
@@ -296,6 +298,7 @@ def _fixed_arguments(model: Model, jacobian: BandMatrix, options: NewtonOptions)
 
 
 _EMPTY = np.zeros(0)
+_NO_ROWS_2D, _NO_ROWS_3 = np.zeros((0, 2)), np.zeros((0, 3))
 EPS = float(np.finfo(np.float64).eps)
 
 #: The outcome of :func:`_newton`, by its code.
