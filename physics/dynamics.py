@@ -157,7 +157,8 @@ class TimeStepper:
             time += dt
             states.append(RodState(time, q[i], v[i], tangents[i], directors[i], ref_twist[i],
                                    edge_angles[i], a[i]))  # fmt: skip
-        marched = Marched(states, records, force, state, y_tildes, dead_loads, end_moments, ys)
+        tried = records[: min(done + 1, n_steps)]  # the steps taken, and one that failed
+        marched = Marched(states, tried, force, state, y_tildes, dead_loads, end_moments, ys)
         if done > 0:
             self._last_solve = marched.solve(done - 1)
         if done < n_steps:  # the failed step: its last iterate
@@ -262,8 +263,8 @@ class Marched:
 
     Attributes:
         states: the new state of each step taken (their arrays are rows of shared blocks).
-        records: per step tried, the columns of :data:`RECORD` (its Newton outcome and work,
-            summed over the solves the step took); the steps taken come first.
+        records: per step taken, and last the step that failed if one did, the columns of
+            :data:`RECORD` (its Newton outcome and work, summed over the solves it took).
         forces: per step, the elastic forces ``-grad E`` at its new state (N, N m per DOF), if
             asked for (else rows of no columns).
         failure: the failed step's Newton result, None if every step converged.
