@@ -685,7 +685,8 @@ def integrate(
     Steps run several to a compiled call (:meth:`TimeStepper.march`, up to ``MAX_BATCH``, fewer
     as a terminal event nears zero); the events and ``on_step`` are evaluated after the call,
     step by step, and the steps past a terminal event's crossing are dropped. The steps are
-    those taken one a call.
+    those taken one a call. Events and ``on_step`` read the states: the steps after theirs in
+    the same call are already taken.
 
     With ``error_tolerance`` (m), the step adapts instead (second-order schemes only; ``dt`` is
     the first step): after each step the local error of the node positions is estimated as
