@@ -28,7 +28,6 @@ import itertools
 import time as _time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -85,7 +84,7 @@ class TimeStepper:
         # none), the steps to wait before trying them, the next wait
         self._policy = np.array([np.nan, 0.0, 1.0])
         self._linearization: BandMatrix | None = None
-        self._last_solve: _Solve | None = None  # the last converged step's
+        self._last_solve: tuple[NewtonSystem, np.ndarray] | None = None  # system, solution
 
     def step(
         self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
@@ -106,7 +105,7 @@ class TimeStepper:
         marched = self.march(state, dt, 1, dead_load[None], end_moments, forces)
         if marched.failure is not None:
             raise StepFailure(marched.failure)
-        y = marched.solve(0).y.copy()
+        y = marched.solve(0)[1].copy()
         result = marched.result(0, y, self.model)
         return marched.states[0], result, (marched.forces[0] if forces else None)
 
@@ -137,6 +136,7 @@ class TimeStepper:
             raise ValueError("the Newmark scheme needs state.a (integrate computes it first)")
         n = model.n_dofs
         y_tildes = np.empty((n_steps, n))
+        # the first step's source and loads: the kernel sets each step's c, y_tilde and guess
         start = NewtonSystem(state, 0.0, y_tildes[0], dead_loads[0], end_moments)
         arguments = newton_arguments(model, start, state.q, self._jacobian, self.options, None,
                                      False)  # fmt: skip
@@ -193,14 +193,14 @@ class TimeStepper:
         (not factorised): :attr:`last_jacobian` into a matrix of the caller's."""
         if self._last_solve is None:
             raise RuntimeError("linearize needs a converged step")
-        solve = self._last_solve
+        system, y = self._last_solve
         self.model.assemble(
-            solve.y,
-            solve.source,
-            mass_coefficient=solve.mass_coefficient,
-            y_tilde=solve.y_tilde,
-            dead_load=solve.dead_load,
-            end_moments=solve.end_moments,
+            y,
+            system.source,
+            mass_coefficient=system.mass_coefficient,
+            y_tilde=system.y_tilde,
+            dead_load=system.dead_load,
+            end_moments=system.end_moments,
             jacobian=jacobian,
         )
 
@@ -246,17 +246,6 @@ class Newmark(TimeStepper):
     code = 2
 
 
-class _Solve(NamedTuple):
-    """A step's Newton system (see :class:`~physics.newton.NewtonSystem`) and solution."""
-
-    source: RodState
-    mass_coefficient: float
-    y_tilde: np.ndarray
-    dead_load: np.ndarray
-    end_moments: dict[int, float]
-    y: np.ndarray
-
-
 @dataclass
 class Marched:
     """What :meth:`TimeStepper.march` did.
@@ -280,16 +269,16 @@ class Marched:
     _ys: np.ndarray = field(repr=False)
     failure: NewtonResult | None = None
 
-    def solve(self, i: int) -> _Solve:
-        """The Newton system and solution of step ``i`` (taken)."""
-        return _Solve(
+    def solve(self, i: int) -> tuple[NewtonSystem, np.ndarray]:
+        """The Newton system of step ``i`` (taken) and its solution."""
+        system = NewtonSystem(
             self._start if i == 0 else self.states[i - 1],
             float(self.records[i, 7]),
             self._y_tildes[i],
             self._dead_loads[min(i, len(self._dead_loads) - 1)],
             self._end_moments,
-            self._ys[i],
         )
+        return system, self._ys[i]
 
     def result(self, i: int, y: np.ndarray, model: Model) -> NewtonResult:
         """The :class:`NewtonResult` of step ``i``'s last solve, at its point ``y``, with the
