@@ -56,13 +56,15 @@ def _scatter_block(ab, offset, rows, cols, h):
 
 @compiled_only
 def _joints_planar(
-    x, st_nodes, kappa_bar, bend_dofs, joint_ptr, joint_h, joint_h_ptr, r, ab, offset, want_jac
-):
+    x, st_nodes, kappa_bar, bend_dofs, joint_ptr, joint_h, joint_h_ptr, groups, r, ab, offset,
+    want_jac,
+):  # fmt: skip
     """Joint springs of a planar model (``physics/joints.py``): energy ``1/2 dk^T H dk`` of
-    the curvature changes ``dk`` of each joint's stencils; returns their energy (J)."""
+    the curvature changes ``dk`` of the stencils of each joint in ``groups``; returns their
+    energy (J)."""
     energy = 0.0
     work = np.empty((4, 4))
-    for g in range(joint_ptr.shape[0] - 1):
+    for g in groups:
         s0, n = joint_ptr[g], joint_ptr[g + 1] - joint_ptr[g]
         h = joint_h[joint_h_ptr[g] : joint_h_ptr[g + 1]].reshape((n, n))
         grads = np.empty((n, 6))
@@ -110,6 +112,7 @@ def _joints_3d(
     joint_ptr,
     joint_h,
     joint_h_ptr,
+    groups,
     r,
     ab,
     offset,
@@ -117,12 +120,13 @@ def _joints_3d(
     acc,
 ):
     """Joint springs of a 3-D model (``physics/joints.py``): energy ``1/2 dw^T H dw`` of the
-    changes ``dw`` of each joint's stencil measures (kappa1, kappa2, twist); returns it (J)."""
+    changes ``dw`` of the stencil measures (kappa1, kappa2, twist) of each joint in
+    ``groups``; returns it (J)."""
     energy = 0.0
     hess = np.empty((11, 11))
     block = np.empty((11, 11))
     g = np.empty(11)
-    for grp in range(joint_ptr.shape[0] - 1):
+    for grp in groups:
         s0, n = joint_ptr[grp], joint_ptr[grp + 1] - joint_ptr[grp]
         h = joint_h[joint_h_ptr[grp] : joint_h_ptr[grp + 1]].reshape((3 * n, 3 * n))
         dw = np.empty(3 * n)
@@ -198,17 +202,19 @@ def _stretch_all(
     tension_only,
     neo_hookean,
     stretch_dofs,
+    edges,
     r,
     ab,
     offset,
     want_jac,
     scalars,
 ):
+    """Stretching of the real edges ``edges``: their energy into ``scalars[0]`` (J)."""
     d = x.shape[1]
     g = np.empty(2 * d)
     h = np.empty((2 * d, 2 * d))
     total = 0.0
-    for j in range(stretch_dofs.shape[0]):
+    for j in edges:
         en = stretch_edge(
             x,
             edge_nodes[j, 0],
@@ -301,8 +307,8 @@ def assemble_planar(geometry, source, system, y, want_jac, ab, offset, half_widt
     ``bend_k`` is EI / l per stencil (N m). The arguments are those of :func:`assembly_kernel`.
     """
     (node_dofs, _, edge_nodes, rest_length, axial, tension_only, neo_hookean, stretch_dofs,
-     st_nodes, _, _, bend_k, _, kappa_bar, _, bend_dofs, joint_ptr, joint_h,
-     joint_h_ptr) = geometry  # fmt: skip
+     st_nodes, _, _, bend_k, _, kappa_bar, _, bend_dofs, joint_ptr, joint_h, joint_h_ptr,
+     edges, stencils, groups) = geometry  # fmt: skip
     src_tangents, _, _, src_angles = source
     mass, c, y_tilde, dead, fixed_dofs, constrain, moment_edges, moment_values = system
     tangents, _, _, angles = out
@@ -322,6 +328,7 @@ def assemble_planar(geometry, source, system, y, want_jac, ab, offset, half_widt
         tension_only,
         neo_hookean,
         stretch_dofs,
+        edges,
         r,
         ab,
         offset,
@@ -332,7 +339,7 @@ def assemble_planar(geometry, source, system, y, want_jac, ab, offset, half_widt
     h = np.empty((6, 6))
     work = np.empty((4, 4))
     e_bend = 0.0
-    for k in range(joint_ptr[0]):
+    for k in stencils:
         e_bend += planar_bend_stencil(
             (x[st_nodes[k, 0], 0], x[st_nodes[k, 0], 1]),
             (x[st_nodes[k, 1], 0], x[st_nodes[k, 1], 1]),
@@ -353,6 +360,7 @@ def assemble_planar(geometry, source, system, y, want_jac, ab, offset, half_widt
         joint_ptr,
         joint_h,
         joint_h_ptr,
+        groups,
         r,
         ab,
         offset,
@@ -454,7 +462,7 @@ def assemble_3d(geometry, source, system, y, want_jac, ab, offset, half_width, r
     """
     (node_dofs, edge_dofs, edge_nodes, rest_length, axial, tension_only, neo_hookean,
      stretch_dofs, st_nodes, st_edges, st_signs, bend_k, twist_k, kappa_bar, twist_bar, bend_dofs,
-     joint_ptr, joint_h, joint_h_ptr) = geometry  # fmt: skip
+     joint_ptr, joint_h, joint_h_ptr, edges, stencils, groups) = geometry  # fmt: skip
     src_tangents, src_directors, src_twist, _ = source
     mass, c, y_tilde, dead, fixed_dofs, constrain, _, _ = system
     tangents, directors, twist, _ = out
@@ -478,6 +486,7 @@ def assemble_3d(geometry, source, system, y, want_jac, ab, offset, half_width, r
         tension_only,
         neo_hookean,
         stretch_dofs,
+        edges,
         r,
         ab,
         offset,
@@ -492,7 +501,7 @@ def assemble_3d(geometry, source, system, y, want_jac, ab, offset, half_width, r
     acc = np.empty((7, 3, 3))
     e_bend = 0.0
     e_twist = 0.0
-    for k in range(joint_ptr[0]):
+    for k in stencils:
         ea, eb = st_edges[k, 0], st_edges[k, 1]
         sa, sb = st_signs[k, 0], st_signs[k, 1]
         tau = sb * theta[eb] - sa * theta[ea] + twist[k]
@@ -539,6 +548,7 @@ def assemble_3d(geometry, source, system, y, want_jac, ab, offset, half_width, r
         joint_ptr,
         joint_h,
         joint_h_ptr,
+        groups,
         r,
         ab,
         offset,
@@ -604,11 +614,13 @@ def assembly_kernel(geometry):
     r, out, scalars, reactions)`` fills the residual ``r``, the band ``ab`` (with ``want_jac``),
     the frames at ``y`` into ``out`` and ``scalars`` and ``reactions``, and returns the
     potential (J). ``geometry`` holds the model's arrays
-    (``physics.model.Model.kernel_geometry``), ``source`` the frames transported from and
-    ``out`` those at ``y`` (tangents, directors, reference twists, edge angles; the arrays a
-    kind has no use for are empty; a planar model's frames of no rows are not computed),
-    ``system`` the term of the Newton system (mass, ``c``,
-    ``y_tilde``, dead load, fixed DOFs, whether to constrain them, end-moment edges and values).
+    (``physics.model.Model.kernel_geometry``), last the real edges, regular stencils and
+    joints whose terms are summed: all of them, or those that touch some DOFs (a residual
+    exact at those DOFs alone, energies of those terms alone). ``source`` holds the frames
+    transported from and ``out`` those at ``y`` (tangents, directors, reference twists, edge
+    angles; the arrays a kind has no use for are empty; a planar model's frames of no rows are
+    not computed), ``system`` the term of the Newton system (mass, ``c``, ``y_tilde``, dead
+    load, fixed DOFs, whether to constrain them, end-moment edges and values).
     """
     return assemble_planar if geometry[11].ndim == 1 else assemble_3d
 

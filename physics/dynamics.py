@@ -24,7 +24,6 @@ taken past a terminal event's crossing.
 
 from __future__ import annotations
 
-import itertools
 import time as _time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -117,10 +116,13 @@ class TimeStepper:
         dead_loads: np.ndarray,
         end_moments: dict[int, float],
         forces: bool = False,
+        force_dofs: np.ndarray | None = None,
     ) -> Marched:
         """Up to ``n_steps`` steps of ``dt`` (s) from ``state`` in one compiled call, step
         ``i`` under the dead load ``dead_loads[i]`` (N per DOF; a single row serves every
-        step), stopping at the first step that fails.
+        step), stopping at the first step that fails. With ``forces``, each step's elastic
+        forces too: at ``force_dofs`` alone if given (NaN elsewhere, see
+        :attr:`Event.force_dofs`).
 
         Each step is the one :meth:`advance` takes. Its solve starts from the last step's
         factors while they pay; after a solve from them that still needed a Jacobian, the next
@@ -145,10 +147,16 @@ class TimeStepper:
         force = np.empty((n_steps, n if forces else 0))
         records = np.empty((n_steps, len(RECORD)))
         a0 = _NO_ACCELERATIONS if state.a is None else state.a
+        if forces and force_dofs is not None:
+            wanted = np.zeros(n, dtype=np.bool_)
+            wanted[force_dofs] = True
+            force_terms = (model.kernel_geometry(force_dofs), wanted)
+        else:
+            force_terms = (arguments[0], _EVERY_DOF)
         done, returned = _step_kernel(
             self.code, dt, model.damping, self.accelerate, (state.q, state.v, a0), model.fixed,
-            arguments, self._policy, dead_loads, forces, model._no_load, y_tildes, q, v, a, ys,
-            frames, force, records,
+            arguments, self._policy, dead_loads, forces, force_terms, model._no_load, y_tildes,
+            q, v, a, ys, frames, force, records,
         )  # fmt: skip
         self._jacobian.factored = returned[6]
         states, time = [], state.time
@@ -305,12 +313,13 @@ RECORD = ("code", "iterations", "residuals", "jacobians", "factorisations", "sol
 
 
 _NO_ACCELERATIONS = np.zeros(0)
+_EVERY_DOF = np.zeros(0, dtype=np.bool_)  # a force_terms mask of no entries: every DOF wanted
 _ATTEMPTS = 3  # from the old factors, from a fresh Jacobian, from the constant-velocity guess
 
 
 @njit(cache=True)
 def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead_loads, forces,
-                 no_load, y_tildes, q, v, a, ys, frames, force, records):  # fmt: skip
+                 force_terms, no_load, y_tildes, q, v, a, ys, frames, force, records):  # fmt: skip
     """Time steps in compiled code (:meth:`TimeStepper.march`), or a static solve.
 
     A time step of the scheme ``code`` (:class:`ImplicitEuler` 0, :class:`ImplicitMidpoint`
@@ -320,9 +329,11 @@ def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead
     row), redone as :meth:`TimeStepper.march` says, and the scheme's finish into the step's
     ``q, v, a`` rows; the frames at the new state into the step's ``frames`` rows or, with
     ``forces``, also the elastic forces ``-grad E`` (no loads, no inertia, fixed DOFs kept) into
-    its ``force`` row, and the solution of its solve into its ``ys`` row. Steps go on to the
-    last row or the first failure. ``policy`` holds, and
-    is left holding, the reuse of factors: the ``c`` they were factorised for (NaN: none),
+    its ``force`` row, and the solution of its solve into its ``ys`` row. ``force_terms``: the
+    geometry those forces sum (:meth:`~physics.model.Model.kernel_geometry`) and the mask of
+    the DOFs where they are exact (NaN elsewhere; a mask of no entries: every DOF). Steps go
+    on to the last row or the first failure. ``policy`` holds, and is left holding, the reuse
+    of factors: the ``c`` they were factorised for (NaN: none),
     the steps to wait before trying them, the next wait. A step's ``records`` row: see
     :data:`RECORD`.
 
@@ -387,11 +398,12 @@ def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead
         if forces:
             off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
             elastic = (mass, 0.0, q[i], no_load, fixed_dofs, off, moment_edges, moment_values)
-            assembly_kernel(geometry)(geometry, source, elastic, q[i], off, band[0], band[1],
-                                      band[2], force[i], out, buffers[4][1],
-                                      buffers[5][1])  # fmt: skip
+            terms, wanted = force_terms
+            assembly_kernel(terms)(terms, source, elastic, q[i], off, band[0], band[1], band[2],
+                                   force[i], out, buffers[4][1], buffers[5][1])  # fmt: skip
+            every = wanted.shape[0] == 0
             for j in range(force.shape[1]):
-                force[i, j] = -force[i, j]
+                force[i, j] = -force[i, j] if every or wanted[j] else np.nan
         else:
             frames_kernel(geometry)(geometry, source, q[i] if code >= 0 else y, out)
     return records.shape[0], returned
@@ -427,8 +439,8 @@ def static_solve(model: Model, arguments: tuple, frames: tuple) -> tuple:
     each compiled function that Python calls links and optimises the whole assembly again."""
     none, rows = _NO_ACCELERATIONS, np.empty((1, 0))
     return _step_kernel(-1, 0.0, 0.0, False, (none, none, none), model.fixed, arguments,
-                        _NO_POLICY, rows, False, none, rows, rows, rows, rows, rows, frames,
-                        rows, np.empty((1, len(RECORD))))[1]  # fmt: skip
+                        _NO_POLICY, rows, False, (arguments[0], _EVERY_DOF), none, rows, rows,
+                        rows, rows, rows, frames, rows, np.empty((1, len(RECORD))))[1]  # fmt: skip
 
 
 _NO_POLICY = np.zeros(3)
@@ -559,6 +571,9 @@ class Event:
         forces: ``function`` also takes the elastic forces ``-grad E`` at the state (N, N m
             per DOF, fixed DOFs included), which the integrator computes with the state's
             frames in one compiled pass instead of the event assembling the model again.
+        force_dofs: with ``forces``, the DOFs whose forces ``function`` reads: the integrator
+            then sums only the terms that act on them, and the other entries of the array it
+            passes are undefined (NaN at the steps' states). None: every DOF.
     """
 
     function: Callable[..., float]
@@ -566,10 +581,27 @@ class Event:
     direction: float = 0.0
     name: str = ""
     forces: bool = False
+    force_dofs: tuple[int, ...] | None = None
 
     def value(self, state: RodState, force: np.ndarray | None) -> float:
-        """``g`` at ``state`` (``force``: its elastic forces, used if ``forces``)."""
-        return float(self.function(state, force) if self.forces else self.function(state))
+        """``g`` at ``state`` (``force``: its elastic forces, used if ``forces``). Raises
+        ValueError if it is NaN (a crossing would go unseen)."""
+        g = float(self.function(state, force) if self.forces else self.function(state))
+        if g != g:
+            raise ValueError(
+                f"event {self.name or self.function.__name__} is NaN at t = {state.time:.6g} s"
+                + (" (forces outside its force_dofs are NaN)" if self.force_dofs else "")
+            )
+        return g
+
+
+def _force_dofs(events: Sequence[Event]) -> np.ndarray | None:
+    """The DOFs whose elastic forces the events read (None: all of them, or no event takes
+    forces)."""
+    wanted = [e.force_dofs for e in events if e.forces]
+    if not wanted or any(dofs is None for dofs in wanted):
+        return None
+    return np.unique(np.concatenate([np.asarray(d, dtype=np.int64) for d in wanted]))
 
 
 @dataclass
@@ -705,6 +737,7 @@ def integrate(
     out = _Recorder(model, loads, record_energies, len(events))
     out.store(current)
     forces = any(e.forces for e in events)
+    force_dofs = _force_dofs(events)
     force = -model.frames_at(current.q, current, forces=True).residual if forces else None
     g_prev = [e.value(current, force) for e in events]
     h, good, k, status, message = dt, 0, 0, 0, "reached t_end"
@@ -725,9 +758,8 @@ def integrate(
             rows.append(dead)
             t += step
         dead_loads = rows[0][None] if rows[-1] is rows[0] else np.stack(rows)
-        marched = stepper.march(current, step, len(rows), dead_loads, moments, forces)
+        marched = stepper.march(current, step, len(rows), dead_loads, moments, forces, force_dofs)
         hit, taken = None, 0
-        history = [tuple(g_prev)]  # the events' values before and after each step
         for new, force in zip(marched.states, marched.forces[: len(marched.states)], strict=True):
             taken += 1
             if control is not None:
@@ -755,8 +787,7 @@ def integrate(
                 on_step(stepper, current, new, step)
             if events:
                 hit = _locate_events(model, events, current, new, force if forces else None,
-                                     g_prev, out)  # fmt: skip
-                history.append(tuple(g_prev))
+                                     g_prev, out, steepest if batched else None)  # fmt: skip
                 if hit is not None:
                     break
             current = new
@@ -764,8 +795,6 @@ def integrate(
                 # a state that others than the stored ones share arrays with is copied
                 out.store(current, copy=store_every > 1)
         out.add_work(marched.records[:taken])
-        if events and batched:
-            _steepen(events, history, steepest)
         if hit is not None:
             index, current = hit
             out.store(current)
@@ -805,20 +834,6 @@ def _batch_size(events: Sequence[Event], g_now: list[float], steepest: list) -> 
     return n
 
 
-def _steepen(events: Sequence[Event], history: list[tuple[float, ...]], steepest: list) -> None:
-    """Update each event's steepest step toward zero (``steepest``, see :func:`_batch_size`)
-    from its values before and after each step of a call (``history``)."""
-    for before, after in itertools.pairwise(history):
-        for i, event in enumerate(events):
-            g0, g1 = before[i], after[i]
-            if event.direction == 0 or (g0 > 0.0) == (event.direction < 0):
-                # a falling crossing starts above zero, a rising one below
-                toward = g0 - g1 if g0 > 0.0 else g1 - g0
-                steepest[i] = max(steepest[i] or 0.0, toward)
-            elif steepest[i] is None:
-                steepest[i] = 0.0
-
-
 @dataclass
 class _StepControl:
     """Adaptive step sizes from a local error estimate (see :func:`integrate`)."""
@@ -853,14 +868,23 @@ class _StepControl:
         return min(h * min(2.0, max(0.2, factor)), self.max_step), error <= self.tolerance
 
 
-def _locate_events(model, events, s0, s1, force1, g_prev, out) -> tuple[int, RodState] | None:
+def _locate_events(model, events, s0, s1, force1, g_prev, out, steepest=None):
     """Record the crossings of every event in the step s0 -> s1 (``force1``: the elastic
-    forces at s1, for events that take them); the first terminal one."""
+    forces at s1, for events that take them); the first terminal one (its index and state),
+    or None. Updates ``g_prev`` to the values at s1 and, if given, each event's steepest step
+    toward zero (``steepest``, see :func:`_batch_size`)."""
     first_terminal: tuple[float, int, RodState] | None = None
     for i, event in enumerate(events):
         g1 = event.value(s1, force1)
         g0 = g_prev[i]
         g_prev[i] = g1
+        if steepest is not None:
+            if event.direction == 0 or (g0 > 0.0) == (event.direction < 0):
+                # a falling crossing starts above zero, a rising one below
+                toward = g0 - g1 if g0 > 0.0 else g1 - g0
+                steepest[i] = max(steepest[i] or 0.0, toward)
+            elif steepest[i] is None:
+                steepest[i] = 0.0
         if g0 != 0.0 and not _crosses(g0, g1, event.direction):
             continue  # the common case: no crossing in this step
 
@@ -917,16 +941,15 @@ class _Recorder:
         self.n_steps = 0
         self.n_rejected = 0
         self.n_newton = 0
-        self.work = [0, 0, 0, 0]  # the NewtonResult.work counts, summed
+        self.work = np.zeros(4)  # the NewtonResult.work counts, summed (whole numbers)
         self.result: DynamicsResult | None = None
 
     def add_work(self, records: np.ndarray) -> None:
         """Add the Newton iterations and work of steps' records (rows of :data:`RECORD`)."""
-        work = self.work
-        for row in records.tolist():
-            self.n_newton += int(row[1])
-            for i in range(4):
-                work[i] += int(row[2 + i])
+        if len(records):
+            sums = records[:, 1:6].sum(axis=0)  # counts, exact in floating point
+            self.n_newton += int(sums[0])
+            self.work += sums[1:]
 
     def store(self, state: RodState, copy: bool = True) -> None:
         """Store ``state`` (a copy of it unless ``copy`` is False: a state no one else
@@ -950,5 +973,5 @@ class _Recorder:
             n_rejected=self.n_rejected,
             n_newton=self.n_newton,
             wall_time=_time.perf_counter() - started,
-            extras={"newton_work": np.array(self.work, dtype=np.int64)},
+            extras={"newton_work": self.work.astype(np.int64)},
         )

@@ -329,6 +329,12 @@ class Model:
         self.joint_springs = build_joint_springs(self, network, stiff)
         st.extend((*stencil, 0.0, 0.0, 0.0) for stencil in self.joint_springs.stencils)
         self._pack_joints()
+        self._all_terms = (  # what kernel_geometry sums: every edge, stencil and joint
+            np.arange(self.n_real_edges),
+            np.arange(self.n_regular),
+            np.arange(len(self.joint_ptr) - 1),
+        )
+        self._terms: dict[tuple[int, ...], tuple] = {}  # kernel_geometry's, by DOFs touched
         arr = np.array(st, dtype=float).reshape(-1, 11)
         self.st_nodes = arr[:, 0:3].astype(np.int64)
         self.st_edges = arr[:, 3:5].astype(np.int64)
@@ -649,8 +655,19 @@ class Model:
         inertia = float(np.sqrt(scalars[3]))
         return Evaluation(r, potential, jacobian, *out, scalars[:3], inertia, reactions)
 
-    def kernel_geometry(self) -> tuple:
-        """The model's arrays in the order of :func:`physics.assembly.assembly_kernel`."""
+    def kernel_geometry(self, at: np.ndarray | None = None) -> tuple:
+        """The model's arrays in the order of :func:`physics.assembly.assembly_kernel`.
+
+        ``at`` (DOF indices): only the edges, stencils and joints that touch those DOFs are
+        summed, so that an assembly's residual is exact at them alone (its other entries and
+        its energies are partial sums); None: all of them."""
+        if at is None:
+            terms = self._all_terms
+        else:
+            key = tuple(np.asarray(at).tolist())
+            terms = self._terms.get(key)
+            if terms is None:
+                terms = self._terms[key] = self._terms_at(np.asarray(at, dtype=np.int64))
         return (
             self.node_dofs,
             self.edge_dofs,
@@ -671,6 +688,22 @@ class Model:
             self.joint_ptr,
             self.joint_h,
             self.joint_h_ptr,
+            *terms,
+        )
+
+    def _terms_at(self, dofs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The real edges, regular stencils and joints whose DOFs include one of ``dofs``."""
+        touched = np.zeros(self.n_dofs, dtype=np.bool_)
+        touched[dofs] = True
+        bends = touched[self.bend_dofs].any(axis=1).astype(np.bool_)  # an array, for mypy
+        joints = [
+            g for g in range(len(self.joint_ptr) - 1)
+            if bends[self.joint_ptr[g] : self.joint_ptr[g + 1]].any()
+        ]  # fmt: skip
+        return (
+            np.flatnonzero(touched[self.stretch_dofs].any(axis=1)),
+            np.flatnonzero(bends[: self.n_regular]),
+            np.array(joints, dtype=np.int64),
         )
 
     def new_frames(self, rows: int | None = None) -> Frames:

@@ -101,6 +101,31 @@ def test_gradient_and_hessian_match_finite_differences(planar, builder):
         _check(model, _random_source(model, rng, 0.03))
 
 
+@pytest.mark.parametrize("planar", [True, False])
+def test_terms_at_some_dofs_give_the_residual_there_to_the_bit(planar):
+    """The geometry of the terms that touch some DOFs (``kernel_geometry(at=...)``, what an
+    event's ``force_dofs`` asks for) gives the full residual's entries at those DOFs, to the
+    bit, with fewer terms: at a joint (its springs), a string node and a free end."""
+    from physics.assembly import assembly_kernel
+
+    model = Model(_y_network(planar), gravity=0.0)
+    source = _random_source(model, np.random.default_rng(11), 0.03)
+    full = model.assemble(source.q, source, dead_load=np.zeros(model.n_dofs), constrain=False)
+    joint, string_node = model.network.joints[0], model.network.rods[3].nodes[2]
+    for nodes in ([joint], [string_node], [joint, string_node, model.network.rods[1].nodes[1]]):
+        dofs = model.node_dofs[nodes].ravel()
+        geometry = model.kernel_geometry(at=dofs)
+        assert sum(map(len, geometry[-3:])) < sum(map(len, model.kernel_geometry()[-3:]))
+        assert len(geometry[-1]) == (1 if joint in nodes else 0)  # the joint's springs
+        r = np.empty(model.n_dofs)
+        system = (model.mass, 0.0, source.q, np.zeros(model.n_dofs), model._fixed_dofs, False,
+                  model._no_moment_edges, model._no_moment_values)  # fmt: skip
+        assembly_kernel(geometry)(geometry, model.frames_of(source), system, source.q, False,
+                                  model._no_band, 0, model.half_width, r, model.new_frames(),
+                                  np.empty(4), np.empty(len(model._fixed_dofs)))  # fmt: skip
+        np.testing.assert_array_equal(r[dofs], full.residual[dofs])
+
+
 @pytest.mark.parametrize("law", ["hookean", "neo_hookean"])
 def test_tension_only_edges_and_end_moment_derivatives(law):
     """A slack-or-taut cable (either stretching law) and a dead end moment keep exact

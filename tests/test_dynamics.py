@@ -489,6 +489,36 @@ def test_steps_taken_many_a_call_are_the_steps_taken_one_a_call(monkeypatch, sce
     assert many.solver == one.solver
 
 
+@pytest.mark.parametrize("planar", [True, False])
+def test_an_event_on_the_forces_at_some_dofs_sees_them_as_on_every_dof(planar) -> None:
+    """A cantilever falls from rest under gravity until the elastic force on its tip rises
+    through the tip's weight: with ``force_dofs`` the steps sum only the terms at the tip, and
+    the run (crossing, states, Newton counts) is the one with every DOF's forces, to the bit.
+    An event that reads forces outside its ``force_dofs`` raises, instead of never firing."""
+    model, rod = cantilever(20, planar=planar, gravity=STANDARD_GRAVITY)
+    tip = model.node_dofs[rod.nodes[-1]]
+    weight = model.node_mass[rod.nodes[-1]] * STANDARD_GRAVITY
+
+    def run(function, force_dofs):
+        event = Event(function, terminal=True, direction=1.0, forces=True, force_dofs=force_dofs)
+        return integrate(model, model.rest_state(), 0.5, 1e-3, scheme="implicit_midpoint",
+                         events=[event], record_energies=False)  # fmt: skip
+
+    def tip_force(state, force):
+        return float(force[tip[-1]]) - weight
+
+    every, some = run(tip_force, None), run(tip_force, tuple(tip.tolist()))
+    assert every.status == some.status == 1
+    assert 0.0 < every.t_events[0][0] == some.t_events[0][0] < 0.5
+    assert (every.n_steps, every.n_newton) == (some.n_steps, some.n_newton)
+    for a, b in zip(every.states, some.states, strict=True):
+        np.testing.assert_array_equal(a.q, b.q)
+        np.testing.assert_array_equal(a.v, b.v)
+    middle = model.node_dofs[rod.nodes[10]]
+    with pytest.raises(ValueError, match="force_dofs"):
+        run(lambda state, force: float(force[middle[-1]]) - weight, tuple(tip.tolist()))
+
+
 def test_a_step_that_fails_within_a_call_is_cut_as_it_is_alone(monkeypatch) -> None:
     """A tip force of 1 MN switched on after 0.1 s of rest makes the step at its switch fail
     (and one of its halves) in the middle of a compiled call of 16 steps: the steps before it

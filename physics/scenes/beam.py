@@ -489,7 +489,8 @@ class BeamCatapult:
             tx, tz = ex / length, ez / length
             return float((share * fx) * tz + (share * fz) * -tx)
 
-        return Event(contact_force, terminal=True, direction=-1.0, name="separation", forces=True)
+        return Event(contact_force, terminal=True, direction=-1.0, name="separation",
+                     forces=True, force_dofs=(tip_x, tip_z))  # fmt: skip
 
     def _fill_release(self, model, held, sep, tip, prev, result) -> None:
         p = self.params

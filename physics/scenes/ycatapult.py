@@ -729,7 +729,8 @@ class YCatapult:
                 return share * (fx * vx + fy * vy + fz * vz) / speed
             return share * math.sqrt(fx * fx + fy * fy + fz * fz)
 
-        return Event(contact_force, terminal=True, direction=-1.0, name="separation", forces=True)
+        return Event(contact_force, terminal=True, direction=-1.0, name="separation",
+                     forces=True, force_dofs=(x, y, z))  # fmt: skip
 
     def _fill_release(
         self, model: Model, rig: Rig, held: RodState, sep: RodState, result: LaunchResult
