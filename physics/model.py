@@ -695,7 +695,7 @@ class Model:
         """The real edges, regular stencils and joints whose DOFs include one of ``dofs``."""
         touched = np.zeros(self.n_dofs, dtype=np.bool_)
         touched[dofs] = True
-        bends = touched[self.bend_dofs].any(axis=1).astype(np.bool_)  # an array, for mypy
+        bends = np.asarray(touched[self.bend_dofs].any(axis=1))
         joints = [
             g for g in range(len(self.joint_ptr) - 1)
             if bends[self.joint_ptr[g] : self.joint_ptr[g + 1]].any()
