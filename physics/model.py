@@ -201,26 +201,36 @@ class Model:
             raise ValueError("the network has no rods")
 
     def _build_edges(self, network: RodNetwork) -> None:
-        nodes: list[tuple[int, int]] = []
-        rod_of, l0, ea, tension, neo = [], [], [], [], []
+        """The real edges, rod after rod, and their rest lengths and stretching laws."""
+        pieces: list[tuple[np.ndarray, ...]] = []
         self.rod_edges: list[np.ndarray] = []
+        first = 0
         for rod in network.rods:
-            first = len(nodes)
-            for a, b in zip(rod.nodes[:-1], rod.nodes[1:], strict=True):
-                nodes.append((a, b))
-                rod_of.append(rod.index)
-                l0.append(np.linalg.norm(self.x0[b] - self.x0[a]))
-                ea.append(rod.material.youngs_modulus * rod.section.area)
-                tension.append(rod.tension_only)
-                neo.append(rod.stretch_law == "neo_hookean")
-            self.rod_edges.append(np.arange(first, len(nodes)))
-        self.n_real_edges = len(nodes)
-        self.edge_nodes = np.array(nodes, dtype=np.int64)
-        self.edge_rod = np.array(rod_of, dtype=np.int64)
-        self.rest_length = np.array(l0)
-        self.axial_stiffness = np.array(ea)
-        self.tension_only = np.array(tension, dtype=np.bool_)
-        self.neo_hookean = np.array(neo, dtype=np.bool_)
+            nodes = np.array(rod.nodes, dtype=np.int64)
+            pairs = np.column_stack([nodes[:-1], nodes[1:]])
+            m = len(pairs)
+
+            def each(value, m=m):
+                return np.full(m, value)
+
+            pieces.append((
+                pairs,
+                each(rod.index),
+                np.linalg.norm(self.x0[pairs[:, 1]] - self.x0[pairs[:, 0]], axis=1),
+                each(rod.material.youngs_modulus * rod.section.area),
+                each(rod.tension_only),
+                each(rod.stretch_law == "neo_hookean"),
+            ))  # fmt: skip
+            self.rod_edges.append(np.arange(first, first + m))
+            first += m
+        pairs, rod_of, l0, ea, tension, neo = (np.concatenate(a) for a in zip(*pieces, strict=True))
+        self.n_real_edges = first
+        self.edge_nodes = pairs
+        self.edge_rod = rod_of.astype(np.int64)
+        self.rest_length = l0
+        self.axial_stiffness = ea
+        self.tension_only = tension.astype(np.bool_)
+        self.neo_hookean = neo.astype(np.bool_)
 
     def _add_clamps(self, network: RodNetwork) -> None:
         """Append a fixed ghost node and ghost edge behind every clamped end."""
@@ -301,7 +311,9 @@ class Model:
         return frames.initial_director(leaving, u)
 
     def _build_stencils(self, network: RodNetwork) -> None:
-        st = []  # (n0, n1, n2, e_a, e_b, s_a, s_b, voronoi, k1, k2, kt)
+        """The bending (and twisting) stencils: each rod's interior ones, the clamps', the
+        joints' (rows of n0, n1, n2, e_a, e_b, s_a, s_b, voronoi length, k1, k2, kt)."""
+        st = []  # the clamps' rows
 
         def stiff(rod_index: int) -> np.ndarray:
             rod = network.rods[rod_index]
@@ -311,23 +323,30 @@ class Model:
             sec = rod.section
             return np.array([e_mod * sec.I1, e_mod * sec.I2, g_mod * sec.J])
 
+        blocks = []  # each rod's interior stencils, as rows of st
         for rod in network.rods:
             edges = self.rod_edges[rod.index]
             k = stiff(rod.index)
             if not k.any():
                 continue
-            for j in range(1, len(edges)):
-                ea, eb = edges[j - 1], edges[j]
-                vor = 0.5 * (self.rest_length[ea] + self.rest_length[eb])
-                st.append((*rod.nodes[j - 1 : j + 2], ea, eb, 1.0, 1.0, vor, *k))
+            nodes = np.array(rod.nodes, dtype=float)
+            before, after = edges[:-1], edges[1:]  # each stencil's two edges
+            block = np.empty((len(before), 11))
+            block[:, 0], block[:, 1], block[:, 2] = nodes[:-2], nodes[1:-1], nodes[2:]
+            block[:, 3], block[:, 4], block[:, 5:7] = before, after, 1.0
+            block[:, 7] = 0.5 * (self.rest_length[before] + self.rest_length[after])
+            block[:, 8:] = k
+            blocks.append(block)
         for n0, n1, n2, ea, eb in self.clamp_stencils:
             real = eb if ea in self.ghost_edges else ea
             k = stiff(int(self.edge_rod[real]))
             if k.any():
                 st.append((n0, n1, n2, ea, eb, 1.0, 1.0, 0.5 * self.rest_length[real], *k))
-        self.n_regular = len(st)  # stencils with their own (diagonal) stiffness
         self.joint_springs = build_joint_springs(self, network, stiff)
-        st.extend((*stencil, 0.0, 0.0, 0.0) for stencil in self.joint_springs.stencils)
+        joint_rows = [(*stencil, 0.0, 0.0, 0.0) for stencil in self.joint_springs.stencils]
+        blocks += [np.array(rows, dtype=float).reshape(-1, 11) for rows in (st, joint_rows)]
+        # stencils with their own (diagonal) stiffness: the rods' and the clamps'
+        self.n_regular = sum(map(len, blocks[:-1]))
         self._pack_joints()
         self._all_terms = (  # what kernel_geometry sums: every edge, stencil and joint
             np.arange(self.n_real_edges),
@@ -335,7 +354,7 @@ class Model:
             np.arange(len(self.joint_ptr) - 1),
         )
         self._terms: dict[tuple[int, ...], tuple] = {}  # kernel_geometry's, by DOFs touched
-        arr = np.array(st, dtype=float).reshape(-1, 11)
+        arr = np.concatenate(blocks)
         self.st_nodes = arr[:, 0:3].astype(np.int64)
         self.st_edges = arr[:, 3:5].astype(np.int64)
         self.st_signs = np.ascontiguousarray(arr[:, 5:7])
@@ -414,14 +433,17 @@ class Model:
         self.half_width = int(np.max(np.abs(new_index[r] - new_index[c])))
 
     def _build_masses(self, network: RodNetwork) -> None:
+        """Lumped masses: half of each edge's on each of its nodes, edge after edge."""
         node_mass = np.zeros(self.n_nodes)
         edge_inertia = np.zeros(self.n_edges)
-        for j in range(self.n_real_edges):
-            rod = network.rods[self.edge_rod[j]]
+        edge_mass = np.empty(self.n_real_edges)
+        for rod, edges in zip(network.rods, self.rod_edges, strict=True):
             rho = rod.material.density
-            m = rho * rod.section.area * self.rest_length[j]
-            node_mass[self.edge_nodes[j]] += 0.5 * m
-            edge_inertia[j] = rho * rod.section.polar * self.rest_length[j]
+            edge_mass[edges] = rho * rod.section.area * self.rest_length[edges]
+            edge_inertia[edges] = rho * rod.section.polar * self.rest_length[edges]
+        # in the order of the edges, as node after node of each: the sums are those of a loop
+        ends = self.edge_nodes[: self.n_real_edges].ravel()
+        np.add.at(node_mass, ends, np.repeat(0.5 * edge_mass, 2))
         self.point_masses = dict(network.point_masses)
         for node, m in network.point_masses.items():
             node_mass[node] += m

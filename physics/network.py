@@ -124,13 +124,14 @@ class RodNetwork:
             s = np.linspace(0.0, 1.0, n_nodes)[:, None]
             pts = a + s * (b - a)
         nodes = []
-        for i, p in enumerate(pts):
+        for i, p in enumerate(np.array(pts, dtype=float)):  # checked: the rows need no check
             if i == 0 and isinstance(start, (int, np.integer)):
                 nodes.append(self._existing(start, "start"))
             elif i == len(pts) - 1 and isinstance(end, (int, np.integer)):
                 nodes.append(self._existing(end, "end"))
             else:
-                nodes.append(self.add_node(p))
+                self.positions.append(p)
+                nodes.append(len(self.positions) - 1)
         lengths = np.linalg.norm(
             np.diff(np.array([self.positions[n] for n in nodes]), axis=0), axis=1
         )
