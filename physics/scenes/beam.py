@@ -329,14 +329,17 @@ class BeamCatapult:
         it: step by step, the force at the scheme's load time times the tip's displacement."""
         force, t0 = hand.loads.forces[tip], hand.start
         fraction = STEPPERS[self.params.scheme].load_fraction
-        dofs = model.node_dofs[tip]
+        duration = self.params.release_duration
         states = [st for st in path if st.time < sep.time] + [sep]
+        # the steps that start while the hand still pushes
+        n = next((i for i, st in enumerate(states) if st.time >= t0 + duration), len(states) - 1)
+        x = np.array([st.q[model.node_dofs[tip]] for st in states[: n + 1]])
+        t = np.array([st.time for st in states[: n + 1]])
+        pushes = ((x[1:] - x[:-1]) * force).sum(axis=1)  # force . displacement, step by step
+        scales = np.maximum(0.0, 1.0 - (t[:-1] + fraction * (t[1:] - t[:-1]) - t0) / duration)
         work = 0.0
-        for a, b in zip(states[:-1], states[1:], strict=True):
-            if a.time >= t0 + self.params.release_duration:
-                break
-            scale = self._hand_scale(a.time + fraction * (b.time - a.time), t0)
-            work += scale * float(force @ (b.q[dofs] - a.q[dofs]))
+        for term in (scales * pushes).tolist():  # summed in order, as the steps came
+            work += term
         return work
 
     def _hand_scale(self, t: float, t0: float) -> float:
