@@ -160,11 +160,11 @@ class TimeStepper:
         )  # fmt: skip
         self._jacobian.factored = returned[6]
         states, time = [], state.time
-        tangents, directors, ref_twist, edge_angles = frames
-        for i in range(done):
+        rows = zip(q[:done], v[:done], *(f[:done] for f in frames), a[:done], strict=True)
+        for q_i, v_i, tangents, directors, ref_twist, edge_angles, a_i in rows:
             time += dt
-            states.append(RodState(time, q[i], v[i], tangents[i], directors[i], ref_twist[i],
-                                   edge_angles[i], a[i]))  # fmt: skip
+            states.append(RodState(time, q_i, v_i, tangents, directors, ref_twist, edge_angles,
+                                   a_i))  # fmt: skip
         tried = records[: min(done + 1, n_steps)]  # the steps taken, and one that failed
         marched = Marched(states, tried, force, state, y_tildes, dead_loads, end_moments, ys)
         if done > 0:
