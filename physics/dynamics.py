@@ -83,7 +83,9 @@ class TimeStepper:
         # none), the steps to wait before trying them, the next wait
         self._policy = np.array([np.nan, 0.0, 1.0])
         self._linearization: BandMatrix | None = None
-        self._last_solve: tuple[NewtonSystem, np.ndarray] | None = None  # system, solution
+        # the call and step of the last converged solve (its system and solution on demand)
+        self._last_solve: tuple[Marched, int] | None = None
+        self._force_terms: tuple[np.ndarray, tuple] | None = None  # force_dofs, force_terms
 
     def step(
         self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
@@ -147,12 +149,14 @@ class TimeStepper:
         force = np.empty((n_steps, n if forces else 0))
         records = np.empty((n_steps, len(RECORD)))
         a0 = _NO_ACCELERATIONS if state.a is None else state.a
+        force_terms = (arguments[0], _EVERY_DOF)
         if forces and force_dofs is not None:
-            wanted = np.zeros(n, dtype=np.bool_)
-            wanted[force_dofs] = True
-            force_terms = (model.kernel_geometry(force_dofs), wanted)
-        else:
-            force_terms = (arguments[0], _EVERY_DOF)
+            kept = self._force_terms  # integrate passes the same DOFs call after call
+            if kept is None or kept[0] is not force_dofs:
+                wanted = np.zeros(n, dtype=np.bool_)
+                wanted[force_dofs] = True
+                kept = self._force_terms = (force_dofs, (model.kernel_geometry(force_dofs), wanted))
+            force_terms = kept[1]
         done, returned = _step_kernel(
             self.code, dt, model.damping, self.accelerate, (state.q, state.v, a0), model.fixed,
             arguments, self._policy, dead_loads, forces, force_terms, model._no_load, y_tildes,
@@ -160,15 +164,17 @@ class TimeStepper:
         )  # fmt: skip
         self._jacobian.factored = returned[6]
         states, time = [], state.time
-        rows = zip(q[:done], v[:done], *(f[:done] for f in frames), a[:done], strict=True)
-        for q_i, v_i, tangents, directors, ref_twist, edge_angles, a_i in rows:
+        blocks: tuple[np.ndarray, ...] = (q, v, *frames, a)
+        if done < n_steps:  # a step failed: the rows of the steps taken
+            blocks = tuple(block[:done] for block in blocks)
+        for q_i, v_i, tangents, directors, ref_twist, edge_angles, a_i in zip(*blocks, strict=True):
             time += dt
             states.append(RodState(time, q_i, v_i, tangents, directors, ref_twist, edge_angles,
                                    a_i))  # fmt: skip
         tried = records[: min(done + 1, n_steps)]  # the steps taken, and one that failed
         marched = Marched(states, tried, force, state, y_tildes, dead_loads, end_moments, ys)
         if done > 0:
-            self._last_solve = marched.solve(done - 1)
+            self._last_solve = (marched, done - 1)
         if done < n_steps:  # the failed step: its last iterate
             last = arguments[-1][0][returned[4]].copy()
             marched.failure = marched.result(done, last, model)
@@ -201,7 +207,8 @@ class TimeStepper:
         (not factorised): :attr:`last_jacobian` into a matrix of the caller's."""
         if self._last_solve is None:
             raise RuntimeError("linearize needs a converged step")
-        system, y = self._last_solve
+        marched, step = self._last_solve
+        system, y = marched.solve(step)
         self.model.assemble(
             y,
             system.source,
@@ -783,7 +790,7 @@ def integrate(
             if control is None and h < dt and good >= 2:
                 h, good = min(2 * h, dt), 0
             if on_step is not None:
-                stepper._last_solve = marched.solve(taken - 1)  # its Jacobian for on_step
+                stepper._last_solve = (marched, taken - 1)  # its Jacobian for on_step
                 on_step(stepper, current, new, step)
             if events:
                 hit = _locate_events(model, events, current, new, force if forces else None,
@@ -823,14 +830,15 @@ MAX_BATCH = 16
 def _batch_size(events: Sequence[Event], g_now: list[float], steepest: list) -> int:
     """How many steps :func:`integrate` takes in its next compiled call: ``MAX_BATCH``, fewer
     as a terminal event nears zero, so that few steps are taken past its crossing (they are
-    dropped: work in vain): its value over the steepest step toward zero it took so far
-    (``steepest``, None before its first step, where one step is taken)."""
+    dropped: work in vain): twice its value over the steepest step toward zero it took so far
+    (``steepest``, None before its first step, where one step is taken). Twice: a call costs
+    about as much as a step, and steps rarely fall at the steepest rate."""
     n = MAX_BATCH
     for event, g, drop in zip(events, g_now, steepest, strict=True):
         if event.terminal:
             if drop is None or g == 0.0:
                 return 1
-            n = min(n, max(1, int(abs(g) / drop))) if drop > 0.0 else n
+            n = min(n, max(1, int(2.0 * abs(g) / drop))) if drop > 0.0 else n
     return n
 
 
