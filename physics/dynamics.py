@@ -86,6 +86,7 @@ class TimeStepper:
         # the call and step of the last converged solve (its system and solution on demand)
         self._last_solve: tuple[Marched, int] | None = None
         self._force_terms: tuple[np.ndarray, tuple] | None = None  # force_dofs, force_terms
+        self._arguments: tuple[np.ndarray, tuple, tuple] | None = None  # see march
 
     def step(
         self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
@@ -140,10 +141,16 @@ class TimeStepper:
             raise ValueError("the Newmark scheme needs state.a (integrate computes it first)")
         n = model.n_dofs
         y_tildes = np.empty((n_steps, n))
-        # the first step's source and loads: the kernel sets each step's c, y_tilde and guess
-        start = NewtonSystem(state, 0.0, y_tildes[0], dead_loads[0], end_moments)
-        arguments = newton_arguments(model, start, state.q, self._jacobian, self.options, None,
-                                     False)  # fmt: skip
+        # Newton's arguments vary from call to call only by the first step's source (the kernel
+        # sets each step's c, y_tilde, dead load and guess): kept, as newton_arguments keeps its
+        # fixed part, by the identity of the fixed DOFs, and by the end moments' values
+        moments = tuple(end_moments.items())
+        same = self._arguments
+        if same is None or same[0] is not model.fixed_dofs or same[1] != moments:
+            start = NewtonSystem(state, 0.0, y_tildes[0], dead_loads[0], end_moments)
+            same = self._arguments = (model.fixed_dofs, moments, newton_arguments(
+                model, start, state.q, self._jacobian, self.options, None, False))  # fmt: skip
+        arguments = (same[2][0], model.frames_of(state), *same[2][2:])
         q, v, a, ys = np.empty((4, n_steps, n))
         frames = model.new_frames(n_steps)
         force = np.empty((n_steps, n if forces else 0))

@@ -519,6 +519,27 @@ def test_an_event_on_the_forces_at_some_dofs_sees_them_as_on_every_dof(planar) -
         run(lambda state, force: float(force[middle[-1]]) - weight, tuple(tip.tolist()))
 
 
+def test_a_stepper_steps_as_a_fresh_one_when_its_end_moments_change() -> None:
+    """A stepper keeps Newton's arguments from call to call: after calls under no end moment,
+    a step under one is that of a fresh stepper, to the bit (and differs from a step without
+    it)."""
+    from physics.dynamics import ImplicitMidpoint
+
+    model, _ = cantilever(10, gravity=STANDARD_GRAVITY)
+    state, dead = model.rest_state(), model.gravity_vector[None]
+    kept = ImplicitMidpoint(model)
+    for _ in range(3):
+        state = kept.march(state, 1e-3, 2, dead, {}).states[-1]
+    moment = {model.n_real_edges - 1: 0.5}
+    turned = kept.march(state, 1e-3, 1, dead, moment).states[0].q
+    np.testing.assert_array_equal(
+        turned, ImplicitMidpoint(model).march(state, 1e-3, 1, dead, moment).states[0].q
+    )
+    assert not np.array_equal(
+        turned, ImplicitMidpoint(model).march(state, 1e-3, 1, dead, {}).states[0].q
+    )
+
+
 def test_a_step_that_fails_within_a_call_is_cut_as_it_is_alone(monkeypatch) -> None:
     """A tip force of 1 MN switched on after 0.1 s of rest makes the step at its switch fail
     (and one of its halves) in the middle of a compiled call of 16 steps: the steps before it
