@@ -87,6 +87,7 @@ class TimeStepper:
         self._last_solve: tuple[Marched, int] | None = None
         self._force_terms: tuple[np.ndarray, tuple] | None = None  # force_dofs, force_terms
         self._arguments: tuple[np.ndarray, tuple, tuple] | None = None  # see march
+        self._linear: np.ndarray | None = None
 
     def step(
         self, state: RodState, dt: float, dead_load: np.ndarray, end_moments: dict[int, float]
@@ -120,12 +121,15 @@ class TimeStepper:
         end_moments: dict[int, float],
         forces: bool = False,
         force_dofs: np.ndarray | None = None,
+        jacobians: bool = False,
     ) -> Marched:
         """Up to ``n_steps`` steps of ``dt`` (s) from ``state`` in one compiled call, step
         ``i`` under the dead load ``dead_loads[i]`` (N per DOF; a single row serves every
         step), stopping at the first step that fails. With ``forces``, each step's elastic
         forces too: at ``force_dofs`` alone if given (NaN elsewhere, see
-        :attr:`Event.force_dofs`).
+        :attr:`Event.force_dofs`). With ``jacobians``, each step's Jacobian at its solution
+        too, in the same call, for :meth:`linear_band` and :meth:`linearize` (else they
+        assemble one when asked).
 
         Each step is the one :meth:`advance` takes. Its solve starts from the last step's
         factors while they pay; after a solve from them that still needed a Jacobian, the next
@@ -164,10 +168,15 @@ class TimeStepper:
                 wanted[force_dofs] = True
                 kept = self._force_terms = (force_dofs, (model.kernel_geometry(force_dofs), wanted))
             force_terms = kept[1]
+        # step i's band is linear[i].T: of the layout (F order) and type of Newton's own band
+        shape = (n_steps if jacobians else 1, n, self._jacobian.ab.shape[0])
+        if self._linear is None or self._linear.shape[0] < shape[0]:
+            self._linear = np.empty(shape)
+        linear = self._linear[: shape[0]]
         done, returned = _step_kernel(
             self.code, dt, model.damping, self.accelerate, (state.q, state.v, a0), model.fixed,
             arguments, self._policy, dead_loads, forces, force_terms, model._no_load, y_tildes,
-            q, v, a, ys, frames, force, records,
+            q, v, a, ys, frames, force, (jacobians, linear), records,
         )  # fmt: skip
         self._jacobian.factored = returned[6]
         states, time = [], state.time
@@ -179,7 +188,8 @@ class TimeStepper:
             states.append(RodState(time, q_i, v_i, tangents, directors, ref_twist, edge_angles,
                                    a_i))  # fmt: skip
         tried = records[: min(done + 1, n_steps)]  # the steps taken, and one that failed
-        marched = Marched(states, tried, force, state, y_tildes, dead_loads, end_moments, ys)
+        marched = Marched(states, tried, force, state, y_tildes, dead_loads, end_moments, ys,
+                          linear if jacobians else None)  # fmt: skip
         if done > 0:
             self._last_solve = (marched, done - 1)
         if done < n_steps:  # the failed step: its last iterate
@@ -209,12 +219,28 @@ class TimeStepper:
         self.linearize(self._linearization)
         return self._linearization
 
+    def linear_band(self) -> np.ndarray:
+        """The band (:class:`~physics.banded.BandMatrix` layout) of the last converged step's
+        Jacobian at its solution, not factorised, for the caller to factorise in place: the
+        one its compiled call assembled (:meth:`march` with ``jacobians``; overwritten by the
+        next call), else :attr:`last_jacobian`'s."""
+        if self._last_solve is None:
+            raise RuntimeError("linear_band needs a converged step")
+        marched, step = self._last_solve
+        if marched._jacobians is not None:
+            return marched._jacobians[step].T
+        return self.last_jacobian.ab
+
     def linearize(self, jacobian: BandMatrix) -> None:
         """Assemble the Jacobian of the last converged step at its solution into ``jacobian``
         (not factorised): :attr:`last_jacobian` into a matrix of the caller's."""
         if self._last_solve is None:
             raise RuntimeError("linearize needs a converged step")
         marched, step = self._last_solve
+        if marched._jacobians is not None:  # assembled in the step's compiled call
+            jacobian.ab[:] = marched._jacobians[step].T
+            jacobian.factored = False
+            return
         system, y = marched.solve(step)
         self.model.assemble(
             y,
@@ -289,6 +315,7 @@ class Marched:
     _dead_loads: np.ndarray = field(repr=False)
     _end_moments: dict[int, float] = field(repr=False)
     _ys: np.ndarray = field(repr=False)
+    _jacobians: np.ndarray | None = field(repr=False)  # step i's band: _jacobians[i].T
     failure: NewtonResult | None = None
 
     def solve(self, i: int) -> tuple[NewtonSystem, np.ndarray]:
@@ -333,7 +360,8 @@ _ATTEMPTS = 3  # from the old factors, from a fresh Jacobian, from the constant-
 
 @njit(cache=True)
 def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead_loads, forces,
-                 force_terms, no_load, y_tildes, q, v, a, ys, frames, force, records):  # fmt: skip
+                 force_terms, no_load, y_tildes, q, v, a, ys, frames, force, linear,
+                 records):  # fmt: skip
     """Time steps in compiled code (:meth:`TimeStepper.march`), or a static solve.
 
     A time step of the scheme ``code`` (:class:`ImplicitEuler` 0, :class:`ImplicitMidpoint`
@@ -345,7 +373,9 @@ def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead
     ``forces``, also the elastic forces ``-grad E`` (no loads, no inertia, fixed DOFs kept) into
     its ``force`` row, and the solution of its solve into its ``ys`` row. ``force_terms``: the
     geometry those forces sum (:meth:`~physics.model.Model.kernel_geometry`) and the mask of
-    the DOFs where they are exact (NaN elsewhere; a mask of no entries: every DOF). Steps go
+    the DOFs where they are exact (NaN elsewhere; a mask of no entries: every DOF). With
+    ``linear = (True, block)``, the Jacobian of each step's system at its solution into the
+    band ``block[i].T`` (not factorised). Steps go
     on to the last row or the first failure. ``policy`` holds, and is left holding, the reuse
     of factors: the ``c`` they were factorised for (NaN: none),
     the steps to wait before trying them, the next wait. A step's ``records`` row: see
@@ -420,6 +450,11 @@ def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead
                 force[i, j] = -force[i, j] if every or wanted[j] else np.nan
         else:
             frames_kernel(geometry)(geometry, source, q[i] if code >= 0 else y, out)
+        if linear[0]:  # the step's Jacobian at its solution; scratch: the other buffers
+            spare = 1 - returned[4]
+            assembly_kernel(geometry)(geometry, source, step, y, True, linear[1][i].T,
+                                      band[1], band[2], buffers[1][spare], buffers[3][spare],
+                                      buffers[4][spare], buffers[5][spare])  # fmt: skip
     return records.shape[0], returned
 
 
@@ -454,10 +489,12 @@ def static_solve(model: Model, arguments: tuple, frames: tuple) -> tuple:
     none, rows = _NO_ACCELERATIONS, np.empty((1, 0))
     return _step_kernel(-1, 0.0, 0.0, False, (none, none, none), model.fixed, arguments,
                         _NO_POLICY, rows, False, (arguments[0], _EVERY_DOF), none, rows, rows,
-                        rows, rows, rows, frames, rows, np.empty((1, len(RECORD))))[1]  # fmt: skip
+                        rows, rows, rows, frames, rows, (False, _NO_JACOBIANS),
+                        np.empty((1, len(RECORD))))[1]  # fmt: skip
 
 
 _NO_POLICY = np.zeros(3)
+_NO_JACOBIANS = np.empty((1, 1, 1))  # a block of no use, of march's type
 
 
 @njit(cache=True)  # Python calls it too (TimeStepper.guess)
@@ -715,7 +752,9 @@ def integrate(
     raises
     :class:`~physics.errors.ConvergenceError` whose ``partial`` is the result so far.
     ``on_step(stepper, old, new, step)`` is called after every accepted step, before events are
-    located, while ``stepper.last_jacobian`` holds that step's Jacobian (sensitivities).
+    located, while ``stepper.last_jacobian`` holds that step's Jacobian (sensitivities; with an
+    ``on_step`` each step's Jacobian at its solution is assembled in the steps' compiled call,
+    :meth:`TimeStepper.linear_band`).
 
     Steps run several to a compiled call (:meth:`TimeStepper.march`, up to ``MAX_BATCH``, fewer
     as a terminal event nears zero); the events and ``on_step`` are evaluated after the call,
@@ -772,7 +811,8 @@ def integrate(
             rows.append(dead)
             t += step
         dead_loads = rows[0][None] if rows[-1] is rows[0] else np.stack(rows)
-        marched = stepper.march(current, step, len(rows), dead_loads, moments, forces, force_dofs)
+        marched = stepper.march(current, step, len(rows), dead_loads, moments, forces, force_dofs,
+                                jacobians=on_step is not None)  # fmt: skip
         hit, taken = None, 0
         for new, force in zip(marched.states, marched.forces[: len(marched.states)], strict=True):
             taken += 1

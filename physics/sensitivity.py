@@ -278,8 +278,8 @@ class StepSensitivity:
         if name not in SUPPORTED_SCHEMES:
             raise ValueError(f"sensitivities support the schemes {SUPPORTED_SCHEMES}, got {name!r}")
         c, c_v, c_a = step_coefficients(name, dt, model.damping)
-        band = self._jac
-        stepper.linearize(band)  # J at the converged y, factorised in the kernel
+        band = self._jac  # its pivots and LAPACK's integers
+        ab = stepper.linear_band()  # J at the converged y, factorised in the kernel, in place
         extra = None
         if self.d_load is not None:
             extra = self.d_load(old.time + stepper.load_fraction * dt)
@@ -291,10 +291,9 @@ class StepSensitivity:
         info = _step_kernel(
             SUPPORTED_SCHEMES.index(name), dt, (c, c_v, c_a), self._geometry,
             (old.q, new.q, old.tangents, new.tangents), LAPACK,
-            (band.ab, band.half_width, band.ipiv, band.ints), (self.dq, self.dv, self.da), extra,
+            (ab, band.half_width, band.ipiv, band.ints), (self.dq, self.dv, self.da), extra,
             (dq_new, dv_new, da_new, dq_raw),
         )  # fmt: skip
-        band.factored = info == 0
         if info != 0:
             raise SingularMatrixError(f"banded LU failed (LAPACK info {info}): singular matrix")
         self.last = (old, new, self.dq, self.dv, dq_raw, dv_new)

@@ -448,9 +448,9 @@ def _count_calls(monkeypatch) -> list[int]:
     calls: list[int] = []
     march = TimeStepper.march
 
-    def counted(self, state, dt, n_steps, *args):
+    def counted(self, state, dt, n_steps, *args, **kwargs):
         calls.append(n_steps)
-        return march(self, state, dt, n_steps, *args)
+        return march(self, state, dt, n_steps, *args, **kwargs)
 
     monkeypatch.setattr(TimeStepper, "march", counted)
     return calls
@@ -538,6 +538,34 @@ def test_a_stepper_steps_as_a_fresh_one_when_its_end_moments_change() -> None:
     assert not np.array_equal(
         turned, ImplicitMidpoint(model).march(state, 1e-3, 1, dead, {}).states[0].q
     )
+
+
+@pytest.mark.parametrize("planar", [True, False])
+def test_a_call_assembles_each_steps_jacobian_at_its_solution(planar) -> None:
+    """``march(..., jacobians=True)`` assembles each step's Jacobian in its compiled call: for
+    every step it is the model's assembly of that step's system at its solution, to the bit
+    (midpoint rule: the solution is the step's midpoint, its frames transported from the step's
+    start; planar: under an end moment too), and the steps are those taken without it."""
+    from physics.dynamics import ImplicitMidpoint
+
+    model, _ = cantilever(10, planar=planar, gravity=STANDARD_GRAVITY)
+    moments = {model.n_real_edges - 1: 0.05} if planar else {}
+    state, dead = model.rest_state(), model.gravity_vector[None]
+    stepper = ImplicitMidpoint(model)
+    marched = stepper.march(state, 2e-3, 4, dead, moments, jacobians=True)
+    plain = ImplicitMidpoint(model).march(state, 2e-3, 4, dead, moments)
+    assert len(marched.states) == 4
+    for i, (a, b) in enumerate(zip(marched.states, plain.states, strict=True)):
+        np.testing.assert_array_equal(a.q, b.q)
+        system, y = marched.solve(i)
+        jacobian = model.new_jacobian()
+        model.assemble(y, system.source, mass_coefficient=system.mass_coefficient,
+                       y_tilde=system.y_tilde, dead_load=system.dead_load,
+                       end_moments=system.end_moments, jacobian=jacobian)  # fmt: skip
+        stepper._last_solve = (marched, i)
+        np.testing.assert_array_equal(stepper.linear_band(), jacobian.ab)
+        assert np.abs(jacobian.ab).max() > 0.0
+    assert not np.array_equal(marched._jacobians[0], marched._jacobians[3])
 
 
 def test_a_step_that_fails_within_a_call_is_cut_as_it_is_alone(monkeypatch) -> None:
