@@ -168,11 +168,11 @@ class TimeStepper:
                 wanted[force_dofs] = True
                 kept = self._force_terms = (force_dofs, (model.kernel_geometry(force_dofs), wanted))
             force_terms = kept[1]
-        # step i's band is linear[i].T: of the layout (F order) and type of Newton's own band
-        shape = (n_steps if jacobians else 1, n, self._jacobian.ab.shape[0])
-        if self._linear is None or self._linear.shape[0] < shape[0]:
-            self._linear = np.empty(shape)
-        linear = self._linear[: shape[0]]
+        linear = _NO_JACOBIANS
+        if jacobians:  # step i's band is linear[i].T: of the layout (F order) of Newton's own
+            if self._linear is None or len(self._linear) < n_steps:
+                self._linear = np.empty((n_steps, n, self._jacobian.ab.shape[0]))
+            linear = self._linear[:n_steps]
         done, returned = _step_kernel(
             self.code, dt, model.damping, self.accelerate, (state.q, state.v, a0), model.fixed,
             arguments, self._policy, dead_loads, forces, force_terms, model._no_load, y_tildes,
@@ -494,7 +494,7 @@ def static_solve(model: Model, arguments: tuple, frames: tuple) -> tuple:
 
 
 _NO_POLICY = np.zeros(3)
-_NO_JACOBIANS = np.empty((1, 1, 1))  # a block of no use, of march's type
+_NO_JACOBIANS = np.empty((1, 1, 1))  # no Jacobians wanted: a block of march's type
 
 
 @njit(cache=True)  # Python calls it too (TimeStepper.guess)

@@ -213,8 +213,8 @@ class _LoadPath:
             moved[dofs] = y0[dofs] - current.q[dofs]
         if tangent and moved.any():
             y0 = self._tangent_guess(current, moved, base, moments, jac)
-        for n in self.targets:
-            model = self.model = model.holding(current, n, y0[model.node_dofs[n]])
+        for n in self.targets:  # the path's own model (a copy) moves its held nodes
+            model.move_held(current, n, y0[model.node_dofs[n]])
         if self.control is not None:
             self.control.target = self.pull_start + lam * self.pull.distance
         system = NewtonSystem(current, dead_load=base, end_moments=moments)
