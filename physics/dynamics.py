@@ -439,22 +439,30 @@ def _step_kernel(code, dt, gamma, accelerate, start, fixed, newton, policy, dead
             ys[i, :] = y
         _finish(code, y, q0, v0, a0, dt, fixed, q[i], v[i], a[i])
         out = (frames[0][i], frames[1][i], frames[2][i], frames[3][i])
+        if not forces:
+            frames_kernel(geometry)(geometry, source, q[i] if code >= 0 else y, out)
+        # the elastic forces at the new state, then the Jacobian at the solution, as asked, at
+        # one call site of the assembly: each site is a copy of it for the compiler
+        spare = 1 - returned[4]  # the buffers the solution is not in
+        for task in range(2):
+            if not (forces if task == 0 else linear[0]):
+                continue
+            if task == 0:
+                off = dt < 0.0  # run-time False: a literal would compile the kernel again
+                terms = force_terms[0]
+                system_i = (mass, 0.0, q[i], no_load, fixed_dofs, off, moment_edges,
+                            moment_values)  # fmt: skip
+                at, jac, ab, r, into = q[i], off, band[0], force[i], out
+            else:
+                terms, system_i = geometry, step
+                at, jac, ab, r, into = y, True, linear[1][i].T, buffers[1][spare], buffers[3][spare]
+            assembly_kernel(terms)(terms, source, system_i, at, jac, ab, band[1], band[2], r,
+                                   into, buffers[4][spare], buffers[5][spare])  # fmt: skip
         if forces:
-            off = dt < 0.0  # run-time False: a literal would compile the kernel a second time
-            elastic = (mass, 0.0, q[i], no_load, fixed_dofs, off, moment_edges, moment_values)
-            terms, wanted = force_terms
-            assembly_kernel(terms)(terms, source, elastic, q[i], off, band[0], band[1], band[2],
-                                   force[i], out, buffers[4][1], buffers[5][1])  # fmt: skip
+            wanted = force_terms[1]
             every = wanted.shape[0] == 0
             for j in range(force.shape[1]):
                 force[i, j] = -force[i, j] if every or wanted[j] else np.nan
-        else:
-            frames_kernel(geometry)(geometry, source, q[i] if code >= 0 else y, out)
-        if linear[0]:  # the step's Jacobian at its solution; scratch: the other buffers
-            spare = 1 - returned[4]
-            assembly_kernel(geometry)(geometry, source, step, y, True, linear[1][i].T,
-                                      band[1], band[2], buffers[1][spare], buffers[3][spare],
-                                      buffers[4][spare], buffers[5][spare])  # fmt: skip
     return records.shape[0], returned
 
 
