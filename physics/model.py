@@ -559,19 +559,6 @@ class Model:
         new._prescribed[int(node)] = p
         return new
 
-    def move_held(self, state: RodState, node: int, position: np.ndarray) -> None:
-        """Move ``node``, which this model holds (:meth:`holding`), to ``position`` (m), in
-        place: in ``state`` too, with its velocity zero there. For a solver that moves a node
-        step by step on a copy of its own (load stepping), where :meth:`holding` would copy the
-        model at each step."""
-        node = self._node(node)
-        if node not in self._prescribed:
-            raise ValueError(f"node {node} is not held by this model (see Model.holding)")
-        dofs = self.node_dofs[node]
-        state.q[dofs] = check_finite_array("position", position, (self.dim,))
-        state.v[dofs] = 0.0
-        self._prescribed[node] = state.q[dofs].copy()
-
     def released(self, node: int) -> Model:
         """A copy of this model with a held ``node`` free again (the pull let go); clamps and
         pins stay."""

@@ -138,7 +138,7 @@ def solve_static(
                 residual=res.residual_norm,
                 partial=current,
             )
-    model = path.model  # holding the prescribed nodes
+    model = path.held_model(current)
     full = model.assemble(
         current.q, current, dead_load=path.dead_load(1.0), end_moments=path.moments, constrain=False
     )
@@ -175,6 +175,15 @@ class _LoadPath:
         self.pull = pull
         self.control = _pull_control(model, state, pull)
         self.pull_start = float(self.control.pattern @ state.q) if self.control else 0.0
+
+    def held_model(self, state: RodState) -> Model:
+        """The model holding the prescribed nodes where ``state`` has them. Along the path the
+        model holds them where they started: a solve reads where they are from its guess (the
+        held DOFs keep their values), not from the model."""
+        model = self.model
+        for n in self.targets:
+            model = model.holding(state, n, state.q[model.node_dofs[n]].copy())
+        return model
 
     @property
     def pull_force(self) -> float:
@@ -213,8 +222,6 @@ class _LoadPath:
             moved[dofs] = y0[dofs] - current.q[dofs]
         if tangent and moved.any():
             y0 = self._tangent_guess(current, moved, base, moments, jac)
-        for n in self.targets:  # the path's own model (a copy) moves its held nodes
-            model.move_held(current, n, y0[model.node_dofs[n]])
         if self.control is not None:
             self.control.target = self.pull_start + lam * self.pull.distance
         system = NewtonSystem(current, dead_load=base, end_moments=moments)

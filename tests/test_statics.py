@@ -443,21 +443,3 @@ def test_a_solve_holds_its_prescribed_nodes_in_the_model_it_returns():
     assert heavier.gravity_vector[model.node_dofs[tip][-1]] == pytest.approx(
         free.gravity_vector[model.node_dofs[tip][-1]] - 9.81 * 0.5
     )
-
-
-def test_a_held_node_moves_in_place_only_on_a_model_that_holds_it():
-    """move_held moves a held node (in the state, at rest, and in the model's record); a
-    node the model does not hold is refused, naming the node."""
-    model, rod = cantilever(11, gravity=9.81)
-    tip, middle = rod.nodes[-1], rod.nodes[5]
-    state = model.rest_state()
-    state.v[:] = 1.0
-    held = model.holding(state, tip, state.q[model.node_dofs[tip]])
-    fixed = held.fixed_dofs
-    held.move_held(state, tip, np.array([0.1, -0.2]))
-    assert np.array_equal(state.q[model.node_dofs[tip]], [0.1, -0.2])
-    assert np.array_equal(state.v[model.node_dofs[tip]], [0.0, 0.0])
-    assert np.array_equal(held.prescribed_nodes[tip], [0.1, -0.2])
-    assert held.fixed_dofs is fixed and model.prescribed_nodes == {}
-    with pytest.raises(ValueError, match=f"node {middle} is not held"):
-        held.move_held(state, middle, np.zeros(2))
