@@ -642,6 +642,10 @@ class Event:
     forces: bool = False
     force_dofs: tuple[int, ...] | None = None
 
+    def __post_init__(self) -> None:
+        if self.force_dofs is not None and not self.forces:
+            raise ValueError("Event force_dofs needs forces=True (the DOFs of the forces read)")
+
     def value(self, state: RodState, force: np.ndarray | None) -> float:
         """``g`` at ``state`` (``force``: its elastic forces, used if ``forces``). Raises
         ValueError if it is NaN (a crossing would go unseen)."""
@@ -654,13 +658,16 @@ class Event:
         return g
 
 
-def _force_dofs(events: Sequence[Event]) -> np.ndarray | None:
+def _force_dofs(events: Sequence[Event], n_dofs: int) -> np.ndarray | None:
     """The DOFs whose elastic forces the events read (None: all of them, or no event takes
-    forces)."""
+    forces); raises ValueError for a DOF outside ``[0, n_dofs)``."""
     wanted = [e.force_dofs for e in events if e.forces]
     if not wanted or any(dofs is None for dofs in wanted):
         return None
-    return np.unique(np.concatenate([np.asarray(d, dtype=np.int64) for d in wanted]))
+    dofs = np.unique(np.concatenate([np.asarray(d, dtype=np.int64).ravel() for d in wanted]))
+    if dofs.size and not (0 <= dofs[0] and dofs[-1] < n_dofs):
+        raise ValueError(f"Event force_dofs must be DOF indices in [0, {n_dofs - 1}], got {dofs}")
+    return dofs
 
 
 @dataclass
@@ -798,7 +805,7 @@ def integrate(
     out = _Recorder(model, loads, record_energies, len(events))
     out.store(current)
     forces = any(e.forces for e in events)
-    force_dofs = _force_dofs(events)
+    force_dofs = _force_dofs(events, model.n_dofs)
     force = -model.frames_at(current.q, current, forces=True).residual if forces else None
     g_prev = [e.value(current, force) for e in events]
     h, good, k, status, message = dt, 0, 0, 0, "reached t_end"

@@ -209,17 +209,13 @@ class Model:
             nodes = np.array(rod.nodes, dtype=np.int64)
             pairs = np.column_stack([nodes[:-1], nodes[1:]])
             m = len(pairs)
-
-            def each(value, m=m):
-                return np.full(m, value)
-
             pieces.append((
                 pairs,
-                each(rod.index),
+                np.full(m, rod.index),
                 np.linalg.norm(self.x0[pairs[:, 1]] - self.x0[pairs[:, 0]], axis=1),
-                each(rod.material.youngs_modulus * rod.section.area),
-                each(rod.tension_only),
-                each(rod.stretch_law == "neo_hookean"),
+                np.full(m, rod.material.youngs_modulus * rod.section.area),
+                np.full(m, rod.tension_only),
+                np.full(m, rod.stretch_law == "neo_hookean"),
             ))  # fmt: skip
             self.rod_edges.append(np.arange(first, first + m))
             first += m

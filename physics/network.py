@@ -81,8 +81,11 @@ class RodNetwork:
 
     def add_node(self, position) -> int:
         """Add a free-standing node at ``position`` (m); returns its id."""
-        p = check_finite_array("position", position, (self.dim,))
-        self.positions.append(p)
+        return self._new_node(check_finite_array("position", position, (self.dim,)))
+
+    def _new_node(self, position: np.ndarray) -> int:
+        """Append a checked ``position`` as a node; returns its id."""
+        self.positions.append(position)
         return len(self.positions) - 1
 
     def add_joint(self, position) -> int:
@@ -124,14 +127,14 @@ class RodNetwork:
             s = np.linspace(0.0, 1.0, n_nodes)[:, None]
             pts = a + s * (b - a)
         nodes = []
-        for i, p in enumerate(np.array(pts, dtype=float)):  # checked: the rows need no check
+        # the points are checked above; a copy of them, so the nodes do not share the caller's
+        for i, p in enumerate(np.array(pts, dtype=float)):
             if i == 0 and isinstance(start, (int, np.integer)):
                 nodes.append(self._existing(start, "start"))
             elif i == len(pts) - 1 and isinstance(end, (int, np.integer)):
                 nodes.append(self._existing(end, "end"))
             else:
-                self.positions.append(p)
-                nodes.append(len(self.positions) - 1)
+                nodes.append(self._new_node(p))
         lengths = np.linalg.norm(
             np.diff(np.array([self.positions[n] for n in nodes]), axis=0), axis=1
         )

@@ -519,6 +519,19 @@ def test_an_event_on_the_forces_at_some_dofs_sees_them_as_on_every_dof(planar) -
         run(lambda state, force: float(force[middle[-1]]) - weight, tuple(tip.tolist()))
 
 
+def test_bad_force_dofs_raise_value_error_naming_them() -> None:
+    """``force_dofs`` without ``forces``, or naming a DOF the model does not have, is refused
+    with the field named (not an IndexError inside a step)."""
+    model, _ = cantilever(5, gravity=STANDARD_GRAVITY)
+    with pytest.raises(ValueError, match="force_dofs needs forces=True"):
+        Event(lambda state: 1.0, force_dofs=(0,))
+    event = Event(lambda state, force: 1.0, forces=True, force_dofs=(0, model.n_dofs))
+    with pytest.raises(
+        ValueError, match=rf"force_dofs must be DOF indices in \[0, {model.n_dofs - 1}\]"
+    ):
+        integrate(model, model.rest_state(), 0.01, 1e-3, events=[event], record_energies=False)
+
+
 def test_a_stepper_steps_as_a_fresh_one_when_its_end_moments_change() -> None:
     """A stepper keeps Newton's arguments from call to call: after calls under no end moment,
     a step under one is that of a fresh stepper, to the bit (and differs from a step without

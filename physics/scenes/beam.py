@@ -334,12 +334,11 @@ class BeamCatapult:
         # the steps that start while the hand still pushes
         n = next((i for i, st in enumerate(states) if st.time >= t0 + duration), len(states) - 1)
         x = np.array([st.q[model.node_dofs[tip]] for st in states[: n + 1]])
-        t = np.array([st.time for st in states[: n + 1]])
-        pushes = ((x[1:] - x[:-1]) * force).sum(axis=1)  # force . displacement, step by step
-        scales = np.maximum(0.0, 1.0 - (t[:-1] + fraction * (t[1:] - t[:-1]) - t0) / duration)
+        pushes = ((x[1:] - x[:-1]) * force).sum(axis=1).tolist()  # force . displacement
+        times = [st.time for st in states[: n + 1]]
         work = 0.0
-        for term in (scales * pushes).tolist():  # summed in order, as the steps came
-            work += term
+        for a, b, push in zip(times[:-1], times[1:], pushes, strict=True):  # in order
+            work += self._hand_scale(a + fraction * (b - a), t0) * push
         return work
 
     def _hand_scale(self, t: float, t0: float) -> float:
